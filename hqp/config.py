@@ -1,0 +1,361 @@
+"""Scenario files: a YAML file describes a whole scenario, loaded strictly into typed objects.
+
+Loading has two steps, both reporting every problem with the file, the key path and what was
+expected (``ConfigError``): the schema (pydantic: unknown keys, wrong types and shapes,
+negative gains, unknown task types), then the checks that need the robot (frames, joint
+limits, reach, sizes of per-joint lists). Nothing is coerced silently: ``"700"`` is not a number.
+"""
+
+from __future__ import annotations
+
+import functools
+import operator
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from robots import RobotError, available_robots
+from tasks import TASK_TYPES
+
+from .errors import ConfigError
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+# -- robot ------------------------------------------------------------------------------------
+class BasePlacement(Strict):
+    position: Vec3 = [0.0, 0.0, 0.0]  # [m] in W
+    rpy_deg: Vec3 = [0.0, 0.0, 0.0]  # roll, pitch, yaw [deg]: R = Rz Ry Rx
+
+
+class Tool(Strict):
+    length: Positive = 0.1742  # [m], flange to tool tip along flange z
+    radius: Positive = 0.004  # [m]
+
+
+class TorqueLimitsConfig(Strict):
+    """Override of the limits: ``per_joint`` [N m] replaces them; ``scale`` multiplies."""
+
+    scale: Positive = 1.0
+    per_joint: list[Positive] | None = None
+
+
+class RobotConfig(Strict):
+    model: str = "iiwa7"
+    base: BasePlacement = BasePlacement()
+    tool: Tool = Tool()
+    armature: NonNegative | list[NonNegative] = 0.0  # [kg m²] reflected rotor inertia
+    torque_limits: TorqueLimitsConfig = TorqueLimitsConfig()
+    q0_deg: list[Finite]
+    qdot0_deg_s: list[Finite] | None = None
+
+
+# -- scene and events -------------------------------------------------------------------------
+class SceneConfig(Strict):
+    trocar: Vec3 | None = None  # [m] in W
+
+
+class CollisionEvent(Strict):
+    """A body of the operating room that moves into a link and retreats (soft contact).
+
+    The obstacle is a sphere that approaches the link along ``direction`` (W), presses into its
+    undeflected surface by ``depth`` between ``t_start`` and ``t_end`` (with ``ramp`` seconds
+    in and out), and then retreats. ``stiffness`` is the environment's stiffness about the
+    link's joints [N m/rad] as the paper gives it; ``hqp.sim`` maps it to the contact's
+    translational stiffness k = k_e / r², r being the contact's lever arm.
+    """
+
+    type: Literal["collision"]
+    name: str = "collision"
+    link: str
+    t_start: NonNegative
+    t_end: Positive
+    stiffness: Positive  # k_e [N m/rad]
+    depth: Positive = 0.02  # [m]
+    direction: Vec3 | None = None  # approach direction in W; default: toward the link's axis
+    ramp: NonNegative = 0.1  # [s]
+    radius: Positive = 0.05  # [m], obstacle sphere
+    damping_ratio: NonNegative = 1.0
+
+    @model_validator(mode="after")
+    def _window(self):
+        if self.t_end <= self.t_start:
+            raise ValueError(f"t_end ({self.t_end}) must be after t_start ({self.t_start})")
+        if 2 * self.ramp > self.t_end - self.t_start:
+            raise ValueError("2 * ramp must fit in the window t_end - t_start")
+        if self.direction is not None and np.linalg.norm(self.direction) < 1e-9:
+            raise ValueError("direction must be a non-zero vector")
+        return self
+
+
+# -- controller -------------------------------------------------------------------------------
+def _stack_entry() -> Any:
+    union = functools.reduce(operator.or_, (cls.Config for cls in TASK_TYPES.values()))
+    return Annotated[union, Field(discriminator="type")]
+
+
+class CompensationConfig(Strict):
+    """Which model terms τ_c = τ + Ĉq̇ + ĝ adds (eq. 2)."""
+
+    gravity: bool = True
+    coriolis: bool = True
+
+
+class ModelErrorConfig(Strict):
+    """Perturbation of the controller's model (not the plant): scales of link masses and
+    inertias, to study model error."""
+
+    mass_scale: Positive = 1.0
+    inertia_scale: Positive = 1.0
+
+
+class QPConfig(Strict):
+    max_iter: Annotated[int, Field(gt=0)] = 200
+    eps_abs: Positive = 1e-9
+
+
+class ControllerConfig(Strict):
+    solver: str = "projector"  # a name of hqp.controller.SOLVERS
+    compensation: CompensationConfig = CompensationConfig()
+    rank_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-6
+    model_error: ModelErrorConfig = ModelErrorConfig()
+    qp: QPConfig = QPConfig()
+    stack: Annotated[list[_stack_entry()], Field(min_length=1)]  # type: ignore[valid-type]
+
+    @field_validator("solver")
+    @classmethod
+    def _known_solver(cls, solver: str) -> str:
+        from .controller import SOLVERS
+
+        if solver not in SOLVERS:
+            raise ValueError(f"unknown solver {solver!r}; available: {', '.join(SOLVERS)}")
+        return solver
+
+    @field_validator("stack")
+    @classmethod
+    def _unique_names(cls, stack: list) -> list:
+        names = [task.name for task in stack]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"task names must be unique, repeated: {', '.join(duplicates)}")
+        return stack
+
+
+# -- simulation -------------------------------------------------------------------------------
+class SimulationConfig(Strict):
+    duration: Positive = 6.0  # [s]
+    timestep: Annotated[float, Field(gt=0.0, le=0.001)] = 0.001  # physics step [s]
+    control_period: Positive = 0.001  # [s], a multiple of the timestep (zero-order hold)
+    integrator: Literal["Euler", "implicitfast", "implicit", "RK4"] = "implicitfast"
+
+    @model_validator(mode="after")
+    def _multiple(self):
+        ratio = self.control_period / self.timestep
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"control_period ({self.control_period}) must be a whole multiple of the "
+                f"timestep ({self.timestep})"
+            )
+        return self
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_period / self.timestep)
+
+
+class Scenario(Strict):
+    """A whole scenario: robot, scene, controller, simulation, events."""
+
+    name: str = "scenario"
+    description: str = ""
+    robot: RobotConfig
+    scene: SceneConfig = SceneConfig()
+    controller: ControllerConfig
+    simulation: SimulationConfig = SimulationConfig()
+    events: list[CollisionEvent] = []
+
+
+# -- loading ----------------------------------------------------------------------------------
+#: tags of the discriminated unions; pydantic puts them in an error's location, the file does not
+_UNION_TAGS = {*TASK_TYPES, "constant", "min_jerk_line", "fixed", "initial", "latch", "collision"}
+
+
+def _key_path(loc: tuple) -> str:
+    path = ""
+    for part in loc:
+        if isinstance(part, int):
+            path += f"[{part}]"
+        elif part in _UNION_TAGS or any(c in str(part) for c in "[-'"):
+            continue  # a union branch or a type label, not a key of the file
+        else:
+            path += f".{part}" if path else str(part)
+    return path
+
+
+def _schema_problems(error: ValidationError) -> list[tuple[str, str]]:
+    problems: dict[str, str] = {}
+    for e in error.errors(include_url=False):
+        path = _key_path(e["loc"])
+        message = e["msg"].removeprefix("Value error, ")
+        if e["type"] == "extra_forbidden":
+            message = "unknown key (check the spelling; see the README for the keys)"
+        elif e["type"] == "missing":
+            message = "required key is missing"
+        elif e["type"] == "union_tag_invalid":
+            ctx = e.get("ctx", {})
+            path = f"{path}.{ctx.get('discriminator', 'type').strip(chr(39))}"
+            message = f"unknown type {ctx.get('tag')!r}; expected one of {ctx.get('expected_tags')}"
+        problems.setdefault(path, message)  # unions report every branch: keep the first
+    return list(problems.items())
+
+
+def parse_scenario(data: Any, source: str = "<string>") -> Scenario:
+    """Validate already-parsed YAML data; see ``load_scenario``."""
+    if not isinstance(data, dict):
+        raise ConfigError(
+            source, [("", "expected a mapping with robot, controller, ... at the top")]
+        )
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as error:
+        raise ConfigError(source, _schema_problems(error)) from None
+    check_against_robot(scenario, source)
+    return scenario
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file; raises ``ConfigError`` naming every problem."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ConfigError(source, [("", f"cannot read the file: {error.strerror}")]) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(error, "problem", None) or str(error)
+        raise ConfigError(source, [("", f"malformed YAML{where}: {problem}")]) from None
+    return parse_scenario(data, source)
+
+
+def check_against_robot(scenario: Scenario, source: str) -> None:
+    """The checks that need the robot: sizes, frames, joint limits, reach."""
+    # Imported here: building the robot is the expensive part, and the schema does not need it.
+    from .build import build_robot, reach_sphere
+
+    problems: list[tuple[str, str]] = []
+    rc = scenario.robot
+    if rc.model not in available_robots():
+        raise ConfigError(
+            source,
+            [
+                (
+                    "robot.model",
+                    f"unknown robot {rc.model!r}; available: {', '.join(available_robots())}",
+                )
+            ],
+        )
+    try:
+        robot = build_robot(rc)
+    except RobotError as error:
+        raise ConfigError(source, [("robot", str(error))]) from None
+    n = robot.nq
+    if len(rc.q0_deg) != n:
+        problems.append(("robot.q0_deg", f"expected {n} joint angles [deg], got {len(rc.q0_deg)}"))
+    else:
+        q0 = np.deg2rad(rc.q0_deg)
+        outside = [
+            f"{robot.joint_names[i]} = {rc.q0_deg[i]:g} deg not in "
+            f"[{np.rad2deg(robot.q_lower[i]):g}, {np.rad2deg(robot.q_upper[i]):g}]"
+            for i in range(n)
+            if not robot.q_lower[i] <= q0[i] <= robot.q_upper[i]
+        ]
+        if outside:
+            problems.append(("robot.q0_deg", "outside the joint limits: " + "; ".join(outside)))
+    if rc.qdot0_deg_s is not None and len(rc.qdot0_deg_s) != n:
+        problems.append(
+            ("robot.qdot0_deg_s", f"expected {n} joint velocities, got {len(rc.qdot0_deg_s)}")
+        )
+    if isinstance(rc.armature, list) and len(rc.armature) != n:
+        problems.append(("robot.armature", f"expected one value or {n}, got {len(rc.armature)}"))
+    per_joint = rc.torque_limits.per_joint
+    if per_joint is not None and len(per_joint) != n:
+        problems.append(
+            ("robot.torque_limits.per_joint", f"expected {n} limits [N m], got {len(per_joint)}")
+        )
+
+    frames = {robot.pin_model.frames[i].name for i in range(robot.pin_model.nframes)}
+    needs_trocar = False
+    for i, task in enumerate(scenario.controller.stack):
+        where = f"controller.stack[{i}]"
+        frame = getattr(task, "frame", None)
+        if frame is not None and frame not in frames:
+            problems.append(
+                (
+                    f"{where}.frame",
+                    f"unknown frame {frame!r}; available: {', '.join(sorted(frames))}",
+                )
+            )
+        needs_trocar |= TASK_TYPES[task.type].needs_trocar
+        stiffness = getattr(task, "stiffness", None)
+        ref = getattr(task, "reference", None)
+        if task.type == "joint_compliance":
+            _check_size(problems, f"{where}.stiffness", stiffness, n)
+            if getattr(ref, "q_deg", None) is not None and len(ref.q_deg) != n:
+                problems.append(
+                    (f"{where}.reference.q_deg", f"expected {n} joint angles, got {len(ref.q_deg)}")
+                )
+        elif task.type == "cartesian_impedance":
+            _check_size(problems, f"{where}.stiffness", stiffness, 3)
+            _check_size(problems, f"{where}.damping", task.damping, 3)
+    if needs_trocar and scenario.scene.trocar is None:
+        problems.append(
+            ("scene.trocar", "the stack has an RCM task: give the trocar point [x, y, z] in m")
+        )
+    if scenario.scene.trocar is not None:
+        shoulder, reach = reach_sphere(robot)
+        distance = float(np.linalg.norm(np.asarray(scenario.scene.trocar) - shoulder))
+        if distance > reach:
+            problems.append(
+                (
+                    "scene.trocar",
+                    f"out of reach: {distance:.3f} m from the shoulder (A2); "
+                    f"the arm with its tool reaches {reach:.3f} m",
+                )
+            )
+    for i, event in enumerate(scenario.events):
+        if event.link not in robot.link_names:
+            problems.append(
+                (
+                    f"events[{i}].link",
+                    f"unknown link {event.link!r}; available: {', '.join(robot.link_names)}",
+                )
+            )
+        if event.t_start >= scenario.simulation.duration:
+            problems.append((f"events[{i}].t_start", "starts after the end of the simulation"))
+    if problems:
+        raise ConfigError(source, problems)
+
+
+def _check_size(problems: list, path: str, gain: Any, m: int) -> None:
+    if isinstance(gain, list) and len(gain) != m:
+        problems.append(
+            (
+                path,
+                f"expected a scalar, {m} diagonal values or a {m}x{m} matrix, "
+                f"got {len(gain)} entries",
+            )
+        )

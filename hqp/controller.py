@@ -1,0 +1,132 @@
+"""The controller: state update, the stack's terms, a solver, and the compensation (eq. 2).
+
+    τ_c = τ + ĥ(q, q̇),   ĥ = Ĉ(q, q̇) q̇ + ĝ(q)   (from the controller's model, not the plant)
+
+then clipped to the actuators' range (the actuator saturates anyway; the clipping is recorded
+so a run reports how often it happened).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from tasks import Task, TaskTerm
+
+from .errors import ControllerError
+from .solver import Dynamics, Solution, TorqueLimits
+from .state import RobotState
+
+#: solver name (YAML ``controller.solver``) → "module:Class"; imported on first use so that a
+#: run with the projector does not import the QP solver.
+SOLVERS: dict[str, str] = {
+    "projector": "hqp.projector:ProjectorSolver",
+    "cascade_qp": "hqp.cascade:CascadeQPSolver",
+}
+
+
+def solver_class(name: str) -> type:
+    """The class registered as ``name`` in ``SOLVERS``."""
+    if name not in SOLVERS:
+        raise ControllerError(f"unknown solver {name!r}; available: {', '.join(SOLVERS)}")
+    module, cls = SOLVERS[name].split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+@dataclass
+class ControlOutput:
+    """One tick's result.
+
+    Attributes:
+        tau_c: (n,) commanded joint torque [N m], within the limits.
+        tau: (n,) the hierarchy's task torque τ (eq. 3), before compensation and clipping.
+        h: (n,) the compensation ĥ added.
+        terms: each task's (J, F, error).
+        solution: the solver's answer (levels, status).
+        clipped: whether τ + ĥ had to be clipped to the limits.
+    """
+
+    tau_c: np.ndarray
+    tau: np.ndarray
+    h: np.ndarray
+    terms: list[TaskTerm]
+    solution: Solution
+    clipped: bool
+
+
+class Controller:
+    """A strict task hierarchy for a torque-controlled arm.
+
+    Args:
+        state: the controller model's RobotState (frames and trocar registered).
+        tasks: the stack, highest priority first.
+        solver: an object with ``solve(terms, dynamics) -> Solution``.
+        limits: the joint-torque box on τ_c [N m].
+        gravity, coriolis: which parts of ĥ to add (eq. 2).
+    """
+
+    def __init__(
+        self,
+        state: RobotState,
+        tasks: Sequence[Task],
+        solver,
+        limits: TorqueLimits,
+        gravity: bool = True,
+        coriolis: bool = True,
+    ) -> None:
+        self.state = state
+        self.tasks = list(tasks)
+        self.solver = solver
+        self.limits = limits
+        self.gravity = gravity
+        self.coriolis = coriolis
+        self.last: ControlOutput | None = None
+
+    @property
+    def task_names(self) -> list[str]:
+        return [task.name for task in self.tasks]
+
+    def reset(self) -> None:
+        for task in self.tasks:
+            task.reset()
+        self.last = None
+
+    def compensation(self) -> np.ndarray:
+        """ĥ of eq. (2) from the updated state."""
+        st = self.state
+        if self.gravity and self.coriolis:
+            return st.h
+        if not (self.gravity or self.coriolis):
+            return np.zeros(st.n)
+        g = st.gravity()  # an extra RNEA pass, only when one of the two terms is switched off
+        return g if self.gravity else st.h - g
+
+    def compute(self, t: float, q: np.ndarray, qdot: np.ndarray) -> ControlOutput:
+        """The torque for time t [s], joint positions q [rad] and velocities qdot [rad/s]."""
+        st = self.state.update(q, qdot)
+        terms = [task.compute(st, t) for task in self.tasks]
+        h = self.compensation()
+        dynamics = Dynamics(st.M, st.M_chol, st.M_inv, h)
+        solution = self.solver.solve(terms, dynamics)
+        tau_raw = solution.tau + h
+        if not np.all(np.isfinite(tau_raw)):
+            raise ControllerError(
+                f"the {self.solver.name} solver returned a non-finite torque at t = {t:.4f} s"
+            )
+        tau_c = np.clip(tau_raw, self.limits.lower, self.limits.upper)
+        clipped = bool(np.any(np.abs(tau_c - tau_raw) > 1e-9))
+        self.last = ControlOutput(tau_c, solution.tau, h, terms, solution, clipped)
+        return self.last
+
+    def __call__(self, t: float, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        return self.compute(t, q, qdot).tau_c
+
+    def errors(self) -> dict[str, np.ndarray]:
+        """Each task's error t_d − t at the last tick."""
+        if self.last is None:
+            return {}
+        pairs = zip(self.tasks, self.last.terms, strict=True)
+        return {task.name: term.error for task, term in pairs}

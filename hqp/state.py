@@ -1,0 +1,188 @@
+"""RobotState: everything one control tick needs, computed once from (q, q̇).
+
+Frames (one convention everywhere): world ``W``; the robot base ``B``; the flange ``F``; the tool
+tip ``T``. Positions are in W [m]; frame Jacobians are 6 × n ``[v; ω]`` of the frame origin,
+expressed in W axes (Pinocchio's LOCAL_WORLD_ALIGNED).
+
+``update`` makes these calls, and no other Pinocchio algorithm runs in a tick:
+
+- ``computeAllTerms``: forward kinematics, the joint Jacobians, ``M`` (CRBA, upper triangle) and
+  ``h = C(q, q̇) q̇ + g(q)`` (RNEA with zero acceleration), in one pass;
+- ``updateFramePlacements``: the operational frames (flange, tool tip) from the joint placements;
+- ``getFrameJacobian`` for each registered frame: a copy out of the joint Jacobians already
+  computed (no kinematics pass);
+- Coal: one distance query between the tool shaft (a segment from flange to tool tip) and the
+  trocar point, for the RCM task.
+
+``M⁻¹`` comes from the Cholesky factor of ``M`` (n = 7, cheaper than Pinocchio's
+``computeMinverse`` pass and needed anyway by the solvers).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .errors import ControllerError
+
+TOOL_TIP = "tool_tip"
+FLANGE = "flange"
+
+
+class StateError(ControllerError):
+    """A measurement the controller refuses to act on (non-finite or wrong shape)."""
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """``[v]×`` such that ``skew(v) @ w == np.cross(v, w)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+@dataclass
+class ShaftGeometry:
+    """The tool shaft against the trocar point, as the RCM task needs it (all in W).
+
+    Attributes:
+        distance: D [m], distance from the trocar point to the shaft segment (Coal).
+        nearest_point: c [m], the point of the shaft nearest the trocar.
+        trocar: p_T [m].
+        axis: unit shaft axis (flange z, pointing from flange to tip).
+        normal_axes: (2, 3) rows u₁, u₂ ⟂ axis (flange x and y).
+        J_point: (3, n) translational Jacobian of the body-fixed point at c.
+        J_angular: (3, n) angular Jacobian of the tool (link 7).
+    """
+
+    distance: float
+    nearest_point: np.ndarray
+    trocar: np.ndarray
+    axis: np.ndarray
+    normal_axes: np.ndarray
+    J_point: np.ndarray
+    J_angular: np.ndarray
+
+
+class RobotState:
+    """Kinematic and dynamic quantities of one tick, for the controller's model.
+
+    Args:
+        model: Pinocchio model of the controller (may differ from the plant's).
+        frames: names of the operational frames whose placement and Jacobian tasks read.
+        tool_length: shaft length [m] from the flange along flange z to the tool tip.
+        trocar: trocar point p_T in W [m], or None when no RCM task is used.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        frames: Iterable[str] = (TOOL_TIP,),
+        tool_length: float | None = None,
+        trocar: np.ndarray | None = None,
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.n = model.nv
+        names = list(dict.fromkeys([*frames, TOOL_TIP]))
+        for name in names:
+            if not model.existFrame(name):
+                raise StateError(f"frame {name!r} is not in the robot model")
+        self._frame_ids = {name: model.getFrameId(name) for name in names}
+        self._jacobians = {name: np.zeros((6, self.n)) for name in names}
+        self.trocar = None if trocar is None else np.asarray(trocar, dtype=float).copy()
+        self.shaft: ShaftGeometry | None = None
+        self.tool_length = None if tool_length is None else float(tool_length)
+        if self.trocar is not None:
+            if self.tool_length is None or self.tool_length <= 0.0:
+                raise StateError("the RCM needs the tool length (> 0 m)")
+            # A zero-radius capsule is the shaft's axis segment; the trocar is a point.
+            self._shaft = coal.Capsule(0.0, self.tool_length)
+            self._point = coal.Sphere(0.0)
+            self._distance = coal.ComputeDistance(self._shaft, self._point)
+            self._request = coal.DistanceRequest()
+            self._result = coal.DistanceResult()
+            self._trocar_tf = coal.Transform3s(np.eye(3), self.trocar)
+        self.q = np.zeros(self.n)
+        self.v = np.zeros(self.n)
+        self.M = np.eye(self.n)
+        self.M_chol = np.eye(self.n)
+        self.M_inv = np.eye(self.n)
+        self.h = np.zeros(self.n)
+
+    # -- the tick ---------------------------------------------------------------------------
+    def update(self, q: np.ndarray, v: np.ndarray) -> RobotState:
+        """Recompute everything for joint positions q [rad] and velocities v [rad/s]."""
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        if q.shape != (self.n,) or v.shape != (self.n,):
+            raise StateError(
+                f"expected q and qdot of shape ({self.n},), got {q.shape} and {v.shape}"
+            )
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            raise StateError(f"non-finite measurement: q={q}, qdot={v}")
+        model, data = self.model, self.data
+        self.q[:] = q
+        self.v[:] = v
+        pin.computeAllTerms(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        M = data.M
+        self.M = np.triu(M) + np.triu(M, 1).T
+        self.M_chol = np.linalg.cholesky(self.M)
+        L_inv = np.linalg.inv(self.M_chol)
+        self.M_inv = L_inv.T @ L_inv
+        self.h = data.nle.copy()
+        for name, fid in self._frame_ids.items():
+            self._jacobians[name] = pin.getFrameJacobian(
+                model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+        if self.trocar is not None:
+            self.shaft = self._shaft_geometry()
+        return self
+
+    def _shaft_geometry(self) -> ShaftGeometry:
+        tip = self.data.oMf[self._frame_ids[TOOL_TIP]]
+        R = tip.rotation
+        axis = R[:, 2]
+        # Coal's capsule is centred on its frame, along its z axis.
+        centre = tip.translation - 0.5 * self.tool_length * axis
+        self._result.clear()
+        distance = self._distance(
+            coal.Transform3s(R, centre), self._trocar_tf, self._request, self._result
+        )
+        c = np.array(self._result.getNearestPoint1())
+        J_tip = self._jacobians[TOOL_TIP]
+        J_angular = J_tip[3:]
+        # v_c = v_T + ω × (c − p_T)  ⇒  J_c = J_v − [c − p_T]× J_ω
+        J_point = J_tip[:3] - skew(c - tip.translation) @ J_angular
+        return ShaftGeometry(
+            distance=float(max(distance, 0.0)),
+            nearest_point=c,
+            trocar=self.trocar,
+            axis=axis,
+            normal_axes=R[:, :2].T.copy(),
+            J_point=J_point,
+            J_angular=J_angular,
+        )
+
+    def gravity(self) -> np.ndarray:
+        """ĝ(q) [N m] alone (an extra Pinocchio pass; ``h`` already holds Ĉq̇ + ĝ)."""
+        return pin.computeGeneralizedGravity(self.model, self.data, self.q).copy()
+
+    # -- what tasks read --------------------------------------------------------------------
+    def frame_position(self, name: str) -> np.ndarray:
+        """Origin of frame ``name`` in W [m]."""
+        return self.data.oMf[self._frame_ids[name]].translation
+
+    def frame_rotation(self, name: str) -> np.ndarray:
+        """Orientation of frame ``name`` in W, (3, 3)."""
+        return self.data.oMf[self._frame_ids[name]].rotation
+
+    def frame_jacobian(self, name: str) -> np.ndarray:
+        """(6, n) ``[v; ω]`` Jacobian of frame ``name``'s origin, in W axes."""
+        return self._jacobians[name]
+
+    @property
+    def frames(self) -> tuple[str, ...]:
+        return tuple(self._frame_ids)

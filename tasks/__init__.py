@@ -1,0 +1,23 @@
+"""Task types of the stack. A new task is one module here plus one line in ``TASK_TYPES``."""
+
+from .base import Task, TaskConfig, TaskTerm
+from .cartesian_impedance import CartesianImpedance
+from .joint_compliance import JointCompliance
+from .rcm import Rcm
+
+#: YAML ``type:`` name → task class (its ``Config`` is the schema of that entry).
+TASK_TYPES: dict[str, type[Task]] = {
+    "cartesian_impedance": CartesianImpedance,
+    "rcm": Rcm,
+    "joint_compliance": JointCompliance,
+}
+
+__all__ = [
+    "TASK_TYPES",
+    "CartesianImpedance",
+    "JointCompliance",
+    "Rcm",
+    "Task",
+    "TaskConfig",
+    "TaskTerm",
+]

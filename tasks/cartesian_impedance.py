@@ -1,0 +1,49 @@
+"""Cartesian impedance of a frame's position, eq. (6) of the paper.
+
+    t = x (frame origin in W, m = 3),   J = J_v (3 × n),
+    F = K_C (x_d − x) + D_C (ẋ_d − ẋ),   ẋ = J q̇.
+
+K_C [N/m] and D_C [N s/m] are symmetric positive semi-definite (3 × 3).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from hqp.state import TOOL_TIP, RobotState
+
+from .base import Task, TaskConfig, TaskTerm
+from .gains import GainSpec, gain_matrix
+from .references import PointReference, ReferenceConfig
+
+
+class CartesianImpedanceConfig(TaskConfig):
+    type: Literal["cartesian_impedance"]
+    frame: str = TOOL_TIP
+    stiffness: GainSpec
+    damping: GainSpec
+    reference: ReferenceConfig
+
+
+class CartesianImpedance(Task):
+    Config = CartesianImpedanceConfig
+
+    def __init__(self, config: CartesianImpedanceConfig, initial: RobotState) -> None:
+        super().__init__(config, initial)
+        self.frame = config.frame
+        self.frames = (config.frame,)
+        self.K = gain_matrix(config.stiffness, 3, "stiffness")
+        self.D = gain_matrix(config.damping, 3, "damping")
+        self.reference = PointReference(config.reference, initial.frame_position(config.frame))
+
+    @property
+    def dim(self) -> int:
+        return 3
+
+    def compute(self, state: RobotState, t: float) -> TaskTerm:
+        J = state.frame_jacobian(self.frame)[:3]
+        x = state.frame_position(self.frame)
+        x_d, xd_d, _ = self.reference(t)
+        error = x_d - x
+        F = self.K @ error + self.D @ (xd_d - J @ state.v)
+        return TaskTerm(J, F, error)

@@ -1,0 +1,257 @@
+"""Strict scenario loading: every bad input is one clear message with the file and key path."""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+
+import pytest
+import yaml
+from conftest import CONFIGS, ROOT
+
+import hqp
+from hqp.config import parse_scenario
+
+PAPER = yaml.safe_load((CONFIGS / "paper.yaml").read_text())
+
+DROP = object()
+
+
+def mutate(path: str, value):
+    """The paper's data with the entry at a dotted path (``a.b[0].c``) replaced or dropped."""
+    data = copy.deepcopy(PAPER)
+    keys = []
+    for part in path.replace("]", "").split("."):
+        name, *indices = part.split("[")
+        keys.append(name)
+        keys.extend(int(i) for i in indices)
+    node = data
+    for key in keys[:-1]:
+        node = node[key]
+    if value is DROP:
+        del node[keys[-1]]
+    else:
+        node[keys[-1]] = value
+    return data
+
+
+TIP = "controller.stack[0]"
+RCM = "controller.stack[1]"
+POSTURE = "controller.stack[2]"
+
+# (id, data, key path expected in the message, words expected in the message)
+BAD = [
+    ("unknown top key", {**PAPER, "simluation": {}}, "simluation", "unknown key"),
+    ("misspelled robot key", mutate("robot.q0", [0] * 7), "robot.q0", "unknown key"),
+    ("misspelled task key", mutate(f"{TIP}.stifness", 700), f"{TIP}.stifness", "unknown key"),
+    ("missing q0", mutate("robot.q0_deg", DROP), "robot.q0_deg", "missing"),
+    ("missing stack", mutate("controller.stack", DROP), "controller.stack", "missing"),
+    ("empty stack", mutate("controller.stack", []), "controller.stack", "at least 1"),
+    ("unknown task type", mutate(f"{RCM}.type", "rcmm"), f"{RCM}.type", "unknown type 'rcmm'"),
+    ("unknown robot", mutate("robot.model", "iiwa99"), "robot.model", "unknown robot"),
+    ("unknown frame", mutate(f"{TIP}.frame", "tooltip"), f"{TIP}.frame", "unknown frame 'tooltip'"),
+    ("unknown solver", mutate("controller.solver", "qp"), "controller.solver", "unknown solver"),
+    ("negative gain", mutate(f"{TIP}.stiffness", -700.0), f"{TIP}.stiffness", "number >= 0"),
+    ("string gain", mutate(f"{TIP}.damping", "70"), f"{TIP}.damping", "got '70'"),
+    ("nan gain", mutate(f"{RCM}.stiffness", float("nan")), f"{RCM}.stiffness", "finite"),
+    (
+        "inf gain",
+        mutate(f"{POSTURE}.stiffness", float("inf")),
+        f"{POSTURE}.stiffness",
+        "number >= 0",
+    ),
+    (
+        "gain of wrong size",
+        mutate(f"{TIP}.stiffness", [700, 700]),
+        f"{TIP}.stiffness",
+        "expected a scalar, 3",
+    ),
+    (
+        "joint gain wrong size",
+        mutate(f"{POSTURE}.stiffness", [100] * 6),
+        f"{POSTURE}.stiffness",
+        "7",
+    ),
+    (
+        "asymmetric gain",
+        mutate(f"{TIP}.stiffness", [[1, 2, 0], [0, 1, 0], [0, 0, 1]]),
+        f"{TIP}.stiffness",
+        "symmetric",
+    ),
+    (
+        "non-square gain",
+        mutate(f"{TIP}.stiffness", [[1, 0], [0, 1, 0]]),
+        f"{TIP}.stiffness",
+        "square",
+    ),
+    (
+        "negative damping ratio",
+        mutate(f"{POSTURE}.damping_ratio", -1.0),
+        f"{POSTURE}.damping_ratio",
+        "greater than or equal to 0",
+    ),
+    (
+        "duplicate task names",
+        mutate(f"{RCM}.name", "tool_tip"),
+        "controller.stack",
+        "unique, repeated: tool_tip",
+    ),
+    ("q0 wrong length", mutate("robot.q0_deg", [0.0] * 6), "robot.q0_deg", "expected 7"),
+    (
+        "q0 outside limits",
+        mutate("robot.q0_deg", [0, 0, 0, 125.0, 0, 0, 0]),
+        "robot.q0_deg",
+        "A4 = 125 deg",
+    ),
+    ("q0 not numbers", mutate("robot.q0_deg", "zero"), "robot.q0_deg", "valid list"),
+    (
+        "trocar out of reach",
+        mutate("scene.trocar", [0.0, 2.0, 0.1]),
+        "scene.trocar",
+        "out of reach",
+    ),
+    ("trocar wrong shape", mutate("scene.trocar", [0.0, 0.5]), "scene.trocar", "at least 3"),
+    ("rcm without trocar", mutate("scene.trocar", DROP), "scene.trocar", "RCM task"),
+    (
+        "non-positive torque limit",
+        mutate("robot.torque_limits", {"per_joint": [176, 176, 110, 110, 110, 40, 0]}),
+        "robot.torque_limits.per_joint[6]",
+        "greater than 0",
+    ),
+    (
+        "torque scale zero",
+        mutate("robot.torque_limits", {"scale": 0.0}),
+        "robot.torque_limits.scale",
+        "greater than 0",
+    ),
+    (
+        "torque limits wrong length",
+        mutate("robot.torque_limits", {"per_joint": [100.0] * 3}),
+        "robot.torque_limits.per_joint",
+        "expected 7",
+    ),
+    ("zero duration", mutate("simulation.duration", 0.0), "simulation.duration", "greater than 0"),
+    (
+        "negative timestep",
+        mutate("simulation.timestep", -0.001),
+        "simulation.timestep",
+        "greater than 0",
+    ),
+    (
+        "timestep above 1 ms",
+        mutate("simulation.timestep", 0.002),
+        "simulation.timestep",
+        "less than or equal to 0.001",
+    ),
+    (
+        "control period not a multiple",
+        mutate("simulation.control_period", 0.0015),
+        "simulation",
+        "whole multiple",
+    ),
+    (
+        "unknown integrator",
+        mutate("simulation.integrator", "rk4"),
+        "simulation.integrator",
+        "'RK4'",
+    ),
+    (
+        "reference window reversed",
+        mutate(f"{TIP}.reference.t_end", 0.0),
+        f"{TIP}.reference.t_end",
+        "greater than 0",
+    ),
+    (
+        "reference point wrong shape",
+        mutate(f"{TIP}.reference.goal", [0.0, 0.55]),
+        f"{TIP}.reference.goal",
+        "at least 3",
+    ),
+    (
+        "unknown reference type",
+        mutate(f"{TIP}.reference.type", "spline"),
+        f"{TIP}.reference.type",
+        "unknown type 'spline'",
+    ),
+    (
+        "unknown rcm formulation",
+        mutate(f"{RCM}.formulation", "angle"),
+        f"{RCM}.formulation",
+        "'distance' or 'vector'",
+    ),
+    (
+        "collision unknown link",
+        mutate("events[0].link", "link_9"),
+        "events[0].link",
+        "unknown link",
+    ),
+    ("collision window reversed", mutate("events[0].t_end", 2.0), "events[0]", "must be after"),
+    ("tool length zero", mutate("robot.tool.length", 0.0), "robot.tool.length", "greater than 0"),
+    ("bool as number", mutate(f"{RCM}.stiffness", True), f"{RCM}.stiffness", "valid number"),
+    ("top level not a mapping", [1, 2], "", "expected a mapping"),
+]
+
+
+@pytest.mark.parametrize(("data", "path", "words"), [b[1:] for b in BAD], ids=[b[0] for b in BAD])
+def test_bad_config_gives_one_clear_message(data, path, words):
+    with pytest.raises(hqp.ConfigError) as info:
+        parse_scenario(data, "bad.yaml")
+    message = str(info.value)
+    lines = [line for line in message.splitlines() if line.startswith(f"bad.yaml: {path}")]
+    assert lines, message
+    assert words in lines[0], message
+    assert len(info.value.problems) == 1, message
+
+
+def test_catalogue_is_large():
+    assert len(BAD) >= 30
+
+
+def test_paper_config_holds_the_paper_parameters(paper_scenario):
+    tip, rcm, posture = paper_scenario.controller.stack
+    assert (tip.stiffness, tip.damping) == (700.0, 70.0)
+    assert (rcm.stiffness, rcm.damping, rcm.formulation) == (500.0, 50.0, "distance")
+    assert (posture.stiffness, posture.damping_ratio, posture.reference.t_latch) == (
+        100.0,
+        30.0,
+        2.7,
+    )
+    assert paper_scenario.robot.q0_deg == [15.2, 31.9, 50.5, 115.9, -127.3, 49.0, 0.0]
+    assert paper_scenario.scene.trocar == [0.0, 0.5, 0.1]
+    assert tip.reference.goal == [0.0, 0.55, 0.05]
+    (collision,) = paper_scenario.events
+    assert (collision.link, collision.t_start, collision.t_end, collision.stiffness) == (
+        "link_3",
+        3.0,
+        4.0,
+        30.0,
+    )
+
+
+def test_malformed_yaml_names_the_line(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("robot:\n  model: iiwa7\n  q0_deg: [0, 0\ncontroller: {}\n")
+    with pytest.raises(hqp.ConfigError) as info:
+        hqp.load_scenario(path)
+    assert str(path) in str(info.value) and "malformed YAML at line" in str(info.value)
+
+
+def test_cli_check_exits_2_without_traceback(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(mutate(f"{TIP}.stifness", 700)))
+    run = subprocess.run(
+        [sys.executable, "-m", "hqp.cli", "check", str(CONFIGS / "paper.yaml"), str(bad)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert run.returncode == 2
+    assert "Traceback" not in run.stderr
+    assert f"{bad}: {TIP}.stifness: unknown key" in run.stderr
+    assert "paper.yaml: ok" in run.stdout
+
+
+def test_every_shipped_config_validates():
+    for path in sorted(CONFIGS.glob("*.yaml")):
+        hqp.load_scenario(path)

@@ -1,0 +1,204 @@
+"""Every task's Jacobian against finite differences, every force law against an independent
+computation, at seeded random configurations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import random_configuration
+
+from hqp.state import TOOL_TIP, RobotState
+from tasks import CartesianImpedance, JointCompliance, Rcm
+from tasks.references import PointReference
+
+N_CONFIGS = 25
+EPS = 1e-6
+
+
+def fd_jacobian(f, q: np.ndarray, eps: float = EPS) -> np.ndarray:
+    """Central differences of f: R^n -> R^m."""
+    cols = []
+    for i in range(q.size):
+        dq = np.zeros_like(q)
+        dq[i] = eps
+        cols.append((np.atleast_1d(f(q + dq)) - np.atleast_1d(f(q - dq))) / (2 * eps))
+    return np.column_stack(cols)
+
+
+def trocar_near_shaft(state: RobotState, rng, fraction: float, offset: float) -> np.ndarray:
+    """A trocar point at ``fraction`` of the shaft from the tip, ``offset`` m off its axis."""
+    tip = state.frame_position(TOOL_TIP)
+    R = state.frame_rotation(TOOL_TIP)
+    direction = R[:, :2] @ rng.normal(size=2)
+    direction /= np.linalg.norm(direction)
+    return tip - fraction * state.tool_length * R[:, 2] + offset * direction
+
+
+def make_state(robot, q, trocar=None, v=None):
+    st = RobotState(robot.pin_model, (TOOL_TIP, "flange"), robot.tool_length, trocar)
+    return st.update(q, np.zeros(robot.nq) if v is None else v)
+
+
+def cartesian(st, **overrides):
+    cfg = CartesianImpedance.Config(
+        name="tip",
+        type="cartesian_impedance",
+        stiffness=[700.0, 500.0, 300.0],
+        damping=70.0,
+        reference={"type": "constant", "point": [0.1, 0.4, 0.2]},
+        **overrides,
+    )
+    return CartesianImpedance(cfg, st)
+
+
+def rcm(st, formulation):
+    cfg = Rcm.Config(name="rcm", type="rcm", formulation=formulation, stiffness=500.0, damping=50.0)
+    return Rcm(cfg, st)
+
+
+def test_cartesian_jacobian_matches_finite_differences(paper_robot):
+    rng = np.random.default_rng(1)
+    for _ in range(N_CONFIGS):
+        q = random_configuration(paper_robot, rng)
+        st = make_state(paper_robot, q)
+        J = cartesian(st).compute(st, 0.0).J
+
+        def tip(qq):
+            return make_state(paper_robot, qq).frame_position(TOOL_TIP).copy()
+
+        np.testing.assert_allclose(J, fd_jacobian(tip, q), atol=1e-8)
+
+
+@pytest.mark.parametrize("formulation", ["distance", "vector"])
+@pytest.mark.parametrize("fraction", [0.3, 0.0])  # inside the shaft, and at its tip (an end point)
+def test_rcm_jacobian_matches_finite_differences(paper_robot, formulation, fraction):
+    rng = np.random.default_rng(2)
+    for _ in range(N_CONFIGS):
+        q = random_configuration(paper_robot, rng)
+        st0 = make_state(paper_robot, q)
+        trocar = trocar_near_shaft(st0, rng, fraction, offset=rng.uniform(1e-3, 2e-2))
+        if fraction == 0.0:
+            trocar += (
+                0.01 * st0.frame_rotation(TOOL_TIP)[:, 2]
+            )  # beyond the tip: the end point is nearest
+        st = make_state(paper_robot, q, trocar)
+        task = rcm(st, formulation)
+        term = task.compute(st, 0.0)
+
+        def t_of_q(qq, trocar=trocar, task=task):
+            s = make_state(paper_robot, qq, trocar)
+            return -task.compute(s, 0.0).error  # t = −(t_d − t)
+
+        np.testing.assert_allclose(term.J, fd_jacobian(t_of_q, q), atol=1e-7)
+
+
+def test_rcm_distance_agrees_with_point_to_segment_geometry(paper_robot):
+    """Coal's D against the closed-form distance from a point to a segment."""
+    rng = np.random.default_rng(3)
+    for _ in range(N_CONFIGS):
+        q = random_configuration(paper_robot, rng)
+        st0 = make_state(paper_robot, q)
+        trocar = st0.frame_position(TOOL_TIP) + rng.normal(scale=0.1, size=3)
+        st = make_state(paper_robot, q, trocar)
+        a = st.frame_position("flange")
+        b = st.frame_position(TOOL_TIP)
+        s = np.clip((trocar - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+        closest = a + s * (b - a)
+        assert st.shaft.distance == pytest.approx(np.linalg.norm(trocar - closest), abs=1e-12)
+        np.testing.assert_allclose(st.shaft.nearest_point, closest, atol=1e-12)
+
+
+def test_vector_rcm_error_norm_is_the_distance_inside_the_shaft(paper_robot):
+    rng = np.random.default_rng(4)
+    q = random_configuration(paper_robot, rng)
+    st0 = make_state(paper_robot, q)
+    trocar = trocar_near_shaft(st0, rng, 0.4, 0.003)
+    st = make_state(paper_robot, q, trocar)
+    e = rcm(st, "vector").compute(st, 0.0).error
+    assert np.linalg.norm(e) == pytest.approx(st.shaft.distance, rel=1e-12)
+    assert st.shaft.distance == pytest.approx(0.003, rel=1e-9)
+
+
+def test_rcm_at_zero_distance_is_finite(paper_robot):
+    q = paper_robot.q_home
+    st0 = make_state(paper_robot, q)
+    trocar = trocar_near_shaft(st0, np.random.default_rng(0), 0.5, 0.0)
+    st = make_state(paper_robot, q, trocar, v=np.full(7, 0.1))
+    distance_term = rcm(st, "distance").compute(st, 0.0)
+    assert np.all(distance_term.J == 0.0) and np.all(distance_term.F == 0.0)
+    vector_term = rcm(st, "vector").compute(st, 0.0)
+    assert np.all(np.isfinite(vector_term.J)) and np.linalg.matrix_rank(vector_term.J) == 2
+
+
+def test_force_laws_against_independent_velocities(paper_robot):
+    """F = K e + D ė with ė from finite differences of the task value along q̇ (not from J)."""
+    rng = np.random.default_rng(5)
+    dt = 1e-7
+    for _ in range(10):
+        q = random_configuration(paper_robot, rng)
+        v = rng.normal(size=7)
+        st0 = make_state(paper_robot, q)
+        trocar = trocar_near_shaft(st0, rng, 0.3, 0.01)
+        st = make_state(paper_robot, q, trocar, v)
+        after = make_state(paper_robot, q + dt * v, trocar)
+        before = make_state(paper_robot, q - dt * v, trocar)
+
+        cart = cartesian(st)
+        x_dot = (after.frame_position(TOOL_TIP) - before.frame_position(TOOL_TIP)) / (2 * dt)
+        x = st.frame_position(TOOL_TIP)
+        F_expected = np.diag([700.0, 500.0, 300.0]) @ (np.array([0.1, 0.4, 0.2]) - x) - 70.0 * x_dot
+        np.testing.assert_allclose(cart.compute(st, 0.0).F, F_expected, rtol=1e-6, atol=1e-6)
+
+        task = rcm(st, "distance")
+        D_dot = (after.shaft.distance - before.shaft.distance) / (2 * dt)
+        F_expected = -500.0 * st.shaft.distance - 50.0 * D_dot
+        np.testing.assert_allclose(task.compute(st, 0.0).F, [F_expected], rtol=1e-6, atol=1e-7)
+
+
+def test_joint_compliance_force_and_latch(paper_robot):
+    rng = np.random.default_rng(6)
+    q = random_configuration(paper_robot, rng)
+    v = rng.normal(size=7)
+    st = make_state(paper_robot, q, v=v)
+    cfg = JointCompliance.Config(
+        name="posture",
+        type="joint_compliance",
+        stiffness=100.0,
+        damping_ratio=30.0,
+        reference={"type": "latch", "t_latch": 2.7},
+    )
+    task = JointCompliance(cfg, st)
+    M = pin.crba(paper_robot.pin_model, paper_robot.pin_model.createData(), q)
+    M = np.triu(M) + np.triu(M, 1).T
+    # before the latch q_d = q: pure damping −d_j M q̇
+    np.testing.assert_allclose(task.compute(st, 1.0).F, -30.0 * M @ v, rtol=1e-12)
+    np.testing.assert_allclose(task.compute(st, 1.0).J, np.eye(7))
+    task.compute(st, 2.7)  # latches q(2.7 s)
+    q_later = q + 0.01
+    st2 = make_state(paper_robot, q_later)
+    np.testing.assert_allclose(task.compute(st2, 3.0).F, 100.0 * (q - q_later), rtol=1e-12)
+    task.reset()
+    np.testing.assert_allclose(task.compute(st2, 1.0).F, 0.0, atol=1e-12)
+
+
+def test_minimum_jerk_reference():
+    from tasks.references import MinimumJerkLine
+
+    cfg = MinimumJerkLine(
+        type="min_jerk_line", start=[0, 0.5, 0.1], goal=[0, 0.55, 0.05], t_start=0.5, t_end=2.5
+    )
+    ref = PointReference(cfg, np.zeros(3))
+    x0, v0, _ = ref(0.0)
+    np.testing.assert_allclose(x0, [0, 0.5, 0.1])
+    np.testing.assert_allclose(v0, 0.0)
+    x1, v1, a1 = ref(3.0)
+    np.testing.assert_allclose(x1, [0, 0.55, 0.05])
+    np.testing.assert_allclose([v1, a1], 0.0, atol=1e-15)
+    xm, vm, _ = ref(1.5)  # the midpoint of the window: half way, peak speed 15/8 · Δ/T
+    np.testing.assert_allclose(xm, [0, 0.525, 0.075])
+    np.testing.assert_allclose(vm, 15 / 8 * np.array([0, 0.05, -0.05]) / 2.0)
+    for t in (0.7, 1.3, 2.2):  # derivatives against finite differences
+        h = 1e-6
+        np.testing.assert_allclose(ref(t)[1], (ref(t + h)[0] - ref(t - h)[0]) / (2 * h), atol=1e-9)
+        np.testing.assert_allclose(ref(t)[2], (ref(t + h)[1] - ref(t - h)[1]) / (2 * h), atol=1e-7)
