@@ -84,7 +84,8 @@ class CollisionEvent(Strict):
     depth: Positive = 0.02  # [m]
     direction: Vec3 | None = None  # approach direction in W; default: toward the link's axis
     ramp: NonNegative = 0.1  # [s]
-    radius: Positive = 0.05  # [m], obstacle sphere
+    radius: Positive = 0.04  # [m], obstacle sphere
+    at: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5  # where along the link's capsule (0: proximal end)
     damping_ratio: NonNegative = 1.0
 
     @model_validator(mode="after")

@@ -1,0 +1,226 @@
+"""Closed-loop simulation in MuJoCo: the plant is MuJoCo's robot, the controller Pinocchio's.
+
+Timing: the controller runs every ``control_period`` (1 ms) on the measured (q, q̇) and its
+torque is held (zero-order hold) over the ``substeps = control_period / timestep`` physics
+steps in between, as on a real robot's fieldbus.
+
+Collisions (``events``) are physical: a sphere of the operating room on a slide joint, driven
+by a position actuator — a spring of stiffness k [N/m] whose rest point moves along the approach
+direction — presses into the link through MuJoCo's (stiff) contact and retreats. The paper gives
+the environment's stiffness about the joints, k_e [N m/rad]; a push at lever arm r about the A1
+axis (the vertical base axis) maps it to k = k_e / r², so that the torque about A1 per radian of
+A1 rotation is k r² = k_e. r is measured when the obstacle is placed (at the event's start,
+touching the link's capsule at its middle). The external joint torque the contact produces,
+τ_ext = Σ J_cᵀ f_c over the robot's contacts, is logged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from robots import RobotDescription
+
+from .config import CollisionEvent, Scenario
+
+OBSTACLE_MASS = 0.5  # [kg], the moving part of the environment
+APPROACH_GAP = 0.0005  # [m], clearance between obstacle and link when the obstacle is placed
+RETREAT = 0.05  # [m], how far the obstacle withdraws after the contact
+INTEGRATORS = {
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+
+
+@dataclass
+class Obstacle:
+    """A collision event's bodies in the MuJoCo model and its motion, set when it is placed."""
+
+    event: CollisionEvent
+    mocap: int  # mocap index of the obstacle's base
+    actuator: int  # the spring's actuator
+    geom: int
+    link_geom: int
+    placed: bool = False
+    travel: float = 0.0  # [m] the spring's rest point at full advance
+    lever_arm: float = 0.0  # [m]
+    stiffness: float = 0.0  # [N/m]
+
+    def target(self, t: float) -> float:
+        """Rest point of the spring along the approach direction [m] at time t [s]."""
+        e = self.event
+        if t <= e.t_start:
+            return 0.0
+        if t >= e.t_end:
+            return -RETREAT
+        rise = min((t - e.t_start) / e.ramp, 1.0) if e.ramp > 0 else 1.0
+        fall = min((e.t_end - t) / e.ramp, 1.0) if e.ramp > 0 else 1.0
+        s = min(rise, fall)
+        s = s * s * (3.0 - 2.0 * s)  # smooth step
+        if t < e.t_end - e.ramp:
+            return s * self.travel  # pressing in: rest point from contact to ``depth`` beyond
+        return -RETREAT + s * (self.travel + RETREAT)  # letting go: back past the contact
+
+
+class Plant:
+    """The MuJoCo model of a scenario: robot, trocar marker, collision obstacles."""
+
+    def __init__(self, scenario: Scenario, robot: RobotDescription) -> None:
+        self.robot = robot
+        spec = robot.make_spec()
+        sim = scenario.simulation
+        spec.option.timestep = sim.timestep
+        spec.option.integrator = INTEGRATORS[sim.integrator]
+        if scenario.scene.trocar is not None:
+            spec.worldbody.add_site(
+                name="trocar", pos=scenario.scene.trocar, size=[0.006, 0, 0], rgba=[0, 0.6, 1, 1]
+            )
+        names = []
+        for i, event in enumerate(scenario.events):
+            name = f"{event.name}_{i}"
+            names.append(name)
+            base = spec.worldbody.add_body(name=f"{name}_base", mocap=True, pos=[0, 0, -10])
+            body = base.add_body(name=name, gravcomp=1.0)
+            body.add_joint(name=f"{name}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+            body.add_geom(
+                name=f"{name}_geom",
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                size=[event.radius, 0, 0],
+                mass=OBSTACLE_MASS,
+                contype=0,
+                conaffinity=1,
+                rgba=[0.2, 0.8, 0.2, 0.6],
+            )
+            act = spec.add_actuator(name=f"{name}_spring", target=f"{name}_slide")
+            act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+            act.dyntype = mujoco.mjtDyn.mjDYN_NONE
+            act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+            act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.nq = robot.nq
+        self.qpos_adr = np.array([m.joint(j).qposadr[0] for j in robot.joint_names])
+        self.dof_adr = np.array([m.joint(j).dofadr[0] for j in robot.joint_names])
+        self.robot_actuators = np.array([m.actuator(j).id for j in robot.joint_names])
+        self.robot_bodies = {m.body(b).id for b in robot.link_names}
+        self.tool_tip_site = m.site("tool_tip").id
+        self.obstacles = [
+            Obstacle(
+                event=event,
+                mocap=m.body_mocapid[m.body(f"{name}_base").id],
+                actuator=m.actuator(f"{name}_spring").id,
+                geom=m.geom(f"{name}_geom").id,
+                link_geom=m.geom(f"{event.link}_collision").id,
+            )
+            for name, event in zip(names, scenario.events, strict=True)
+        ]
+        self._jacp = np.zeros((3, m.nv))
+
+    # -- state --------------------------------------------------------------------------------
+    def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self.qpos_adr] = q0
+        self.data.qvel[self.dof_adr] = v0
+        for ob in self.obstacles:
+            ob.placed = False
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.data.qpos[self.qpos_adr].copy()
+
+    @property
+    def qdot(self) -> np.ndarray:
+        return self.data.qvel[self.dof_adr].copy()
+
+    # -- collisions ---------------------------------------------------------------------------
+    def _place(self, ob: Obstacle) -> None:
+        """Put the obstacle next to the link, at rest, aimed along its approach direction."""
+        m, d = self.model, self.data
+        g = ob.link_geom
+        link_radius, half_length = m.geom_size[g][:2]
+        axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
+        centre = d.geom_xpos[g] + (2.0 * ob.event.at - 1.0) * half_length * axis
+        a1 = d.xanchor[m.joint(self.robot.joint_names[0]).id]
+        a1_axis = d.xaxis[m.joint(self.robot.joint_names[0]).id]
+        radial = centre - a1 - a1_axis * ((centre - a1) @ a1_axis)
+        if ob.event.direction is not None:
+            direction = np.asarray(ob.event.direction, dtype=float)
+        else:
+            direction = self._default_direction(ob, axis, a1_axis, radial)
+        direction /= np.linalg.norm(direction)
+        # lever arm of this push about A1: the distance of its line of action from the axis
+        moment = np.cross(radial, direction) @ a1_axis
+        ob.lever_arm = max(abs(moment), 1e-3)
+        ob.stiffness = ob.event.stiffness / ob.lever_arm**2
+        start = centre - direction * (link_radius + ob.event.radius + APPROACH_GAP)
+        quat = np.zeros(4)
+        mujoco.mju_quatZ2Vec(quat, direction)  # the slide joint's axis (body z) → direction
+        d.mocap_pos[ob.mocap] = start
+        d.mocap_quat[ob.mocap] = quat
+        ob.travel = APPROACH_GAP + ob.event.depth
+        b = 2.0 * ob.event.damping_ratio * np.sqrt(ob.stiffness * OBSTACLE_MASS)
+        a = ob.actuator
+        m.actuator_gainprm[a, 0] = ob.stiffness
+        m.actuator_biasprm[a, :3] = [0.0, -ob.stiffness, -b]
+        joint = m.actuator_trnid[a, 0]
+        d.qpos[m.jnt_qposadr[joint]] = 0.0
+        d.qvel[m.jnt_dofadr[joint]] = 0.0
+        ob.placed = True
+
+    def _default_direction(self, ob, axis, a1_axis, radial) -> np.ndarray:
+        """Normal to the plane of the link and the next link (a push from the side that does
+        not wedge the obstacle between them), turned so that it rotates the arm about A1 in
+        the positive sense; tangential about A1 when the two links are aligned."""
+        m, d = self.model, self.data
+        names = list(self.robot.link_names)
+        index = names.index(ob.event.link)
+        tangential = np.cross(a1_axis, radial)
+        if index + 1 < len(names):
+            child = m.geom(f"{names[index + 1]}_collision").id
+            normal = np.cross(axis, d.geom_xmat[child].reshape(3, 3)[:, 2])
+            if np.linalg.norm(normal) > 1e-3:
+                return normal if normal @ tangential >= 0 else -normal
+        return tangential
+
+    def drive_obstacles(self, t: float) -> None:
+        for ob in self.obstacles:
+            if not ob.placed and t >= ob.event.t_start:
+                mujoco.mj_forward(self.model, self.data)
+                self._place(ob)
+            self.data.ctrl[ob.actuator] = ob.target(t) if ob.placed else 0.0
+
+    def external_torque(self) -> np.ndarray:
+        """τ_ext [N m]: the joint torque the contacts with the scene exert on the robot."""
+        m, d = self.model, self.data
+        tau = np.zeros(self.nq)
+        wrench = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            if (b1 in self.robot_bodies) == (b2 in self.robot_bodies):
+                continue
+            mujoco.mj_contactForce(m, d, i, wrench)
+            # contact frame rows: normal (from geom1 to geom2), then two tangents;
+            # the force is the one geom1 exerts on geom2 ... on geom1 it is the opposite
+            f_world = c.frame.reshape(3, 3).T @ wrench[:3]
+            robot_body, sign = (b1, -1.0) if b1 in self.robot_bodies else (b2, 1.0)
+            mujoco.mj_jac(m, d, self._jacp, None, c.pos, robot_body)
+            tau += sign * self._jacp[:, self.dof_adr].T @ f_world
+        return tau
+
+    def step(self, tau_c: np.ndarray, substeps: int, t: float) -> None:
+        """Hold tau_c [N m] for ``substeps`` physics steps (zero-order hold)."""
+        self.data.ctrl[self.robot_actuators] = tau_c
+        dt = self.model.opt.timestep
+        for k in range(substeps):
+            self.drive_obstacles(t + k * dt)
+            mujoco.mj_step(self.model, self.data)
+
+    def tool_tip(self) -> np.ndarray:
+        return self.data.site_xpos[self.tool_tip_site].copy()
