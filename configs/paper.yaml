@@ -14,6 +14,10 @@ robot:
   tool:
     length: 0.1742            # not in the paper: puts the tool tip at the trocar at q(0)
     radius: 0.004
+  # Not in the paper: the drives' reflected rotor inertia [kg m^2]. Without it the A7 mode
+  # (link inertia 3e-4 kg m^2 against K_j = 100 N m/rad, ~580 rad/s) is unstable at 1 kHz with
+  # zero-order hold and the run diverges right after q_d latches (2.7 s); see the README.
+  armature: 0.01
   q0_deg: [15.2, 31.9, 50.5, 115.9, -127.3, 49.0, 0.0]
 
 scene:
@@ -49,7 +53,9 @@ controller:
 
 simulation:
   duration: 6.0
-  timestep: 0.001
+  # 4 physics steps per control tick, so the plant is close to continuous time; with one
+  # semi-implicit step per tick the integrator itself damps the A7 instability away.
+  timestep: 0.00025
   control_period: 0.001
   integrator: implicitfast
 

@@ -10,6 +10,7 @@ from tasks import TASK_TYPES
 
 from .config import ModelErrorConfig, RobotConfig, Scenario
 from .controller import Controller, solver_class
+from .disturbance import ExternalTorqueCompensation
 from .errors import ConfigError
 from .solver import TorqueLimits
 from .state import FLANGE, TOOL_TIP, RobotState
@@ -82,8 +83,17 @@ def build_controller(
     if name == "cascade_qp":
         options.update(max_iter=cc.qp.max_iter, eps_abs=cc.qp.eps_abs)
     solver_obj = cls([t.dim for t in tasks], limits, **options)
+    external = None
+    if cc.external_torque is not None:
+        external = ExternalTorqueCompensation(
+            cc.external_torque.compensate_levels,
+            cc.external_torque.observer_gain,
+            scenario.simulation.control_period,
+            cc.rank_tolerance,
+        )
+    gravity, coriolis = cc.compensation.gravity, cc.compensation.coriolis
     return Controller(
-        state, tasks, solver_obj, limits, cc.compensation.gravity, cc.compensation.coriolis
+        state, tasks, solver_obj, limits, gravity, coriolis, external, cc.rank_tolerance
     )
 
 

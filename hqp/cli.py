@@ -31,6 +31,39 @@ def _check(args: argparse.Namespace) -> int:
     return status
 
 
+def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .config import load_scenario
+    from .run import format_summary, simulate, write_outputs
+
+    scenario = load_scenario(args.config)
+    if args.duration is not None and args.duration <= 0:
+        raise ConfigError(args.config, [("--duration", "must be > 0 s")])
+    result = simulate(scenario, solver=args.solver, duration=args.duration, progress=not args.quiet)
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    write_outputs(result, out, figures=not args.no_figures)
+    print(format_summary(result.summary))
+    print(
+        f"wrote {out}/summary.json, log.npz"
+        + ("" if args.no_figures else ", rcm_distance.png, tooltip.png, joints.png")
+    )
+    if not result.stable:
+        print(f"hqp run: {result.stop_reason}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _solver_name(name: str) -> str:
+    from .controller import SOLVERS
+
+    if name not in SOLVERS:
+        raise argparse.ArgumentTypeError(
+            f"unknown solver {name!r}; available: {', '.join(SOLVERS)}"
+        )
+    return name
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hqp", description="Strict task hierarchies for torque-controlled surgical robot arms."
@@ -39,6 +72,17 @@ def build_parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="validate scenario files")
     check.add_argument("configs", nargs="+", metavar="CONFIG")
     check.set_defaults(func=_check)
+
+    run = sub.add_parser(
+        "run", help="simulate a scenario in MuJoCo and write its log, summary and figures"
+    )
+    run.add_argument("config", metavar="CONFIG")
+    run.add_argument("--out", metavar="DIR", help="output folder (default: runs/<scenario name>)")
+    run.add_argument("--solver", type=_solver_name, help="override controller.solver")
+    run.add_argument("--duration", type=float, metavar="S", help="override simulation.duration [s]")
+    run.add_argument("--no-figures", action="store_true", help="write summary and log only")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_run)
     return parser
 
 

@@ -85,7 +85,9 @@ class CollisionEvent(Strict):
     direction: Vec3 | None = None  # approach direction in W; default: toward the link's axis
     ramp: NonNegative = 0.1  # [s]
     radius: Positive = 0.04  # [m], obstacle sphere
-    at: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5  # where along the link's capsule (0: proximal end)
+    at: Annotated[float, Field(ge=0.0, le=1.0)] = (
+        0.5  # where along the link's capsule (0: proximal end)
+    )
     damping_ratio: NonNegative = 1.0
 
     @model_validator(mode="after")
@@ -120,6 +122,14 @@ class ModelErrorConfig(Strict):
     inertia_scale: Positive = 1.0
 
 
+class ExternalTorqueConfig(Strict):
+    """Keep the measured external torque out of the top ``compensate_levels`` levels
+    (``hqp.disturbance``); ``observer_gain`` K_O [1/s] is the estimate's bandwidth."""
+
+    compensate_levels: Annotated[int, Field(ge=1)]
+    observer_gain: Positive = 200.0
+
+
 class QPConfig(Strict):
     max_iter: Annotated[int, Field(gt=0)] = 200
     eps_abs: Positive = 1e-9
@@ -131,6 +141,7 @@ class ControllerConfig(Strict):
     rank_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-6
     model_error: ModelErrorConfig = ModelErrorConfig()
     qp: QPConfig = QPConfig()
+    external_torque: ExternalTorqueConfig | None = None
     stack: Annotated[list[_stack_entry()], Field(min_length=1)]  # type: ignore[valid-type]
 
     @field_validator("solver")
@@ -322,6 +333,15 @@ def check_against_robot(scenario: Scenario, source: str) -> None:
         elif task.type == "cartesian_impedance":
             _check_size(problems, f"{where}.stiffness", stiffness, 3)
             _check_size(problems, f"{where}.damping", task.damping, 3)
+    external = scenario.controller.external_torque
+    if external is not None and external.compensate_levels >= len(scenario.controller.stack):
+        problems.append(
+            (
+                "controller.external_torque.compensate_levels",
+                f"must be below the number of levels ({len(scenario.controller.stack)}): the "
+                "lowest level has to absorb the collision",
+            )
+        )
     if needs_trocar and scenario.scene.trocar is None:
         problems.append(
             ("scene.trocar", "the stack has an RCM task: give the trocar point [x, y, z] in m")

@@ -16,7 +16,9 @@ import numpy as np
 
 from tasks import Task, TaskTerm
 
+from .disturbance import ExternalTorqueCompensation
 from .errors import ControllerError
+from .linalg import DEFAULT_RANK_TOL
 from .solver import Dynamics, Solution, TorqueLimits
 from .state import RobotState
 
@@ -66,6 +68,7 @@ class Controller:
         solver: an object with ``solve(terms, dynamics) -> Solution``.
         limits: the joint-torque box on τ_c [N m].
         gravity, coriolis: which parts of ĥ to add (eq. 2).
+        external: optional compensation of the measured external torque (``hqp.disturbance``).
     """
 
     def __init__(
@@ -76,6 +79,8 @@ class Controller:
         limits: TorqueLimits,
         gravity: bool = True,
         coriolis: bool = True,
+        external: ExternalTorqueCompensation | None = None,
+        rank_tol: float = DEFAULT_RANK_TOL,
     ) -> None:
         self.state = state
         self.tasks = list(tasks)
@@ -83,6 +88,8 @@ class Controller:
         self.limits = limits
         self.gravity = gravity
         self.coriolis = coriolis
+        self.external = external
+        self.rank_tol = rank_tol
         self.last: ControlOutput | None = None
 
     @property
@@ -92,6 +99,8 @@ class Controller:
     def reset(self) -> None:
         for task in self.tasks:
             task.reset()
+        if self.external is not None:
+            self.external.reset()
         self.last = None
 
     def compensation(self) -> np.ndarray:
@@ -104,11 +113,27 @@ class Controller:
         g = st.gravity()  # an extra RNEA pass, only when one of the two terms is switched off
         return g if self.gravity else st.h - g
 
-    def compute(self, t: float, q: np.ndarray, qdot: np.ndarray) -> ControlOutput:
-        """The torque for time t [s], joint positions q [rad] and velocities qdot [rad/s]."""
+    def compute(
+        self, t: float, q: np.ndarray, qdot: np.ndarray, tau_ext: np.ndarray | None = None
+    ) -> ControlOutput:
+        """The torque for time t [s], joint positions q [rad] and velocities qdot [rad/s].
+
+        ``tau_ext`` is the measured external joint torque [N m]; it is needed (and only used)
+        when the controller compensates external torques.
+        """
         st = self.state.update(q, qdot)
         terms = [task.compute(st, t) for task in self.tasks]
         h = self.compensation()
+        if self.external is not None:
+            if tau_ext is None:
+                raise ControllerError(
+                    "this controller compensates external torques: pass the measured tau_ext"
+                )
+            tau_ext = np.asarray(tau_ext, dtype=float)
+            if tau_ext.shape != (st.n,) or not np.all(np.isfinite(tau_ext)):
+                raise ControllerError(f"tau_ext must be {st.n} finite values, got {tau_ext}")
+            self.external.observe(tau_ext)
+            h = h + self.external.torque(terms, Dynamics(st.M, st.M_chol, st.M_inv, h))
         dynamics = Dynamics(st.M, st.M_chol, st.M_inv, h)
         solution = self.solver.solve(terms, dynamics)
         tau_raw = solution.tau + h
@@ -121,8 +146,10 @@ class Controller:
         self.last = ControlOutput(tau_c, solution.tau, h, terms, solution, clipped)
         return self.last
 
-    def __call__(self, t: float, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
-        return self.compute(t, q, qdot).tau_c
+    def __call__(
+        self, t: float, q: np.ndarray, qdot: np.ndarray, tau_ext: np.ndarray | None = None
+    ) -> np.ndarray:
+        return self.compute(t, q, qdot, tau_ext).tau_c
 
     def errors(self) -> dict[str, np.ndarray]:
         """Each task's error t_d − t at the last tick."""

@@ -84,3 +84,54 @@ def nullspace_projector(
         return np.eye(n)
     M_inv_Bt = np.linalg.solve(M, basis.B.T)  # (n, k)
     return np.eye(n) - basis.B.T @ ((M_inv_Bt / basis.sigma**2).T)
+
+
+def nullspace_task_inertia(
+    J: np.ndarray,
+    J_above: np.ndarray | None,
+    M_chol: np.ndarray,
+    damping: float = 1e-5,
+    rank_tol: float = DEFAULT_RANK_TOL,
+) -> np.ndarray:
+    """Task-space inertia of a level in the null space of the levels above it,
+    ``Λ_{i|N} = (J_i M⁻¹ N_i J_iᵀ)⁻¹`` (m × m), with a damped inverse.
+
+    With the whitened rows J̃ = J L⁻ᵀ and W an orthonormal basis of the whitened rows above,
+    ``J_i M⁻¹ N_i J_iᵀ = P̃ P̃ᵀ`` with ``P̃ = J̃_i (I − Wᵀ W)``. Its eigenvalues w become
+    ``w / (w² + μ²)``, μ = ``damping`` · λ_max(J̃_i J̃_iᵀ): directions the levels above block
+    entirely (the tip's lateral motion with the tool tip at the trocar) get a bounded inertia
+    instead of an infinite one.
+    """
+    P = whiten(J, M_chol)
+    if J_above is not None and J_above.shape[0]:
+        basis = row_basis(J_above, M_chol, rank_tol)
+        if basis.rank:
+            W = whiten(basis.B, M_chol) / basis.sigma[:, None]  # (k, n), orthonormal rows
+            P = P - (P @ W.T) @ W
+    w, V = np.linalg.eigh(P @ P.T)
+    scale = max(float(np.linalg.eigvalsh(whiten(J, M_chol) @ whiten(J, M_chol).T).max()), 1e-300)
+    mu = damping * scale
+    w = np.clip(w, 0.0, None)
+    return (V * (w / (w**2 + mu**2))) @ V.T
+
+
+def feedforward_force(
+    term,
+    J_above: np.ndarray | None,
+    M_chol: np.ndarray,
+    M_inv: np.ndarray,
+    tau_above: np.ndarray,
+    rank_tol: float = DEFAULT_RANK_TOL,
+) -> np.ndarray:
+    """The level's force with its feed-forward acceleration a_i = ``term.acceleration``:
+
+        F_i + Λ_{i|N} a_i        (a_i = ẍ_d − J̇q̇)
+
+    so that the level's own projected torque gives the task the reference's acceleration.
+    ``tau_above`` (τ_{<i}) is not used yet: cancelling the acceleration the levels above cause,
+    −Λ_{i|N} J_i M⁻¹ τ_{<i}, was tried and destabilised the closed loop (see the README).
+    """
+    if getattr(term, "acceleration", None) is None:
+        return term.F
+    Lambda = nullspace_task_inertia(term.J, J_above, M_chol, rank_tol=rank_tol)
+    return term.F + Lambda @ term.acceleration

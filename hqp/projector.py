@@ -5,6 +5,8 @@
 
 with Λ_A the truncated inverse of ``hqp.linalg`` (rank-deficient levels are well defined).
 N_i is never formed: ``N_i g = g − Bᵀ diag(σ⁻²) B M⁻¹ g`` with B the independent rows of J_A.
+A level that carries a feed-forward acceleration gets ``F_i + Λ_{i|N}(a_i − J_i M⁻¹ τ_{<i})``
+(``hqp.linalg.feedforward_force``) in place of F_i.
 
 The projector knows no torque limits: the controller clips τ_c to the actuators' range, which
 keeps the command feasible but no longer respects the hierarchy (see ``hqp.cascade``).
@@ -16,7 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .linalg import DEFAULT_RANK_TOL, row_basis
+from .linalg import DEFAULT_RANK_TOL, feedforward_force, row_basis
 from .solver import Dynamics, Solution, Term, TorqueLimits
 
 
@@ -46,10 +48,12 @@ class ProjectorSolver:
         levels, dropped = [], []
         rows: list[np.ndarray] = []
         for term in terms:
-            g = term.J.T @ term.F
+            above = np.vstack(rows) if rows else None
+            F = feedforward_force(term, above, dynamics.M_chol, dynamics.M_inv, tau, self.rank_tol)
+            g = term.J.T @ F
             k_dropped = 0
             if rows:
-                basis = row_basis(np.vstack(rows), dynamics.M_chol, self.rank_tol)
+                basis = row_basis(above, dynamics.M_chol, self.rank_tol)
                 k_dropped = basis.dropped
                 if basis.rank:
                     y = basis.B @ (dynamics.M_inv @ g)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import time
 from dataclasses import dataclass, field
@@ -120,14 +121,16 @@ def simulate(
                 j = int(np.argmax(fast))
                 stop_reason = (
                     f"diverged at t = {t:.3f} s: joint {robot.joint_names[j]} at "
-                    f"{math.degrees(v[j]):.0f} deg/s, over {DIVERGENCE_VELOCITY_FACTOR:g}x its limit"
+                    f"{math.degrees(v[j]):.0f} deg/s, "
+                    f"over {DIVERGENCE_VELOCITY_FACTOR:g}x its limit"
                 )
                 break
-            out = controller.compute(t, q, v)
+            tau_ext = plant.external_torque()  # what the joint-torque sensors see
+            out = controller.compute(t, q, v, tau_ext if controller.external else None)
             log["t"][k] = t
             log["q"][k], log["qdot"][k] = q, v
             log["tau_c"][k], log["tau"][k] = out.tau_c, out.tau
-            log["tau_ext"][k] = plant.external_torque()
+            log["tau_ext"][k] = tau_ext
             tip = plant.tool_tip()
             log["tooltip"][k] = tip
             if tip_task is not None:
@@ -160,6 +163,19 @@ def simulate(
     return RunResult(
         scenario.name, controller.solver.name, log, summary, stop_reason, controller.task_names
     )
+
+
+def machine_description() -> str:
+    """CPU, core count and Python of this machine, for the record of a measurement."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def _max(x: np.ndarray) -> float | None:
@@ -200,7 +216,7 @@ def summarize(scenario, solver, log, duration, wall, steps, stop_reason, robot) 
         "torque_saturation_fraction": float(np.mean(log["clipped"])) if t.size else None,
         "solver_failures": int(np.sum(~log["solver_ok"])),
         "tau_c_peak_nm": _max(np.abs(log["tau_c"]).max(axis=1)) if t.size else None,
-        "machine": f"{platform.processor() or platform.machine()}, {platform.python_implementation()} {platform.python_version()}",
+        "machine": machine_description(),
     }
     summary["collision_windows_s"] = [[e.t_start, e.t_end] for e in scenario.events]
     if scenario.events:
@@ -214,7 +230,8 @@ def summarize(scenario, solver, log, duration, wall, steps, stop_reason, robot) 
         summary["collision_external_torque_peak_nm"] = _max(np.abs(log["tau_ext"][contact]).ravel())
         deviation = np.rad2deg(np.abs(log["q"] - log["q_d"])).max(axis=1) if t.size else np.zeros(0)
         summary["posture_deflection_max_deg"] = _max(deviation[contact])
-        after = t >= t1 + RECOVERY_DELAY
+        # the last tick of a run that ends exactly RECOVERY_DELAY after the contact counts
+        after = t >= t1 + RECOVERY_DELAY - 1.5 * scenario.simulation.control_period
         summary["posture_recovery_error_deg"] = _max(deviation[after])
     return summary
 

@@ -179,6 +179,13 @@ class RobotState:
         """Orientation of frame ``name`` in W, (3, 3)."""
         return self.data.oMf[self._frame_ids[name]].rotation
 
+    def frame_bias_acceleration(self, name: str) -> np.ndarray:
+        """J̇q̇ of frame ``name``'s origin in W [m/s²]: its classical acceleration at q̈ = 0
+        (``computeAllTerms`` already ran the zero-acceleration pass)."""
+        return pin.getFrameClassicalAcceleration(
+            self.model, self.data, self._frame_ids[name], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        ).linear
+
     def frame_jacobian(self, name: str) -> np.ndarray:
         """(6, n) ``[v; ω]`` Jacobian of frame ``name``'s origin, in W axes."""
         return self._jacobians[name]

@@ -20,11 +20,20 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class TaskTerm:
-    """One level's contribution: Jacobian J (m, n), force F (m,), and the error t_d − t (m',)."""
+    """One level's contribution.
+
+    Attributes:
+        J: (m, n) task Jacobian.
+        F: (m,) task force.
+        error: t_d − t, the task's error.
+        acceleration: (m,) optional feed-forward task acceleration ẍ_d − J̇q̇; the solvers add
+            Λ_{i|N} a to F (``hqp.linalg.feedforward_force``).
+    """
 
     J: np.ndarray
     F: np.ndarray
     error: np.ndarray
+    acceleration: np.ndarray | None = None
 
 
 class TaskConfig(BaseModel):

@@ -3,6 +3,10 @@
     t = x (frame origin in W, m = 3),   J = J_v (3 × n),
     F = K_C (x_d − x) + D_C (ẋ_d − ẋ),   ẋ = J q̇.
 
+With ``feedforward: true`` the task also asks for the reference's acceleration ẍ_d − J̇q̇, which
+the controller turns into the force Λ_{i|N} (ẍ_d − J̇q̇) (not in the paper: without it the
+tip lags by K_C⁻¹ Λ ẍ_d, and Λ in the null space of the RCM is large).
+
 K_C [N/m] and D_C [N s/m] are symmetric positive semi-definite (3 × 3).
 """
 
@@ -23,6 +27,7 @@ class CartesianImpedanceConfig(TaskConfig):
     stiffness: GainSpec
     damping: GainSpec
     reference: ReferenceConfig
+    feedforward: bool = False  # add Λ_{i|N} (ẍ_d − J̇q̇): track the reference's acceleration
 
 
 class CartesianImpedance(Task):
@@ -43,7 +48,10 @@ class CartesianImpedance(Task):
     def compute(self, state: RobotState, t: float) -> TaskTerm:
         J = state.frame_jacobian(self.frame)[:3]
         x = state.frame_position(self.frame)
-        x_d, xd_d, _ = self.reference(t)
+        x_d, xd_d, xdd_d = self.reference(t)
         error = x_d - x
         F = self.K @ error + self.D @ (xd_d - J @ state.v)
-        return TaskTerm(J, F, error)
+        if not self.config.feedforward:
+            return TaskTerm(J, F, error)
+        a = xdd_d - state.frame_bias_acceleration(self.frame)
+        return TaskTerm(J, F, error, a)
