@@ -146,7 +146,7 @@ BAD = [
     ),
     (
         "control period not a multiple",
-        mutate("simulation.control_period", 0.0015),
+        mutate("simulation.control_period", 0.0011),
         "simulation",
         "whole multiple",
     ),
