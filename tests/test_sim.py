@@ -30,7 +30,7 @@ def pressed_plant(paper_scenario):
 
 def test_external_torque_is_the_contact_part_of_the_constraint_force(pressed_plant):
     plant = pressed_plant
-    m, d = plant.model, plant.data
+    d = plant.data
     assert d.ncon >= 1
     limits_active = [
         i for i in range(d.nefc) if d.efc_type[i] == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT
