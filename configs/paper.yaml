@@ -18,6 +18,10 @@ robot:
   # (link inertia 3e-4 kg m^2 against K_j = 100 N m/rad, ~580 rad/s) is unstable at 1 kHz with
   # zero-order hold and the run diverges right after q_d latches (2.7 s); see the README.
   armature: 0.01
+  # Not in the paper: viscous friction of the joints [N m s/rad], in the plant only (the
+  # controller does not model it). Without it the scalar RCM lets the posture task pull the
+  # shaft sideways around the trocar and the 30 s run goes unstable; see the README.
+  joint_damping: 0.5
   q0_deg: [15.2, 31.9, 50.5, 115.9, -127.3, 49.0, 0.0]
 
 scene:

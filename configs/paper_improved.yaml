@@ -5,6 +5,7 @@
 #     tangentially, where it does not see them);
 #  3. the measured external joint torque is kept out of the RCM and the tool tip
 #     (momentum-observer estimate, K_O = 200 1/s), so the collision acts on the posture only;
+#  4. the joints' viscous friction is compensated (the controller knows b = 0.5 N m s/rad);
 # and the tool-tip stiffness at the iiwa's own Cartesian-impedance limit (5000 N/m), with the
 # damping chosen for the heavy pivoting direction of the tip in the RCM's null space
 # (Lambda ~ 140 kg: damping ratio ~0.9 there).
@@ -21,7 +22,8 @@ robot:
   tool:
     length: 0.1742
     radius: 0.004
-  armature: 0.01
+  armature: 0.01              # the same robot as paper.yaml (see there)
+  joint_damping: 0.5
   q0_deg: [15.2, 31.9, 50.5, 115.9, -127.3, 49.0, 0.0]
 
 scene:
@@ -29,6 +31,10 @@ scene:
 
 controller:
   solver: projector
+  compensation:
+    gravity: true
+    coriolis: true
+    joint_damping: 0.5        # the joints' viscous friction, identified and compensated
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
     observer_gain: 200.0      # [1/s]

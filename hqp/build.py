@@ -9,7 +9,7 @@ from robots import RobotDescription, load_robot
 from tasks import TASK_TYPES
 
 from .config import ModelErrorConfig, RobotConfig, Scenario
-from .controller import Controller, solver_class
+from .controller import Controller, JointRanges, solver_class
 from .disturbance import ExternalTorqueCompensation
 from .errors import ConfigError
 from .solver import TorqueLimits
@@ -92,9 +92,17 @@ def build_controller(
             cc.rank_tolerance,
         )
     gravity, coriolis = cc.compensation.gravity, cc.compensation.coriolis
-    return Controller(
-        state, tasks, solver_obj, limits, gravity, coriolis, external, cc.rank_tolerance
+    # the measurements the controller accepts: within the joint and velocity limits (with a margin)
+    ranges = JointRanges(
+        tuple(robot.joint_names), robot.q_lower, robot.q_upper, robot.velocity_limits
     )
+    controller = Controller(
+        state, tasks, solver_obj, limits, gravity, coriolis, external, cc.rank_tolerance, ranges
+    )
+    friction = np.broadcast_to(np.asarray(cc.compensation.joint_damping, float), (robot.nq,))
+    if np.any(friction > 0):
+        controller.friction = friction.copy()
+    return controller
 
 
 def reach_sphere(robot: RobotDescription) -> tuple[np.ndarray, float]:

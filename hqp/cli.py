@@ -1,4 +1,4 @@
-"""The ``hqp`` command line: check, run, compare, bench.
+"""The ``hqp`` command line: check, run, compare, bench, sweep.
 
 Exit status: 0 success, 1 a run that failed (diverged, solver failure), 2 bad input (a config
 that does not validate, a missing file); bad input never prints a traceback.
@@ -54,6 +54,59 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .config import load_scenario
+    from .sweep import format_sweep_summary, run_sweep, write_sweep
+
+    scenario = load_scenario(args.config)
+    result = run_sweep(
+        scenario,
+        args.runs,
+        workers=args.workers,
+        seed=args.seed,
+        duration=args.duration,
+        dask=args.dask,
+        solver=args.solver,
+        progress=not args.quiet,
+        source=args.config,
+    )
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}_sweep"
+    paths = write_sweep(result, out)
+    print(format_sweep_summary(result.summary))
+    print("wrote " + ", ".join(str(p) for p in paths))
+    if result.interrupted:
+        print("hqp sweep: interrupted; the table holds the runs that finished", file=sys.stderr)
+        return 130
+    if result.summary["errors"]:
+        print(
+            f"hqp sweep: {result.summary['errors']} runs raised an error (stop_reason in "
+            "sweep.csv)",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .compare import compare, format_compare, write_compare
+    from .config import load_scenario
+
+    scenario = load_scenario(args.config)
+    report, runs = compare(scenario, duration=args.duration, progress=not args.quiet)
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}_compare"
+    write_compare(report, runs, out)
+    print(format_compare(report))
+    print(f"wrote {out}/compare.json, rcm_distance.png, tooltip.png, joints.png")
+    unstable = [name for name, run in runs.items() if not run.stable]
+    for name in unstable:
+        print(f"hqp compare: {name}: {runs[name].stop_reason}", file=sys.stderr)
+    return 1 if unstable else 0
+
+
 def _solver_name(name: str) -> str:
     from .controller import SOLVERS
 
@@ -83,6 +136,31 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-figures", action="store_true", help="write summary and log only")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_run)
+
+    comp = sub.add_parser("compare", help="run the projector and the cascade QP on one scenario")
+    comp.add_argument("config", metavar="CONFIG")
+    comp.add_argument("--out", metavar="DIR", help="output folder (default: runs/<name>_compare)")
+    comp.add_argument("--duration", type=float, metavar="S", help="override simulation.duration")
+    comp.add_argument("--quiet", action="store_true", help="no progress bar")
+    comp.set_defaults(func=_compare)
+
+    sweep = sub.add_parser(
+        "sweep", help="run N randomized variants of a scenario in parallel (robustness)"
+    )
+    sweep.add_argument("config", metavar="CONFIG")
+    sweep.add_argument("--runs", type=int, required=True, metavar="N", help="number of variants")
+    sweep.add_argument(
+        "--workers", type=int, metavar="W", help="local processes (default: the CPUs; 1: serial)"
+    )
+    sweep.add_argument("--out", metavar="DIR", help="output folder (default: runs/<name>_sweep)")
+    sweep.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the variants")
+    sweep.add_argument("--duration", type=float, metavar="S", help="override simulation.duration")
+    sweep.add_argument(
+        "--dask", metavar="ADDRESS", help="run on this Dask scheduler instead (tcp://host:8786)"
+    )
+    sweep.add_argument("--solver", type=_solver_name, help="override controller.solver")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_sweep)
     return parser
 
 

@@ -55,6 +55,9 @@ class RobotConfig(Strict):
     base: BasePlacement = BasePlacement()
     tool: Tool = Tool()
     armature: NonNegative | list[NonNegative] = 0.0  # [kg m²] reflected rotor inertia
+    # [N m s/rad] viscous friction of the joints, in the plant only (the controller does not
+    # know it, as on a real robot)
+    joint_damping: NonNegative | list[NonNegative] = 0.0
     torque_limits: TorqueLimitsConfig = TorqueLimitsConfig()
     q0_deg: list[Finite]
     qdot0_deg_s: list[Finite] | None = None
@@ -112,6 +115,8 @@ class CompensationConfig(Strict):
 
     gravity: bool = True
     coriolis: bool = True
+    # [N m s/rad] viscous joint friction the controller knows and compensates (ĥ += b q̇)
+    joint_damping: NonNegative | list[NonNegative] = 0.0
 
 
 class ModelErrorConfig(Strict):
@@ -164,11 +169,22 @@ class ControllerConfig(Strict):
 
 
 # -- simulation -------------------------------------------------------------------------------
+class NoiseConfig(Strict):
+    """Measurement noise: zero-mean Gaussian noise added to the q [deg] and q̇ [deg/s] the
+    controller receives (the plant and the log keep the true state), drawn from a generator
+    seeded with ``seed``, so a run is reproducible."""
+
+    q_std_deg: NonNegative = 0.0  # [deg], standard deviation per joint
+    qdot_std_deg_s: NonNegative = 0.0  # [deg/s]
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
 class SimulationConfig(Strict):
     duration: Positive = 6.0  # [s]
     timestep: Annotated[float, Field(gt=0.0, le=0.001)] = 0.001  # physics step [s]
     control_period: Positive = 0.001  # [s], a multiple of the timestep (zero-order hold)
     integrator: Literal["Euler", "implicitfast", "implicit", "RK4"] = "implicitfast"
+    noise: NoiseConfig | None = None  # on the controller's measurements
 
     @model_validator(mode="after")
     def _multiple(self):
@@ -303,6 +319,15 @@ def check_against_robot(scenario: Scenario, source: str) -> None:
         )
     if isinstance(rc.armature, list) and len(rc.armature) != n:
         problems.append(("robot.armature", f"expected one value or {n}, got {len(rc.armature)}"))
+    known = scenario.controller.compensation.joint_damping
+    if isinstance(known, list) and len(known) != n:
+        problems.append(
+            ("controller.compensation.joint_damping", f"expected one value or {n}, got {len(known)}")
+        )
+    if isinstance(rc.joint_damping, list) and len(rc.joint_damping) != n:
+        problems.append(
+            ("robot.joint_damping", f"expected one value or {n}, got {len(rc.joint_damping)}")
+        )
     per_joint = rc.torque_limits.per_joint
     if per_joint is not None and len(per_joint) != n:
         problems.append(

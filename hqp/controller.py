@@ -20,7 +20,7 @@ from .disturbance import ExternalTorqueCompensation
 from .errors import ControllerError
 from .linalg import DEFAULT_RANK_TOL
 from .solver import Dynamics, Solution, TorqueLimits
-from .state import RobotState
+from .state import RobotState, StateError
 
 #: solver name (YAML ``controller.solver``) → "module:Class"; imported on first use so that a
 #: run with the projector does not import the QP solver.
@@ -36,6 +36,81 @@ def solver_class(name: str) -> type:
         raise ControllerError(f"unknown solver {name!r}; available: {', '.join(SOLVERS)}")
     module, cls = SOLVERS[name].split(":")
     return getattr(importlib.import_module(module), cls)
+
+
+#: [rad] a measured q may lie this far outside the joint's range before the controller refuses
+#: it: the plant's joint limits are soft (a joint pressed into its stop passes it; 0.8 deg was
+#: measured on A5 in paper.yaml's collision), a real arm's hard stops are a few degrees out.
+Q_RANGE_TOLERANCE = float(np.deg2rad(2.0))
+#: a measured |q̇| above this many times the data sheet's velocity limit is refused: the drives
+#: cannot reach it, so it is a sensor fault or a runaway (``hqp.run`` stops a run at 10x)
+VELOCITY_RANGE_FACTOR = 2.0
+
+
+class MeasurementError(StateError):
+    """A measured q [rad] or q̇ [rad/s] the controller refuses: not finite, or out of range.
+
+    Attributes:
+        quantity: "q" or "qdot".
+        joint: the joint's name (e.g. "A4").
+        value: the measured value [rad or rad/s].
+    """
+
+    def __init__(self, message: str, quantity: str, joint: str, value: float) -> None:
+        super().__init__(message)
+        self.quantity, self.joint, self.value = quantity, joint, value
+
+
+@dataclass(frozen=True)
+class JointRanges:
+    """What a measurement may be: q within [q_lower − q_tolerance, q_upper + q_tolerance] [rad]
+    and |q̇| ≤ velocity_factor · velocity [rad/s], per joint; ``names`` for the messages."""
+
+    names: tuple[str, ...]
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    velocity: np.ndarray
+    q_tolerance: float = Q_RANGE_TOLERANCE
+    velocity_factor: float = VELOCITY_RANGE_FACTOR
+
+    def check(self, q: np.ndarray, qdot: np.ndarray) -> None:
+        """Raise ``StateError`` (wrong shape) or ``MeasurementError`` naming the first bad joint."""
+        n = len(self.names)
+        if q.shape != (n,) or qdot.shape != (n,):
+            raise StateError(f"expected q and qdot of shape ({n},), got {q.shape} and {qdot.shape}")
+        for quantity, x in (("q", q), ("qdot", qdot)):
+            bad = ~np.isfinite(x)
+            if np.any(bad):
+                j = int(np.argmax(bad))
+                raise MeasurementError(
+                    f"non-finite measurement: {quantity} of joint {self.names[j]} = {x[j]}",
+                    quantity,
+                    self.names[j],
+                    float(x[j]),
+                )
+        tol = self.q_tolerance
+        outside = (q < self.q_lower - tol) | (q > self.q_upper + tol)
+        if np.any(outside):
+            j = int(np.argmax(outside))
+            raise MeasurementError(
+                f"measured q of joint {self.names[j]} = {np.rad2deg(q[j]):.2f} deg is outside "
+                f"its range [{np.rad2deg(self.q_lower[j]):g}, {np.rad2deg(self.q_upper[j]):g}] "
+                f"deg by more than {np.rad2deg(tol):g} deg",
+                "q",
+                self.names[j],
+                float(q[j]),
+            )
+        fast = np.abs(qdot) > self.velocity_factor * self.velocity
+        if np.any(fast):
+            j = int(np.argmax(fast))
+            raise MeasurementError(
+                f"measured qdot of joint {self.names[j]} = {np.rad2deg(qdot[j]):.1f} deg/s is "
+                f"over {self.velocity_factor:g}x its velocity limit "
+                f"({np.rad2deg(self.velocity[j]):.0f} deg/s)",
+                "qdot",
+                self.names[j],
+                float(qdot[j]),
+            )
 
 
 @dataclass
@@ -69,6 +144,8 @@ class Controller:
         limits: the joint-torque box on τ_c [N m].
         gravity, coriolis: which parts of ĥ to add (eq. 2).
         external: optional compensation of the measured external torque (``hqp.disturbance``).
+        ranges: the joints' ranges; a measurement outside them is refused (``MeasurementError``)
+            instead of acted on. None: only non-finite values are refused (``RobotState``).
     """
 
     def __init__(
@@ -81,6 +158,7 @@ class Controller:
         coriolis: bool = True,
         external: ExternalTorqueCompensation | None = None,
         rank_tol: float = DEFAULT_RANK_TOL,
+        ranges: JointRanges | None = None,
     ) -> None:
         self.state = state
         self.tasks = list(tasks)
@@ -90,6 +168,7 @@ class Controller:
         self.coriolis = coriolis
         self.external = external
         self.rank_tol = rank_tol
+        self.ranges = ranges
         self.last: ControlOutput | None = None
 
     @property
@@ -103,15 +182,20 @@ class Controller:
             self.external.reset()
         self.last = None
 
+    #: (n,) viscous joint friction [N m s/rad] the controller compensates (ĥ += b q̇), or None
+    friction: np.ndarray | None = None
+
     def compensation(self) -> np.ndarray:
-        """ĥ of eq. (2) from the updated state."""
+        """ĥ of eq. (2) from the updated state, plus the known joint friction b q̇ if any."""
         st = self.state
         if self.gravity and self.coriolis:
-            return st.h
-        if not (self.gravity or self.coriolis):
-            return np.zeros(st.n)
-        g = st.gravity()  # an extra RNEA pass, only when one of the two terms is switched off
-        return g if self.gravity else st.h - g
+            h = st.h
+        elif not (self.gravity or self.coriolis):
+            h = np.zeros(st.n)
+        else:
+            g = st.gravity()  # an extra RNEA pass, only when one of the two terms is off
+            h = g if self.gravity else st.h - g
+        return h if self.friction is None else h + self.friction * st.v
 
     def compute(
         self, t: float, q: np.ndarray, qdot: np.ndarray, tau_ext: np.ndarray | None = None
@@ -119,8 +203,11 @@ class Controller:
         """The torque for time t [s], joint positions q [rad] and velocities qdot [rad/s].
 
         ``tau_ext`` is the measured external joint torque [N m]; it is needed (and only used)
-        when the controller compensates external torques.
+        when the controller compensates external torques. A measurement out of ``ranges``
+        raises ``MeasurementError`` (a ``ControllerError``): no torque is returned for it.
         """
+        if self.ranges is not None:
+            self.ranges.check(np.asarray(q, dtype=float), np.asarray(qdot, dtype=float))
         st = self.state.update(q, qdot)
         terms = [task.compute(st, t) for task in self.tasks]
         h = self.compensation()

@@ -18,13 +18,20 @@ projector idempotent and ``B M⁻¹ N = 0`` exact: a lower level still cannot ac
 direction that is kept, and the directions that are dropped carry no independent task.
 
 Both solvers build their constraint from the same ``B``, so they agree by construction.
+
+Speed: these run several times per control tick on matrices of a few rows and n = 7 columns,
+where the cost is the call overhead, not the flops. ``whiten`` and ``row_basis`` call LAPACK /
+BLAS through SciPy's thin wrappers (``dtrsm``, ``dgesdd``: the routine ``np.linalg.svd`` uses)
+rather than ``np.linalg``'s (~1 us instead of ~4–5 us a call, same results to rounding).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import blas, lapack
 
 #: Default relative threshold on the singular values of the whitened augmented Jacobian.
 #: A ratio of 1e-6 on singular values is 1e-12 on Ω's eigenvalues.
@@ -52,20 +59,29 @@ class RowBasis:
 
 def whiten(J: np.ndarray, M_chol: np.ndarray) -> np.ndarray:
     """Return ``J L⁻ᵀ`` for ``M = L Lᵀ`` (L lower triangular), so that ``J̃ J̃ᵀ = J M⁻¹ Jᵀ``."""
-    # J L⁻ᵀ = (L⁻¹ Jᵀ)ᵀ; a triangular solve would be cheaper but numpy has none, and n is 7.
-    return np.linalg.solve(M_chol, J.T).T
+    # BLAS trsm from the right: J̃ = J (Lᵀ)⁻¹ with no transposes; only L's lower triangle is read
+    return blas.dtrsm(1.0, M_chol, J, side=1, lower=1, trans_a=1)
 
 
 def row_basis(J_A: np.ndarray, M_chol: np.ndarray, rank_tol: float = DEFAULT_RANK_TOL) -> RowBasis:
     """Independent rows of ``J_A`` (m × n) in the metric of ``M⁻¹``; see the module docstring."""
-    if J_A.shape[0] == 0:
-        return RowBasis(np.zeros((0, J_A.shape[1])), np.zeros(0), 0)
-    U, s, _ = np.linalg.svd(whiten(J_A, M_chol), full_matrices=False)
-    if s.size == 0 or s[0] <= 0.0 or not np.isfinite(s[0]):
-        return RowBasis(np.zeros((0, J_A.shape[1])), np.zeros(0), J_A.shape[0])
-    k = int(np.count_nonzero(s > rank_tol * s[0]))
-    B = U[:, :k].T @ J_A
-    return RowBasis(B, s[:k], J_A.shape[0] - k)
+    m, n = J_A.shape
+    if m == 0 or n == 0:
+        return RowBasis(np.zeros((0, n)), np.zeros(0), m)
+    # overwrite_a: the whitened copy is ours, LAPACK may work in it
+    U, s, _, info = lapack.dgesdd(
+        whiten(J_A, M_chol), compute_uv=1, full_matrices=0, overwrite_a=1
+    )
+    if info:  # as np.linalg.svd: non-finite input (info < 0) or no convergence (info > 0)
+        raise np.linalg.LinAlgError("SVD did not converge")
+    values = s.tolist()  # a few numbers: Python compares them faster than numpy calls would
+    if not (values[0] > 0.0 and math.isfinite(values[0])):
+        return RowBasis(np.zeros((0, n)), np.zeros(0), m)
+    threshold = rank_tol * values[0]
+    k = sum(1 for x in values if x > threshold)
+    if k == len(values):  # full rank, the common case: no slicing
+        return RowBasis(U.T @ J_A, s, m - k)
+    return RowBasis(U[:, :k].T @ J_A, s[:k], m - k)
 
 
 def nullspace_projector(
@@ -92,6 +108,7 @@ def nullspace_task_inertia(
     M_chol: np.ndarray,
     damping: float = 1e-5,
     rank_tol: float = DEFAULT_RANK_TOL,
+    basis: RowBasis | None = None,
 ) -> np.ndarray:
     """Task-space inertia of a level in the null space of the levels above it,
     ``Λ_{i|N} = (J_i M⁻¹ N_i J_iᵀ)⁻¹`` (m × m), with a damped inverse.
@@ -101,15 +118,19 @@ def nullspace_task_inertia(
     ``w / (w² + μ²)``, μ = ``damping`` · λ_max(J̃_i J̃_iᵀ): directions the levels above block
     entirely (the tip's lateral motion with the tool tip at the trocar) get a bounded inertia
     instead of an infinite one.
+
+    ``basis``: ``row_basis(J_above, M_chol, rank_tol)`` if the caller has it already.
     """
-    P = whiten(J, M_chol)
+    J_white = whiten(J, M_chol)
+    P = J_white
     if J_above is not None and J_above.shape[0]:
-        basis = row_basis(J_above, M_chol, rank_tol)
+        if basis is None:
+            basis = row_basis(J_above, M_chol, rank_tol)
         if basis.rank:
             W = whiten(basis.B, M_chol) / basis.sigma[:, None]  # (k, n), orthonormal rows
             P = P - (P @ W.T) @ W
     w, V = np.linalg.eigh(P @ P.T)
-    scale = max(float(np.linalg.eigvalsh(whiten(J, M_chol) @ whiten(J, M_chol).T).max()), 1e-300)
+    scale = max(float(np.linalg.eigvalsh(J_white @ J_white.T).max()), 1e-300)
     mu = damping * scale
     w = np.clip(w, 0.0, None)
     return (V * (w / (w**2 + mu**2))) @ V.T
@@ -122,6 +143,7 @@ def feedforward_force(
     M_inv: np.ndarray,
     tau_above: np.ndarray,
     rank_tol: float = DEFAULT_RANK_TOL,
+    basis: RowBasis | None = None,
 ) -> np.ndarray:
     """The level's force with its feed-forward acceleration a_i = ``term.acceleration``:
 
@@ -130,8 +152,9 @@ def feedforward_force(
     so that the level's own projected torque gives the task the reference's acceleration.
     ``tau_above`` (τ_{<i}) is not used yet: cancelling the acceleration the levels above cause,
     −Λ_{i|N} J_i M⁻¹ τ_{<i}, was tried and destabilised the closed loop (see the README).
+    ``basis``: ``row_basis(J_above, M_chol, rank_tol)`` if the caller has it already.
     """
     if getattr(term, "acceleration", None) is None:
         return term.F
-    Lambda = nullspace_task_inertia(term.J, J_above, M_chol, rank_tol=rank_tol)
+    Lambda = nullspace_task_inertia(term.J, J_above, M_chol, rank_tol=rank_tol, basis=basis)
     return term.F + Lambda @ term.acceleration

@@ -10,6 +10,10 @@ A level that carries a feed-forward acceleration gets ``F_i + Λ_{i|N}(a_i − J
 
 The projector knows no torque limits: the controller clips τ_c to the actuators' range, which
 keeps the command feasible but no longer respects the hierarchy (see ``hqp.cascade``).
+
+Speed: J_A grows in one buffer allocated once (instead of ``np.vstack`` per level), each level's
+row basis is computed once and shared with the feed-forward term, and the loop reads
+attributes once; the arithmetic is the same, term for term.
 """
 
 from __future__ import annotations
@@ -41,25 +45,32 @@ class ProjectorSolver:
     ) -> None:
         self.dims = list(dims)
         self.rank_tol = rank_tol
+        self._stack = np.zeros((sum(self.dims), 0))  # J_A = [J_1; …] of a tick, rows filled in turn
 
     def solve(self, terms: Sequence[Term], dynamics: Dynamics) -> Solution:
-        n = dynamics.M.shape[0]
+        M_chol, M_inv, rank_tol = dynamics.M_chol, dynamics.M_inv, self.rank_tol
+        n = M_inv.shape[0]
+        rows = sum(term.J.shape[0] for term in terms)
+        if self._stack.shape[0] < rows or self._stack.shape[1] != n:
+            self._stack = np.zeros((max(rows, sum(self.dims)), n))
+        stack = self._stack
         tau = np.zeros(n)
         levels, dropped = [], []
-        rows: list[np.ndarray] = []
+        r = 0  # rows of J_A filled: the levels above this one
         for term in terms:
-            above = np.vstack(rows) if rows else None
-            F = feedforward_force(term, above, dynamics.M_chol, dynamics.M_inv, tau, self.rank_tol)
-            g = term.J.T @ F
-            k_dropped = 0
-            if rows:
-                basis = row_basis(above, dynamics.M_chol, self.rank_tol)
-                k_dropped = basis.dropped
-                if basis.rank:
-                    y = basis.B @ (dynamics.M_inv @ g)
-                    g = g - basis.B.T @ (y / basis.sigma**2)
+            J = term.J
+            above = stack[:r] if r else None
+            basis = row_basis(above, M_chol, rank_tol) if r else None
+            F = feedforward_force(term, above, M_chol, M_inv, tau, rank_tol, basis)
+            g = J.T @ F
+            if basis is not None and basis.rank:
+                B = basis.B
+                y = B @ (M_inv @ g)
+                g = g - B.T @ (y / basis.sigma**2)
             levels.append(g)
-            dropped.append(k_dropped)
+            dropped.append(basis.dropped if basis is not None else 0)
             tau += g
-            rows.append(term.J)
+            m = J.shape[0]
+            stack[r : r + m] = J
+            r += m
         return Solution(tau, levels, True, "", [0] * len(levels), dropped)

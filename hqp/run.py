@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import mujoco
 import numpy as np
 from tqdm import tqdm
 
@@ -31,6 +32,13 @@ DIVERGENCE_VELOCITY_FACTOR = 10.0
 COLLISION_TAIL = 0.5
 #: the posture must be back this long after the contact ends [s]
 RECOVERY_DELAY = 2.0
+#: MuJoCo's warnings after which it has reset the simulation to its initial state (a NaN or a
+#: huge value in qpos, qvel or qacc): the run has diverged, whatever the state looks like now
+_RESET_WARNINGS = {
+    "qpos": mujoco.mjtWarning.mjWARN_BADQPOS,
+    "qvel": mujoco.mjtWarning.mjWARN_BADQVEL,
+    "qacc": mujoco.mjtWarning.mjWARN_BADQACC,
+}
 
 
 def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -62,7 +70,13 @@ def simulate(
     duration: float | None = None,
     progress: bool = False,
 ) -> RunResult:
-    """Simulate ``scenario`` in MuJoCo with its controller (``solver`` overrides the config's)."""
+    """Simulate ``scenario`` in MuJoCo with its controller (``solver`` overrides the config's).
+
+    The run stops early, keeping the log up to the last completed tick, when the plant diverges,
+    the controller refuses a tick (``HqpError``, e.g. a measurement out of range) or on
+    KeyboardInterrupt; ``stop_reason`` (also in the summary) says which, and when.
+    ``simulation.noise`` adds seeded Gaussian noise to the (q, q̇) the controller receives.
+    """
     sim = scenario.simulation
     duration = sim.duration if duration is None else duration
     robot = build_robot(scenario.robot)
@@ -76,6 +90,11 @@ def simulate(
     posture = next((t for t in controller.tasks if isinstance(t, JointCompliance)), None)
     trocar = None if scenario.scene.trocar is None else np.array(scenario.scene.trocar)
     flange = plant.model.site("flange").id
+    noise = sim.noise
+    rng = np.random.default_rng(noise.seed) if noise is not None else None
+    q_std = 0.0 if noise is None else math.radians(noise.q_std_deg)  # [rad]
+    v_std = 0.0 if noise is None else math.radians(noise.qdot_std_deg_s)  # [rad/s]
+    first_failure = None  # (t, message) of the first tick the solver reported not ok
 
     log = {
         "t": np.zeros(ticks),
@@ -126,7 +145,11 @@ def simulate(
                 )
                 break
             tau_ext = plant.external_torque()  # what the joint-torque sensors see
-            out = controller.compute(t, q, v, tau_ext if controller.external else None)
+            q_meas, v_meas = q, v
+            if rng is not None:
+                q_meas = q + rng.normal(0.0, q_std, n)
+                v_meas = v + rng.normal(0.0, v_std, n)
+            out = controller.compute(t, q_meas, v_meas, tau_ext if controller.external else None)
             log["t"][k] = t
             log["q"][k], log["qdot"][k] = q, v
             log["tau_c"][k], log["tau"][k] = out.tau_c, out.tau
@@ -141,12 +164,21 @@ def simulate(
                 log["q_d"][k] = posture.desired(controller.state, t)
             log["clipped"][k] = out.clipped
             log["solver_ok"][k] = out.solution.ok
+            if not out.solution.ok and first_failure is None:
+                first_failure = f"t = {t:.3f} s: {out.solution.message or 'not ok'}"
             log["iterations"][k] = out.solution.iterations
             for name, term in zip(controller.task_names, out.terms, strict=True):
                 errors[name][k] = term.error
             plant.step(out.tau_c, substeps, t)
             done = k + 1
             bar.update(1)
+            reset = [key for key, w in _RESET_WARNINGS.items() if plant.data.warning[w].number]
+            if reset:  # MuJoCo has already reset the state: the next tick would be from q0
+                stop_reason = (
+                    f"diverged at t = {done * period:.3f} s: MuJoCo found a bad {reset[0]} "
+                    "and reset the simulation"
+                )
+                break
     except HqpError as error:
         stop_reason = f"controller stopped at t = {done * period:.3f} s: {error}"
     except KeyboardInterrupt:
@@ -160,6 +192,7 @@ def simulate(
     summary = summarize(
         scenario, controller.solver.name, log, duration, wall, done * substeps, stop_reason, robot
     )
+    summary["solver_first_failure"] = first_failure
     return RunResult(
         scenario.name, controller.solver.name, log, summary, stop_reason, controller.task_names
     )

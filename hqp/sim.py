@@ -72,6 +72,9 @@ class Plant:
     def __init__(self, scenario: Scenario, robot: RobotDescription) -> None:
         self.robot = robot
         spec = robot.make_spec()
+        damping = np.broadcast_to(np.asarray(scenario.robot.joint_damping, float), (robot.nq,))
+        for name, b in zip(robot.joint_names, damping, strict=True):
+            spec.joint(name).damping = [float(b), 0.0, 0.0]  # viscous; MuJoCo 4 takes 3 coefficients
         sim = scenario.simulation
         spec.option.timestep = sim.timestep
         spec.option.integrator = INTEGRATORS[sim.integrator]

@@ -16,16 +16,24 @@ expressed in W axes (Pinocchio's LOCAL_WORLD_ALIGNED).
 
 ``M⁻¹`` comes from the Cholesky factor of ``M`` (n = 7, cheaper than Pinocchio's
 ``computeMinverse`` pass and needed anyway by the solvers).
+
+This is the controller's hot path (once per tick, 1 kHz), so it avoids what costs time in
+Python at n = 7 rather than flops: ``np.linalg``'s wrappers (~3–5 us per call, checks and
+error-state contexts) give way to SciPy's direct LAPACK wrappers (~1 us), small Python objects
+(the Coal transform, the shaft record) are allocated once and refilled. ``M``, ``M_chol``,
+``M_inv`` and ``shaft`` are therefore valid until the next ``update``: copy what you keep.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
 import coal
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
 
 from .errors import ControllerError
 
@@ -42,9 +50,17 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
+#: (3, 3, 3) with ``_SKEW @ v == skew(v)`` exactly (entries 0, ±1): one matmul in the tick
+#: instead of building a nested list of numpy scalars.
+_SKEW = np.zeros((3, 3, 3))
+_SKEW[0, 1, 2] = _SKEW[1, 2, 0] = _SKEW[2, 0, 1] = -1.0
+_SKEW[0, 2, 1] = _SKEW[1, 0, 2] = _SKEW[2, 1, 0] = 1.0
+
+
 @dataclass
 class ShaftGeometry:
     """The tool shaft against the trocar point, as the RCM task needs it (all in W).
+    One instance per ``RobotState``, refilled by every ``update``.
 
     Attributes:
         distance: D [m], distance from the trocar point to the shaft segment (Coal).
@@ -91,6 +107,15 @@ class RobotState:
                 raise StateError(f"frame {name!r} is not in the robot model")
         self._frame_ids = {name: model.getFrameId(name) for name in names}
         self._jacobians = {name: np.zeros((6, self.n)) for name in names}
+        self._frame_items = tuple(self._frame_ids.items())  # iterated every tick
+        # Views of Pinocchio's data, taken once: its arrays are fixed-size members that every
+        # pass overwrites in place, so the views stay live (each ``data.oMf[i].translation``
+        # or ``data.M`` lookup costs ~0.3 us through the bindings). ``self.data`` keeps them
+        # alive.
+        self._data_M, self._data_nle = self.data.M, self.data.nle
+        poses = {name: self.data.oMf[fid] for name, fid in self._frame_ids.items()}
+        self._rotations = {name: pose.rotation for name, pose in poses.items()}
+        self._positions = {name: pose.translation for name, pose in poses.items()}
         self.trocar = None if trocar is None else np.asarray(trocar, dtype=float).copy()
         self.shaft: ShaftGeometry | None = None
         self.tool_length = None if tool_length is None else float(tool_length)
@@ -104,12 +129,19 @@ class RobotState:
             self._request = coal.DistanceRequest()
             self._result = coal.DistanceResult()
             self._trocar_tf = coal.Transform3s(np.eye(3), self.trocar)
+            self._shaft_tf = coal.Transform3s()  # the shaft's pose, set in place every tick
+            self._half_length = 0.5 * self.tool_length
         self.q = np.zeros(self.n)
         self.v = np.zeros(self.n)
         self.M = np.eye(self.n)
         self.M_chol = np.eye(self.n)
         self.M_inv = np.eye(self.n)
         self.h = np.zeros(self.n)
+        # flat index of M[min(i, j), max(i, j)] for every (i, j): one ``take`` mirrors the
+        # upper triangle Pinocchio's CRBA guarantees into a full symmetric M
+        i, j = np.indices((self.n, self.n))
+        self._upper = np.minimum(i, j) * self.n + np.maximum(i, j)
+        self._zeros = np.zeros(self.n)
 
     # -- the tick ---------------------------------------------------------------------------
     def update(self, q: np.ndarray, v: np.ndarray) -> RobotState:
@@ -120,51 +152,58 @@ class RobotState:
             raise StateError(
                 f"expected q and qdot of shape ({self.n},), got {q.shape} and {v.shape}"
             )
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        # x·0 is 0 for a finite x and NaN for NaN or ±inf: one dot product per vector tests
+        # all its entries (np.isfinite(...).all() costs twice as much)
+        if not math.isfinite(q @ self._zeros + v @ self._zeros):
             raise StateError(f"non-finite measurement: q={q}, qdot={v}")
         model, data = self.model, self.data
         self.q[:] = q
         self.v[:] = v
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacements(model, data)
-        M = data.M
-        self.M = np.triu(M) + np.triu(M, 1).T
-        self.M_chol = np.linalg.cholesky(self.M)
-        L_inv = np.linalg.inv(self.M_chol)
+        self._data_M.take(self._upper, out=self.M)
+        # LAPACK directly: potrf (clean=1 zeroes the upper triangle, as np.linalg.cholesky),
+        # trtri for L⁻¹; M⁻¹ = L⁻ᵀ L⁻¹ is exactly symmetric.
+        L, info = lapack.dpotrf(self.M, lower=1)
+        if info:
+            raise np.linalg.LinAlgError("Matrix is not positive definite")
+        L_inv, _ = lapack.dtrtri(L, lower=1)  # L is non-singular: potrf succeeded
+        self.M_chol = L
         self.M_inv = L_inv.T @ L_inv
-        self.h = data.nle.copy()
-        for name, fid in self._frame_ids.items():
-            self._jacobians[name] = pin.getFrameJacobian(
+        self.h = self._data_nle.copy()
+        jacobians = self._jacobians
+        for name, fid in self._frame_items:
+            jacobians[name] = pin.getFrameJacobian(
                 model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
             )
         if self.trocar is not None:
-            self.shaft = self._shaft_geometry()
+            self._update_shaft()
         return self
 
-    def _shaft_geometry(self) -> ShaftGeometry:
-        tip = self.data.oMf[self._frame_ids[TOOL_TIP]]
-        R = tip.rotation
+    def _update_shaft(self) -> None:
+        R, p_tip = self._rotations[TOOL_TIP], self._positions[TOOL_TIP]
         axis = R[:, 2]
         # Coal's capsule is centred on its frame, along its z axis.
-        centre = tip.translation - 0.5 * self.tool_length * axis
+        tf = self._shaft_tf
+        tf.setRotation(R)
+        tf.setTranslation(p_tip - self._half_length * axis)
         self._result.clear()
-        distance = self._distance(
-            coal.Transform3s(R, centre), self._trocar_tf, self._request, self._result
-        )
-        c = np.array(self._result.getNearestPoint1())
+        distance = self._distance(tf, self._trocar_tf, self._request, self._result)
+        c = self._result.getNearestPoint1()  # a new array
         J_tip = self._jacobians[TOOL_TIP]
         J_angular = J_tip[3:]
         # v_c = v_T + ω × (c − p_T)  ⇒  J_c = J_v − [c − p_T]× J_ω
-        J_point = J_tip[:3] - skew(c - tip.translation) @ J_angular
-        return ShaftGeometry(
-            distance=float(max(distance, 0.0)),
-            nearest_point=c,
-            trocar=self.trocar,
-            axis=axis,
-            normal_axes=R[:, :2].T.copy(),
-            J_point=J_point,
-            J_angular=J_angular,
-        )
+        J_point = J_tip[:3] - (_SKEW @ (c - p_tip)) @ J_angular
+        distance = float(max(distance, 0.0))
+        normal_axes = R[:, :2].T  # like axis, a view valid until the next update
+        shaft = self.shaft
+        if shaft is None:
+            self.shaft = ShaftGeometry(
+                distance, c, self.trocar, axis, normal_axes, J_point, J_angular
+            )
+            return
+        shaft.distance, shaft.nearest_point, shaft.axis = distance, c, axis
+        shaft.normal_axes, shaft.J_point, shaft.J_angular = normal_axes, J_point, J_angular
 
     def gravity(self) -> np.ndarray:
         """ĝ(q) [N m] alone (an extra Pinocchio pass; ``h`` already holds Ĉq̇ + ĝ)."""
@@ -172,12 +211,12 @@ class RobotState:
 
     # -- what tasks read --------------------------------------------------------------------
     def frame_position(self, name: str) -> np.ndarray:
-        """Origin of frame ``name`` in W [m]."""
-        return self.data.oMf[self._frame_ids[name]].translation
+        """Origin of frame ``name`` in W [m] (a view, valid until the next update)."""
+        return self._positions[name]
 
     def frame_rotation(self, name: str) -> np.ndarray:
-        """Orientation of frame ``name`` in W, (3, 3)."""
-        return self.data.oMf[self._frame_ids[name]].rotation
+        """Orientation of frame ``name`` in W, (3, 3) (a view, valid until the next update)."""
+        return self._rotations[name]
 
     def frame_bias_acceleration(self, name: str) -> np.ndarray:
         """J̇q̇ of frame ``name``'s origin in W [m/s²]: its classical acceleration at q̈ = 0

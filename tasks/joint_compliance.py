@@ -72,6 +72,9 @@ class JointCompliance(Task):
             self._q_fixed = None
         self.t_latch = ref.t_latch if isinstance(ref, LatchedPosture) else None
         self._latched: np.ndarray | None = None
+        # J = I every tick: one read-only array instead of np.eye(n) per tick
+        self._J = np.eye(n)
+        self._J.flags.writeable = False
 
     @property
     def dim(self) -> int:
@@ -95,4 +98,4 @@ class JointCompliance(Task):
         q_d = self.desired(state, t)
         error = q_d - state.q
         F = self.K @ error - self.d * (state.M @ state.v)
-        return TaskTerm(np.eye(self._n), F, error)
+        return TaskTerm(self._J, F, error)

@@ -36,6 +36,10 @@ from .base import Task, TaskConfig, TaskTerm
 
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
+# u × r row by row with np.cross's own formula (a₁b₂ − a₂b₁, ...: the same values), without
+# its ~20 us of shape handling per call
+_NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
+
 
 class RcmConfig(TaskConfig):
     type: Literal["rcm"]
@@ -76,7 +80,8 @@ class Rcm(Task):
         else:
             U = shaft.normal_axes  # (2, 3)
             e = U @ r
-            J = np.cross(U, r) @ shaft.J_angular - U @ shaft.J_point
+            cross = U.take(_NEXT, axis=1) * r.take(_PREV) - U.take(_PREV, axis=1) * r.take(_NEXT)
+            J = cross @ shaft.J_angular - U @ shaft.J_point
             error = -e
         F = self.K * error - self.D * (J @ state.v)
         return TaskTerm(J, F, error)

@@ -67,7 +67,12 @@ ReferenceConfig = Annotated[ConstantPoint | MinimumJerkLine, Field(discriminator
 
 
 class PointReference:
-    """x_d(t), ẋ_d(t), ẍ_d(t) [m, m/s, m/s²] of a validated reference config."""
+    """x_d(t), ẋ_d(t), ẍ_d(t) [m, m/s, m/s²] of a validated reference config.
+
+    Before ``t_start`` and after ``t_end`` the reference is constant: those two values are
+    computed once, by the same formula, and returned as read-only arrays (the controller asks
+    every tick, mostly while the reference holds).
+    """
 
     def __init__(self, config: ConstantPoint | MinimumJerkLine, initial_point: np.ndarray) -> None:
         def resolve(p):
@@ -79,12 +84,25 @@ class PointReference:
         else:
             self.start, self.goal = resolve(config.start), np.array(config.goal, dtype=float)
             self.t_start, self.t_end = config.t_start, config.t_end
+        self._delta = self.goal - self.start
+        self._held = {tau: _read_only(self._at(tau)) for tau in (0.0, 1.0)}
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        tau = min(max((t - self.t_start) / (self.t_end - self.t_start), 0.0), 1.0)
+        held = self._held.get(tau)
+        return held if held is not None else self._at(tau)
+
+    def _at(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The reference at normalised time tau ∈ [0, 1]."""
         T = self.t_end - self.t_start
-        tau = min(max((t - self.t_start) / T, 0.0), 1.0)
         s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
         ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
         dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau**2) / T**2
-        delta = self.goal - self.start
+        delta = self._delta
         return self.start + s * delta, ds * delta, dds * delta
+
+
+def _read_only(arrays: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays

@@ -21,7 +21,7 @@ def pressed_plant(paper_scenario):
     sim = paper_scenario.simulation
     event = paper_scenario.events[0]
     t = 0.0
-    while t < event.t_start + 0.5:  # mid-contact, after the ramp
+    while t < event.t_end - event.ramp - 0.05:  # late in the contact: the arm has settled
         tau = controller(t, plant.q, plant.qdot)
         plant.step(tau, sim.substeps, t)
         t += sim.control_period

@@ -1,0 +1,120 @@
+"""The paper's claims against this project's reproduction: runs, numbers and figures for the
+README's "Reproducing the paper" and "Going beyond the paper".
+
+    python docs/paper_study.py            # writes docs/figures/*.png and docs/paper_study.json
+
+Each number of the README's tables comes from docs/paper_study.json of the latest run.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import hqp  # noqa: E402
+from hqp.linalg import nullspace_task_inertia  # noqa: E402
+from hqp.run import simulate, write_outputs  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+FIGURES = ROOT / "docs" / "figures"
+KEYS = [
+    "stable", "stop_reason", "rcm_distance_max_m", "rcm_distance_max_before_collision_m",
+    "rcm_distance_max_collision_m", "tooltip_error_max_m", "tooltip_error_rms_m",
+    "collision_external_torque_peak_nm", "posture_deflection_max_deg",
+    "posture_recovery_error_deg", "tau_c_peak_nm", "wall_time_s",
+]  # fmt: skip
+
+
+def with_formulation(scenario, formulation):
+    stack = [
+        t.model_copy(update={"formulation": formulation}) if t.type == "rcm" else t
+        for t in scenario.controller.stack
+    ]
+    return scenario.model_copy(
+        update={"controller": scenario.controller.model_copy(update={"stack": stack})}
+    )
+
+
+def rcm_inertia_along(scenario, log) -> dict:
+    """The RCM's inertia in the null space of the tool-tip task, Λ_{RCM|N}, along a run, and
+    the share of the RCM's acceleration that the tip task's own torque causes."""
+    controller = hqp.build_controller(scenario)
+    t_out, lam, omega, zeta, coupling, own = [], [], [], [], [], []
+    rcm = next(c for c in scenario.controller.stack if c.type == "rcm")
+    for k in range(0, len(log["t"]), 20):
+        out = controller.compute(log["t"][k], log["q"][k], log["qdot"][k])
+        st = controller.state
+        J_tip, J_rcm = out.terms[0].J, out.terms[1].J
+        L = nullspace_task_inertia(J_rcm, J_tip, st.M_chol, damping=0.0)
+        value = float(np.linalg.eigvalsh(L).max())
+        t_out.append(float(log["t"][k]))
+        lam.append(value)
+        omega.append(float(np.sqrt(rcm.stiffness / value)))
+        zeta.append(float(rcm.damping / (2 * np.sqrt(rcm.stiffness * value))))
+        coupling.append(float(np.linalg.norm(J_rcm @ st.M_inv @ out.solution.levels[0])))
+        own.append(float(np.linalg.norm(J_rcm @ st.M_inv @ out.solution.levels[1])))
+    return {"t": t_out, "lambda_kg": lam, "omega_rad_s": omega, "zeta": zeta,
+            "tip_induced_rcm_accel": coupling, "own_rcm_accel": own}  # fmt: skip
+
+
+def main() -> int:
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    results = {}
+    runs = {}
+    for config in ("paper", "paper_improved"):
+        base = hqp.load_scenario(ROOT / "configs" / f"{config}.yaml")
+        for formulation in ("distance", "vector"):
+            scenario = with_formulation(base, formulation)
+            for duration in (6.0, 30.0):
+                key = f"{config}/{formulation}/{duration:g}s"
+                print(f"running {key}", file=sys.stderr, flush=True)
+                result = simulate(scenario, duration=duration)
+                results[key] = {k: result.summary[k] for k in KEYS}
+                runs[key] = (scenario, result)
+    # the figures of the two shipped configurations, as `hqp run` writes them
+    for config, formulation in (("paper", "distance"), ("paper_improved", "vector")):
+        scenario, result = runs[f"{config}/{formulation}/6s"]
+        out = ROOT / "runs" / f"study_{config}"
+        write_outputs(result, out)
+        for name in ("rcm_distance.png", "tooltip.png", "joints.png"):
+            shutil.copy(out / name, FIGURES / f"{config}_{name}")
+    # evidence: the RCM's effective inertia below the tip task along the paper's run
+    scenario, result = runs["paper/distance/6s"]
+    inertia = rcm_inertia_along(scenario, result.log)
+    results["paper_rcm_inertia"] = {
+        "lambda_kg_at_1s": inertia["lambda_kg"][50],
+        "lambda_kg_at_2_5s": inertia["lambda_kg"][125],
+        "omega_rad_s_at_2_5s": inertia["omega_rad_s"][125],
+        "zeta_at_2_5s": inertia["zeta"][125],
+        "tip_induced_over_own_rcm_accel_median_0_2s": float(
+            np.median(np.array(inertia["tip_induced_rcm_accel"][:100]) / np.maximum(np.array(inertia["own_rcm_accel"][:100]), 1e-12))
+        ),
+    }
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    a1.semilogy(inertia["t"], inertia["lambda_kg"])
+    a1.set_ylabel("Λ_RCM|N [kg]")
+    a1.set_title("paper.yaml: the RCM's inertia in the null space of the tool-tip task")
+    a1.grid(alpha=0.3, which="both")
+    a2.plot(inertia["t"], inertia["zeta"], label="damping ratio ζ = D_R / (2√(K_R Λ))")
+    a2.plot(inertia["t"], np.array(inertia["omega_rad_s"]) / 10, label="ω = √(K_R/Λ) / 10 [rad/s]")
+    a2.set_xlabel("time [s]")
+    a2.legend(fontsize=8)
+    a2.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(FIGURES / "paper_rcm_inertia.png", dpi=120)
+    plt.close(fig)
+    (ROOT / "docs" / "paper_study.json").write_text(json.dumps(results, indent=2) + "\n")
+    print(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
