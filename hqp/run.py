@@ -28,6 +28,8 @@ from .sim import Plant
 
 #: |q̇| above this many times the data sheet's velocity limit is taken as divergence
 DIVERGENCE_VELOCITY_FACTOR = 10.0
+#: a joint torque within this of its limit [N m] counts as at the limit
+LIMIT_TOL = 1e-6
 #: the collision window of the summary extends this long past the contact's end [s]
 COLLISION_TAIL = 0.5
 #: the posture must be back this long after the contact ends [s]
@@ -193,6 +195,19 @@ def simulate(
         scenario, controller.solver.name, log, duration, wall, done * substeps, stop_reason, robot
     )
     summary["solver_first_failure"] = first_failure
+    if done:
+        lo, hi = controller.limits.lower, controller.limits.upper
+        tau_c = log["tau_c"]
+        at_limit = np.any((tau_c <= lo + LIMIT_TOL) | (tau_c >= hi - LIMIT_TOL), axis=1)
+        summary["torque_saturation_fraction"] = float(np.mean(at_limit))
+        summary["torque_limit_violation_max_nm"] = float(
+            max(np.max(lo - tau_c), np.max(tau_c - hi), 0.0)
+        )
+    summary["collisions"] = [  # how each obstacle was placed (see hqp.sim)
+        {"link": ob.event.link, "lever_arm_m": ob.lever_arm, "stiffness_n_per_m": ob.stiffness}
+        for ob in plant.obstacles
+        if ob.placed
+    ]
     return RunResult(
         scenario.name, controller.solver.name, log, summary, stop_reason, controller.task_names
     )
@@ -246,7 +261,10 @@ def summarize(scenario, solver, log, duration, wall, steps, stop_reason, robot) 
         "collision_external_torque_peak_nm": None,
         "posture_deflection_max_deg": None,
         "posture_recovery_error_deg": None,
-        "torque_saturation_fraction": float(np.mean(log["clipped"])) if t.size else None,
+        # ticks with some joint at its torque limit (set by simulate), and those the controller
+        # had to clip (the projector's way of meeting the limits)
+        "torque_saturation_fraction": None,
+        "clipped_fraction": float(np.mean(log["clipped"])) if t.size else None,
         "solver_failures": int(np.sum(~log["solver_ok"])),
         "tau_c_peak_nm": _max(np.abs(log["tau_c"]).max(axis=1)) if t.size else None,
         "machine": machine_description(),
