@@ -137,7 +137,7 @@ class ExternalTorqueConfig(Strict):
 
 class QPConfig(Strict):
     max_iter: Annotated[int, Field(gt=0)] = 200
-    eps_abs: Positive = 1e-9
+    eps_abs: Positive = 1e-10  # relative to each level's torque scale (see hqp.cascade)
 
 
 class ControllerConfig(Strict):
