@@ -16,12 +16,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-import hqp  # noqa: E402
-from hqp.linalg import nullspace_task_inertia  # noqa: E402
-from hqp.run import simulate, write_outputs  # noqa: E402
+import hqp
+from hqp.linalg import nullspace_task_inertia
+from hqp.run import simulate, write_outputs
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"
@@ -41,6 +41,22 @@ def with_formulation(scenario, formulation):
     return scenario.model_copy(
         update={"controller": scenario.controller.model_copy(update={"stack": stack})}
     )
+
+
+def windows(log) -> dict:
+    """Tool-tip error before and during the collision (3-4.5 s), and D after it."""
+    t = log["t"]
+    err = np.linalg.norm(log["tooltip_ref"] - log["tooltip"], axis=1)
+    pick = {"before": (t >= 2.0) & (t < 3.0), "collision": (t >= 3.0) & (t <= 4.5)}
+    out = {
+        f"tooltip_error_max_{k}_m": float(err[m].max()) if m.any() else None
+        for k, m in pick.items()
+    }
+    late = t >= 5.0
+    out["rcm_distance_max_after_5s_m"] = (
+        float(np.nanmax(log["rcm_distance"][late])) if late.any() else None
+    )
+    return out
 
 
 def rcm_inertia_along(scenario, log) -> dict:
@@ -78,6 +94,7 @@ def main() -> int:
                 print(f"running {key}", file=sys.stderr, flush=True)
                 result = simulate(scenario, duration=duration)
                 results[key] = {k: result.summary[k] for k in KEYS}
+                results[key].update(windows(result.log))
                 runs[key] = (scenario, result)
     # the figures of the two shipped configurations, as `hqp run` writes them
     for config, formulation in (("paper", "distance"), ("paper_improved", "vector")):
@@ -94,8 +111,12 @@ def main() -> int:
         "lambda_kg_at_2_5s": inertia["lambda_kg"][125],
         "omega_rad_s_at_2_5s": inertia["omega_rad_s"][125],
         "zeta_at_2_5s": inertia["zeta"][125],
-        "tip_induced_over_own_rcm_accel_median_0_2s": float(
-            np.median(np.array(inertia["tip_induced_rcm_accel"][:100]) / np.maximum(np.array(inertia["own_rcm_accel"][:100]), 1e-12))
+        # 1-2 s: the insertion, once the RCM row has left the span of the tip rows
+        "tip_induced_over_own_rcm_accel_median_1_2s": float(
+            np.median(
+                np.array(inertia["tip_induced_rcm_accel"][50:100])
+                / np.maximum(np.array(inertia["own_rcm_accel"][50:100]), 1e-12)
+            )
         ),
     }
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
@@ -111,6 +132,40 @@ def main() -> int:
     fig.tight_layout()
     fig.savefig(FIGURES / "paper_rcm_inertia.png", dpi=120)
     plt.close(fig)
+    # the two solvers: agreement on the paper's scenario, and where the limits bind
+    from hqp.compare import compare, write_compare
+
+    limited = hqp.load_scenario(ROOT / "configs" / "torque_limited.yaml")
+    rcm, tip, posture = limited.controller.stack
+    paper_order = limited.model_copy(update={
+        "name": "torque_limited, tip above RCM",
+        "controller": limited.controller.model_copy(
+        update={"stack": [
+            tip.model_copy(update={"stiffness": 700.0, "damping": 70.0}), rcm, posture]}
+    )})  # fmt: skip
+    cases = {
+        "paper": hqp.load_scenario(ROOT / "configs" / "paper.yaml"),
+        "torque_limited": limited,
+        "torque_limited_paper_order": paper_order,
+    }
+    for name, scenario in cases.items():
+        print(f"comparing {name}", file=sys.stderr, flush=True)
+        report, pair = compare(scenario)
+        out = ROOT / "runs" / f"study_compare_{name}"
+        write_compare(report, pair, out)
+        shutil.copy(out / "rcm_distance.png", FIGURES / f"compare_{name}_rcm_distance.png")
+        shutil.copy(out / "tooltip.png", FIGURES / f"compare_{name}_tooltip.png")
+        results[f"compare/{name}"] = {
+            k: report[k]
+            for k in ("tau_max_abs_diff_nm", "q_max_abs_diff_rad", "rcm_distance_max_abs_diff_m",
+                      "tooltip_max_abs_diff_m")
+        } | {
+            f"{solver}/{k}": report[solver][k]
+            for solver in ("projector", "cascade_qp")
+            for k in ("stable", "rcm_distance_max_m", "tooltip_error_max_m",
+                      "torque_saturation_fraction", "clipped_fraction", "solver_failures",
+                      "tau_c_peak_nm", "rcm_distance_max_before_collision_m")
+        }  # fmt: skip
     (ROOT / "docs" / "paper_study.json").write_text(json.dumps(results, indent=2) + "\n")
     print(json.dumps(results, indent=2))
     return 0

@@ -107,6 +107,24 @@ def _compare(args: argparse.Namespace) -> int:
     return 1 if unstable else 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from .benchmark import BenchOptions, main, parse_list
+
+    backends = None if args.backends is None else parse_list(args.backends, str)
+    options = BenchOptions(
+        config=args.config,
+        out=args.out,
+        ticks=args.ticks,
+        warmup=args.warmup,
+        scaling_ticks=args.scaling_ticks,
+        levels=parse_list(args.levels),
+        joints=parse_list(args.joints),
+        backends=backends,
+        plots=not args.no_plots,
+    )
+    return main(options)
+
+
 def _solver_name(name: str) -> str:
     from .controller import SOLVERS
 
@@ -161,6 +179,22 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--solver", type=_solver_name, help="override controller.solver")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_sweep)
+
+    bench = sub.add_parser(
+        "bench", help="time each solver's tick, the cascade's QPs on every QP backend, scaling"
+    )
+    bench.add_argument("config", nargs="?", default="configs/paper.yaml", metavar="CONFIG")
+    bench.add_argument("--out", default="bench/results", metavar="DIR", help="output folder")
+    bench.add_argument("--ticks", type=int, default=5000, metavar="N", help="timed ticks")
+    bench.add_argument("--warmup", type=int, default=500, metavar="N", help="untimed first ticks")
+    bench.add_argument(
+        "--scaling-ticks", type=int, default=1000, metavar="N", help="timed ticks per scaling point"
+    )
+    bench.add_argument("--levels", default="1,2,3,4,5,6", metavar="LIST", help="level counts")
+    bench.add_argument("--joints", default="7,14,28", metavar="LIST", help="synthetic arm sizes")
+    bench.add_argument("--backends", metavar="LIST", help="qpsolvers backends (default: all)")
+    bench.add_argument("--no-plots", action="store_true", help="write bench.json and .csv only")
+    bench.set_defaults(func=_bench)
     return parser
 
 

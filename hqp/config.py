@@ -321,9 +321,8 @@ def check_against_robot(scenario: Scenario, source: str) -> None:
         problems.append(("robot.armature", f"expected one value or {n}, got {len(rc.armature)}"))
     known = scenario.controller.compensation.joint_damping
     if isinstance(known, list) and len(known) != n:
-        problems.append(
-            ("controller.compensation.joint_damping", f"expected one value or {n}, got {len(known)}")
-        )
+        path = "controller.compensation.joint_damping"
+        problems.append((path, f"expected one value or {n}, got {len(known)}"))
     if isinstance(rc.joint_damping, list) and len(rc.joint_damping) != n:
         problems.append(
             ("robot.joint_damping", f"expected one value or {n}, got {len(rc.joint_damping)}")

@@ -69,18 +69,16 @@ def row_basis(J_A: np.ndarray, M_chol: np.ndarray, rank_tol: float = DEFAULT_RAN
     if m == 0 or n == 0:
         return RowBasis(np.zeros((0, n)), np.zeros(0), m)
     # overwrite_a: the whitened copy is ours, LAPACK may work in it
-    U, s, _, info = lapack.dgesdd(
-        whiten(J_A, M_chol), compute_uv=1, full_matrices=0, overwrite_a=1
-    )
+    U, s, _, info = lapack.dgesdd(whiten(J_A, M_chol), compute_uv=1, full_matrices=0, overwrite_a=1)
     if info:  # as np.linalg.svd: non-finite input (info < 0) or no convergence (info > 0)
         raise np.linalg.LinAlgError("SVD did not converge")
     values = s.tolist()  # a few numbers: Python compares them faster than numpy calls would
     if not (values[0] > 0.0 and math.isfinite(values[0])):
         return RowBasis(np.zeros((0, n)), np.zeros(0), m)
     threshold = rank_tol * values[0]
+    if values[-1] > threshold:  # full rank (s is descending), the common case: no slicing
+        return RowBasis(U.T @ J_A, s, m - len(values))
     k = sum(1 for x in values if x > threshold)
-    if k == len(values):  # full rank, the common case: no slicing
-        return RowBasis(U.T @ J_A, s, m - k)
     return RowBasis(U[:, :k].T @ J_A, s[:k], m - k)
 
 

@@ -50,9 +50,8 @@ class ProjectorSolver:
     def solve(self, terms: Sequence[Term], dynamics: Dynamics) -> Solution:
         M_chol, M_inv, rank_tol = dynamics.M_chol, dynamics.M_inv, self.rank_tol
         n = M_inv.shape[0]
-        rows = sum(term.J.shape[0] for term in terms)
-        if self._stack.shape[0] < rows or self._stack.shape[1] != n:
-            self._stack = np.zeros((max(rows, sum(self.dims)), n))
+        if self._stack.shape[1] != n:
+            self._stack = np.zeros((sum(self.dims), n))
         stack = self._stack
         tau = np.zeros(n)
         levels, dropped = [], []
@@ -61,7 +60,10 @@ class ProjectorSolver:
             J = term.J
             above = stack[:r] if r else None
             basis = row_basis(above, M_chol, rank_tol) if r else None
-            F = feedforward_force(term, above, M_chol, M_inv, tau, rank_tol, basis)
+            if getattr(term, "acceleration", None) is None:
+                F = term.F  # what feedforward_force returns then, without the call
+            else:
+                F = feedforward_force(term, above, M_chol, M_inv, tau, rank_tol, basis)
             g = J.T @ F
             if basis is not None and basis.rank:
                 B = basis.B
@@ -71,6 +73,8 @@ class ProjectorSolver:
             dropped.append(basis.dropped if basis is not None else 0)
             tau += g
             m = J.shape[0]
+            if r + m > stack.shape[0]:  # terms larger than ``dims`` said: grow the buffer
+                stack = self._stack = np.vstack([stack[:r], np.zeros((r + m, n))])
             stack[r : r + m] = J
             r += m
         return Solution(tau, levels, True, "", [0] * len(levels), dropped)

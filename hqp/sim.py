@@ -74,7 +74,8 @@ class Plant:
         spec = robot.make_spec()
         damping = np.broadcast_to(np.asarray(scenario.robot.joint_damping, float), (robot.nq,))
         for name, b in zip(robot.joint_names, damping, strict=True):
-            spec.joint(name).damping = [float(b), 0.0, 0.0]  # viscous; MuJoCo 4 takes 3 coefficients
+            # viscous friction; MuJoCo 4 takes three coefficients
+            spec.joint(name).damping = [float(b), 0.0, 0.0]
         sim = scenario.simulation
         spec.option.timestep = sim.timestep
         spec.option.integrator = INTEGRATORS[sim.integrator]

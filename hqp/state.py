@@ -9,8 +9,9 @@ expressed in W axes (Pinocchio's LOCAL_WORLD_ALIGNED).
 - ``computeAllTerms``: forward kinematics, the joint Jacobians, ``M`` (CRBA, upper triangle) and
   ``h = C(q, q̇) q̇ + g(q)`` (RNEA with zero acceleration), in one pass;
 - ``updateFramePlacements``: the operational frames (flange, tool tip) from the joint placements;
-- ``getFrameJacobian`` for each registered frame: a copy out of the joint Jacobians already
-  computed (no kinematics pass);
+- ``getFrameJacobian`` for each registered frame read in the tick (on its first read; the tool
+  tip's always, for the shaft): a copy out of the joint Jacobians already computed (no
+  kinematics pass);
 - Coal: one distance query between the tool shaft (a segment from flange to tool tip) and the
   trocar point, for the RCM task.
 
@@ -107,7 +108,6 @@ class RobotState:
                 raise StateError(f"frame {name!r} is not in the robot model")
         self._frame_ids = {name: model.getFrameId(name) for name in names}
         self._jacobians = {name: np.zeros((6, self.n)) for name in names}
-        self._frame_items = tuple(self._frame_ids.items())  # iterated every tick
         # Views of Pinocchio's data, taken once: its arrays are fixed-size members that every
         # pass overwrites in place, so the views stay live (each ``data.oMf[i].translation``
         # or ``data.M`` lookup costs ~0.3 us through the bindings). ``self.data`` keeps them
@@ -171,11 +171,7 @@ class RobotState:
         self.M_chol = L
         self.M_inv = L_inv.T @ L_inv
         self.h = self._data_nle.copy()
-        jacobians = self._jacobians
-        for name, fid in self._frame_items:
-            jacobians[name] = pin.getFrameJacobian(
-                model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )
+        self._jacobians.clear()  # recomputed on first read: most ticks read only some frames
         if self.trocar is not None:
             self._update_shaft()
         return self
@@ -190,7 +186,7 @@ class RobotState:
         self._result.clear()
         distance = self._distance(tf, self._trocar_tf, self._request, self._result)
         c = self._result.getNearestPoint1()  # a new array
-        J_tip = self._jacobians[TOOL_TIP]
+        J_tip = self.frame_jacobian(TOOL_TIP)
         J_angular = J_tip[3:]
         # v_c = v_T + ω × (c − p_T)  ⇒  J_c = J_v − [c − p_T]× J_ω
         J_point = J_tip[:3] - (_SKEW @ (c - p_tip)) @ J_angular
@@ -227,7 +223,12 @@ class RobotState:
 
     def frame_jacobian(self, name: str) -> np.ndarray:
         """(6, n) ``[v; ω]`` Jacobian of frame ``name``'s origin, in W axes."""
-        return self._jacobians[name]
+        J = self._jacobians.get(name)
+        if J is None:
+            J = self._jacobians[name] = pin.getFrameJacobian(
+                self.model, self.data, self._frame_ids[name], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )
+        return J
 
     @property
     def frames(self) -> tuple[str, ...]:
