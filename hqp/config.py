@@ -230,11 +230,24 @@ def _key_path(loc: tuple) -> str:
     return path
 
 
+def _looks_like_a_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _schema_problems(error: ValidationError) -> list[tuple[str, str]]:
     problems: dict[str, str] = {}
     for e in error.errors(include_url=False):
         path = _key_path(e["loc"])
         message = e["msg"].removeprefix("Value error, ")
+        if isinstance(e.get("input"), str) and _looks_like_a_number(e["input"]):
+            message += (
+                f" (YAML reads {e['input']!r} as text: write exponents with a dot and a sign, "
+                "e.g. 7.0e+2, or the plain number)"
+            )
         if e["type"] == "extra_forbidden":
             message = "unknown key (check the spelling; see the README for the keys)"
         elif e["type"] == "missing":
@@ -261,6 +274,21 @@ def parse_scenario(data: Any, source: str = "<string>") -> Scenario:
     return scenario
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that rejects a key given twice in one mapping (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"the key {key!r} is given twice", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Load and validate a scenario file; raises ``ConfigError`` naming every problem."""
     path = Path(path)
@@ -270,7 +298,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except OSError as error:
         raise ConfigError(source, [("", f"cannot read the file: {error.strerror}")]) from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

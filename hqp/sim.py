@@ -28,6 +28,9 @@ from .config import CollisionEvent, Scenario
 OBSTACLE_MASS = 0.5  # [kg], the moving part of the environment
 APPROACH_GAP = 0.0005  # [m], clearance between obstacle and link when the obstacle is placed
 RETREAT = 0.05  # [m], how far the obstacle withdraws after the contact
+#: [m] a push whose line of action passes closer to the A1 axis than this (link 1, say) is
+#: mapped with this lever arm, so that k = k_e / r² stays finite
+MIN_LEVER_ARM = 0.05
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -160,7 +163,7 @@ class Plant:
         direction /= np.linalg.norm(direction)
         # lever arm of this push about A1: the distance of its line of action from the axis
         moment = np.cross(radial, direction) @ a1_axis
-        ob.lever_arm = max(abs(moment), 1e-3)
+        ob.lever_arm = max(abs(moment), MIN_LEVER_ARM)
         ob.stiffness = ob.event.stiffness / ob.lever_arm**2
         start = centre - direction * (link_radius + ob.event.radius + APPROACH_GAP)
         quat = np.zeros(4)
@@ -190,7 +193,12 @@ class Plant:
             normal = np.cross(axis, d.geom_xmat[child].reshape(3, 3)[:, 2])
             if np.linalg.norm(normal) > 1e-3:
                 return normal if normal @ tangential >= 0 else -normal
-        return tangential
+        # the links are aligned: push tangentially about A1, but square to the link, so that
+        # the obstacle meets the link's side and not the next link's end
+        side = tangential - (tangential @ axis) * axis
+        if np.linalg.norm(side) < 1e-6:
+            side = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+        return side
 
     def drive_obstacles(self, t: float) -> None:
         for ob in self.obstacles:

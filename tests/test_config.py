@@ -255,3 +255,20 @@ def test_cli_check_exits_2_without_traceback(tmp_path):
 def test_every_shipped_config_validates():
     for path in sorted(CONFIGS.glob("*.yaml")):
         hqp.load_scenario(path)
+
+
+def test_a_key_given_twice_is_an_error(tmp_path):
+    path = tmp_path / "twice.yaml"
+    text = (CONFIGS / "paper.yaml").read_text().replace(
+        "      stiffness: 700.0", "      stiffness: 700.0\n      stiffness: 900.0", 1
+    )
+    path.write_text(text)
+    with pytest.raises(hqp.ConfigError) as info:
+        hqp.load_scenario(path)
+    assert "the key 'stiffness' is given twice" in str(info.value)
+
+
+def test_a_yaml_exponent_read_as_text_gets_a_hint():
+    with pytest.raises(hqp.ConfigError) as info:
+        parse_scenario(mutate(f"{TIP}.stiffness", "7e2"), "bad.yaml")
+    assert "YAML reads '7e2' as text" in str(info.value)

@@ -1,0 +1,398 @@
+"""The robustness sweep: reproducible variants within their ranges, the same rows whatever runs
+them (one process, a process pool, a Dask cluster), the table, summary and plot, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yaml
+from conftest import CONFIGS, ROOT
+
+import hqp
+import hqp.run
+import hqp.sweep
+from hqp.cli import main as cli_main
+from hqp.config import NoiseConfig
+from hqp.run import simulate
+from hqp.sweep import (
+    IK_MARGIN,
+    Perturbations,
+    SweepError,
+    make_variants,
+    run_sweep,
+    run_variant,
+    summarize_sweep,
+    write_sweep,
+)
+
+IMPROVED_PATH = CONFIGS / "paper_improved.yaml"
+SHORT = 0.02  # [s] run length for the plumbing tests: 20 control ticks
+
+
+@pytest.fixture(scope="module")
+def improved():
+    return hqp.load_scenario(IMPROVED_PATH)
+
+
+def _without_timing(rows):
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+# -- the variants ---------------------------------------------------------------------------
+def test_variants_are_reproducible_and_do_not_depend_on_the_count(improved):
+    a = [v.parameters for v in make_variants(improved, 3, seed=5)]
+    b = [v.parameters for v in make_variants(improved, 6, seed=5)]
+    assert a == b[:3]
+    assert a != [v.parameters for v in make_variants(improved, 3, seed=6)]
+
+
+def test_variants_stay_within_their_ranges_and_leave_the_scenario_alone(improved):
+    before = improved.model_dump()
+    p = Perturbations()
+    (event,) = improved.events
+    for v in make_variants(improved, 20, seed=1):
+        s = v.scenario
+        me = s.controller.model_error
+        assert 1 - p.mass_error <= me.mass_scale <= 1 + p.mass_error
+        assert 1 - p.inertia_error <= me.inertia_scale <= 1 + p.inertia_error
+        (e,) = s.events
+        assert e.link in p.links
+        assert abs(e.t_start - event.t_start) <= p.timing_s
+        length = (e.t_end - e.t_start) / (event.t_end - event.t_start)
+        assert p.length_scale[0] <= length <= p.length_scale[1]
+        assert p.stiffness_scale[0] <= e.stiffness / event.stiffness <= p.stiffness_scale[1]
+        assert p.depth_scale[0] <= e.depth / event.depth <= p.depth_scale[1]
+        assert 2 * e.ramp <= e.t_end - e.t_start
+        assert s.simulation.noise == NoiseConfig(
+            q_std_deg=p.q_std_deg, qdot_std_deg_s=p.qdot_std_deg_s, seed=v.parameters["noise_seed"]
+        )
+        offset = np.subtract(s.scene.trocar, improved.scene.trocar)
+        assert np.linalg.norm(offset) <= p.trocar_offset_m
+        # everything else is the scenario's
+        assert s.controller.stack[0] == improved.controller.stack[0]
+        assert s.controller.external_torque == improved.controller.external_torque
+        assert s.controller.compensation == improved.controller.compensation
+        assert s.robot.armature == improved.robot.armature
+    assert improved.model_dump() == before
+
+
+def test_a_moved_trocar_moves_the_start_and_the_references_with_it(improved, paper_robot):
+    model = paper_robot.pin_model
+    data = model.createData()
+    fid = model.getFrameId("tool_tip")
+
+    def tip_pose(q_deg):
+        pin.framesForwardKinematics(model, data, np.deg2rad(q_deg))
+        return data.oMf[fid].translation.copy(), data.oMf[fid].rotation.copy()
+
+    p0, R0 = tip_pose(improved.robot.q0_deg)
+    tip = improved.controller.stack[1].reference
+    D0 = hqp.build_controller(improved).state.shaft.distance
+    for v in make_variants(improved, 5, seed=2):
+        s = v.scenario
+        offset = np.subtract(s.scene.trocar, improved.scene.trocar)
+        assert np.linalg.norm(offset) > 1e-3
+        p, R = tip_pose(s.robot.q0_deg)
+        np.testing.assert_allclose(p, p0 + offset, atol=1e-8)  # the tool moved with the trocar
+        np.testing.assert_allclose(R, R0, atol=1e-7)  # and kept its orientation
+        q0 = np.deg2rad(s.robot.q0_deg)
+        assert np.all(q0 >= paper_robot.q_lower + IK_MARGIN - 1e-12)
+        assert np.all(q0 <= paper_robot.q_upper - IK_MARGIN + 1e-12)
+        moved = s.controller.stack[1].reference
+        np.testing.assert_allclose(moved.start, np.add(tip.start, offset), atol=1e-12)
+        np.testing.assert_allclose(moved.goal, np.add(tip.goal, offset), atol=1e-12)
+        # the shaft starts where it started relative to the trocar
+        assert hqp.build_controller(s).state.shaft.distance == pytest.approx(D0, abs=1e-7)
+
+
+def test_an_unreachable_trocar_range_is_an_error(improved):
+    with pytest.raises(SweepError, match="no reachable trocar within 100"):
+        make_variants(improved, 1, perturbations=Perturbations(trocar_offset_m=100.0))
+
+
+@pytest.mark.parametrize(
+    ("changes", "words"),
+    [
+        ({"stiffness_scale": (2.0, 1.0)}, "stiffness_scale must be (lo, hi)"),
+        ({"mass_error": 1.0}, "mass_error must be in [0, 1)"),
+        ({"q_std_deg": -1.0}, "q_std_deg must be a finite number >= 0"),
+        ({"timing_s": float("nan")}, "timing_s must be a finite number >= 0"),
+    ],
+)
+def test_bad_perturbations_are_errors(changes, words):
+    with pytest.raises(SweepError) as info:
+        Perturbations(**changes)
+    assert words in str(info.value)
+
+
+def test_unknown_links_and_bad_counts_are_errors(improved):
+    with pytest.raises(SweepError, match="unknown links"):
+        make_variants(improved, 1, perturbations=Perturbations(links=("link_9",)))
+    with pytest.raises(SweepError, match="at least 1"):
+        make_variants(improved, 0)
+    with pytest.raises(SweepError, match="seed must be >= 0"):
+        make_variants(improved, 1, seed=-1)
+    with pytest.raises(SweepError, match="workers must be at least 1"):
+        run_sweep(improved, 1, workers=0)
+    with pytest.raises(SweepError, match="duration must be > 0"):
+        run_sweep(improved, 1, duration=0.0)
+
+
+# -- measurement noise ----------------------------------------------------------------------
+def _noisy(scenario, **noise):
+    sim = scenario.simulation.model_copy(update={"noise": NoiseConfig(**noise)})
+    return scenario.model_copy(update={"simulation": sim})
+
+
+def test_measurement_noise_is_seeded_and_reaches_the_controller_only(paper_scenario):
+    runs = [
+        simulate(_noisy(paper_scenario, q_std_deg=0.01, qdot_std_deg_s=0.5, seed=s), duration=SHORT)
+        for s in (1, 1, 2)
+    ]
+    clean = simulate(paper_scenario, duration=SHORT)
+    np.testing.assert_array_equal(runs[0].log["tau_c"], runs[1].log["tau_c"])  # reproducible
+    assert np.abs(runs[0].log["tau_c"] - runs[2].log["tau_c"]).max() > 1e-3  # seeded
+    # the log holds the plant's true state: the first tick is q0 exactly, noise or not
+    np.testing.assert_array_equal(runs[0].log["q"][0], clean.log["q"][0])
+    assert np.abs(runs[0].log["tau_c"][0] - clean.log["tau_c"][0]).max() > 1e-3
+    zero = simulate(_noisy(paper_scenario, seed=3), duration=SHORT)  # zero std: no change
+    np.testing.assert_array_equal(zero.log["tau_c"], clean.log["tau_c"])
+
+
+@pytest.mark.parametrize(
+    ("noise", "path", "words"),
+    [
+        ({"q_std_deg": -0.1}, "simulation.noise.q_std_deg", "greater than or equal to 0"),
+        ({"qdot_std_deg_s": float("inf")}, "simulation.noise.qdot_std_deg_s", "finite"),
+        ({"q_std": 0.1}, "simulation.noise.q_std", "unknown key"),
+        ({"seed": 1.5}, "simulation.noise.seed", "valid integer"),
+    ],
+)
+def test_bad_noise_configs_name_the_key(noise, path, words):
+    data = yaml.safe_load(IMPROVED_PATH.read_text())
+    data["simulation"]["noise"] = noise
+    with pytest.raises(hqp.ConfigError) as info:
+        hqp.parse_scenario(data, "noisy.yaml")
+    (problem,) = info.value.problems
+    assert problem[0] == path and words in problem[1], problem
+
+
+# -- running a sweep ------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def serial(improved):
+    return run_sweep(improved, 3, workers=1, seed=4, duration=SHORT, progress=False)
+
+
+def test_a_serial_sweep_gives_one_row_per_run(serial):
+    assert [r["run"] for r in serial.rows] == [0, 1, 2]
+    for row in serial.rows:
+        assert row["stable"] and row["stop_reason"] == "completed" and not row["error"]
+        assert row["simulated_s"] == pytest.approx(SHORT)
+        assert 0.0 <= row["rcm_distance_max_m"] < 2e-3
+    s = serial.summary
+    assert (s["runs"], s["finished"], s["stable"], s["errors"]) == (3, 3, 3, 0)
+    assert s["backend"] == "serial" and s["duration_s"] == SHORT and not s["interrupted"]
+
+
+def test_process_pool_and_dask_give_the_same_rows_as_one_process(improved, serial):
+    from distributed import Client, LocalCluster
+
+    pool = run_sweep(improved, 3, workers=2, seed=4, duration=SHORT, progress=False)
+    assert pool.summary["backend"] == "processes"
+    assert _without_timing(pool.rows) == _without_timing(serial.rows)
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        by_address = run_sweep(
+            improved, 3, seed=4, duration=SHORT, dask=cluster.scheduler_address, progress=False
+        )
+        with Client(cluster) as client:
+            by_client = run_sweep(improved, 2, seed=4, duration=SHORT, dask=client, progress=False)
+    assert by_address.summary["backend"] == "dask"
+    assert _without_timing(by_address.rows) == _without_timing(serial.rows)
+    assert _without_timing(by_client.rows) == _without_timing(serial.rows[:2])
+
+
+def test_an_unreachable_dask_scheduler_is_a_clear_error(improved, monkeypatch, capsys):
+    monkeypatch.setattr(hqp.sweep, "DASK_CONNECT_TIMEOUT", "1s")
+    status = cli_main(
+        ["sweep", str(IMPROVED_PATH), "--runs", "1", "--dask", "tcp://127.0.0.1:9", "--quiet"]
+    )
+    assert status == 2
+    assert "cannot connect to the Dask scheduler at 'tcp://127.0.0.1:9'" in capsys.readouterr().err
+
+
+def test_the_table_summary_and_plot_are_written(serial, tmp_path):
+    paths = write_sweep(serial, tmp_path)
+    assert [p.name for p in paths] == ["sweep.csv", "sweep_summary.json", "sweep.png"]
+    with (tmp_path / "sweep.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["run"]) for r in rows] == [0, 1, 2]
+    assert float(rows[1]["rcm_distance_max_m"]) == serial.rows[1]["rcm_distance_max_m"]
+    for column in ("mass_scale", "event0_link", "trocar_offset_x_mm", "noise_seed", "stable"):
+        assert column in rows[0]
+    summary = json.loads((tmp_path / "sweep_summary.json").read_text())
+    assert (
+        summary["share_within_threshold_and_stable"]
+        == serial.summary["share_within_threshold_and_stable"]
+    )
+    assert (tmp_path / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _row(run, stable, D, tip=1e-3, error=False):
+    return {
+        "run": run,
+        "stable": stable,
+        "stop_reason": "completed" if stable else "diverged at t = 1.000 s: ...",
+        "rcm_distance_max_m": D,
+        "rcm_distance_max_collision_m": D,
+        "tooltip_error_max_m": tip,
+        "tooltip_error_rms_m": None if tip is None else tip / 2,
+        "posture_recovery_error_deg": 0.1,
+        "solver_failures": 2,
+        "error": error,
+    }
+
+
+def test_the_summary_counts_shares_of_all_runs_and_statistics_of_stable_ones():
+    rows = [
+        _row(0, True, 0.5e-3),
+        _row(1, True, 1.0e-3),
+        _row(2, True, 3.0e-3, tip=5e-3),
+        _row(3, False, 0.2e-3),  # unstable: not within, whatever its D
+        _row(4, False, None, None, error=True),
+    ]
+    s = summarize_sweep(rows, runs=5, threshold_m=1e-3)
+    assert (s["stable"], s["unstable"], s["errors"]) == (3, 2, 1)
+    assert s["within_threshold_and_stable"] == 2
+    assert s["share_within_threshold_and_stable"] == pytest.approx(0.4)
+    assert s["share_stable"] == pytest.approx(0.6)
+    assert s["rcm_distance_max_m"]["median"] == pytest.approx(1.0e-3)
+    assert s["rcm_distance_max_m"]["max"] == pytest.approx(3.0e-3)
+    assert s["rcm_distance_max_m"]["p95"] == pytest.approx(np.percentile([0.5, 1, 3], 95) * 1e-3)
+    assert s["tooltip_error_max_m"]["max"] == pytest.approx(5e-3)
+    assert s["solver_failures"] == 10
+    assert [r["run"] for r in s["unstable_runs"]] == [3, 4]
+
+
+def test_a_run_that_raises_is_a_row_not_a_crash(improved, monkeypatch, tmp_path, capsys):
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(hqp.run, "simulate", broken)
+    (variant,) = make_variants(improved, 1)
+    row = run_variant(variant)
+    assert row["error"] and not row["stable"]
+    assert row["stop_reason"] == "error: RuntimeError: boom"
+    status = cli_main(
+        [
+            "sweep",
+            str(IMPROVED_PATH),
+            "--runs",
+            "2",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ]
+    )
+    assert status == 1
+    assert "2 runs raised an error" in capsys.readouterr().err
+    assert len(list(csv.DictReader((tmp_path / "sweep.csv").open()))) == 2
+
+
+def test_an_interrupted_sweep_keeps_the_runs_that_finished(improved, monkeypatch, tmp_path):
+    real = hqp.sweep.run_variant
+
+    def interrupted_at_run_2(variant, duration=None, solver=None):
+        row = real(variant, SHORT, solver)
+        if variant.index == 2:
+            row["stop_reason"] = "interrupted at t = 0.010 s"  # what simulate() reports
+        return row
+
+    monkeypatch.setattr(hqp.sweep, "run_variant", interrupted_at_run_2)
+    status = cli_main(
+        [
+            "sweep",
+            str(IMPROVED_PATH),
+            "--runs",
+            "4",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ]
+    )
+    assert status == 130
+    summary = json.loads((tmp_path / "sweep_summary.json").read_text())
+    assert summary["interrupted"] and (summary["runs"], summary["finished"]) == (4, 2)
+    assert len(list(csv.DictReader((tmp_path / "sweep.csv").open()))) == 2
+
+
+# -- the CLI --------------------------------------------------------------------------------
+def test_cli_sweep_writes_the_table_and_prints_the_summary(tmp_path):
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hqp.cli",
+            "sweep",
+            str(IMPROVED_PATH),
+            "--runs",
+            "2",
+            "--workers",
+            "1",
+            "--duration",
+            str(SHORT),
+            "--seed",
+            "7",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "D <= 1 mm and stable: 2 of 2 (100.0 %)" in run.stdout
+    assert (tmp_path / "sweep.csv").exists() and (tmp_path / "sweep.png").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--runs", "0"], "--runs must be at least 1"),
+        (["--runs", "2", "--workers", "0"], "--workers must be at least 1"),
+        (["--runs", "2", "--duration", "-1"], "--duration must be > 0 s"),
+    ],
+)
+def test_cli_sweep_bad_arguments_exit_2(args, words, tmp_path, capsys):
+    status = cli_main(["sweep", str(IMPROVED_PATH), *args, "--quiet", "--out", str(tmp_path)])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
+    assert not (tmp_path / "sweep.csv").exists()
+
+
+def test_cli_sweep_bad_config_exits_2_naming_the_file_and_key(tmp_path):
+    data = yaml.safe_load(IMPROVED_PATH.read_text())
+    data["simulation"]["noise"] = {"q_std_deg": -1.0}
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    run = subprocess.run(
+        [sys.executable, "-m", "hqp.cli", "sweep", str(bad), "--runs", "2", "--quiet"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert f"{bad}: simulation.noise.q_std_deg:" in run.stderr
