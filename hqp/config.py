@@ -298,7 +298,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except OSError as error:
         raise ConfigError(source, [("", f"cannot read the file: {error.strerror}")]) from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

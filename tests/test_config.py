@@ -259,8 +259,10 @@ def test_every_shipped_config_validates():
 
 def test_a_key_given_twice_is_an_error(tmp_path):
     path = tmp_path / "twice.yaml"
-    text = (CONFIGS / "paper.yaml").read_text().replace(
-        "      stiffness: 700.0", "      stiffness: 700.0\n      stiffness: 900.0", 1
+    text = (
+        (CONFIGS / "paper.yaml")
+        .read_text()
+        .replace("      stiffness: 700.0", "      stiffness: 700.0\n      stiffness: 900.0", 1)
     )
     path.write_text(text)
     with pytest.raises(hqp.ConfigError) as info:
