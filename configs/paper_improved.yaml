@@ -3,8 +3,9 @@
 #  1. the surgical priority order: the RCM (the patient) above the tool tip;
 #  2. the 2-D RCM (smooth at D = 0; the scalar form lets lower levels push the shaft
 #     tangentially, where it does not see them);
-#  3. the measured external joint torque is kept out of the RCM and the tool tip
-#     (momentum-observer estimate, K_O = 200 1/s), so the collision acts on the posture only;
+#  3. the external joint torque is kept out of the RCM and the tool tip: a momentum observer
+#     (K_O = 200 1/s) estimates it from q̇, the model and the commanded torque, as a real robot
+#     can, so the collision (and the model's own errors) act on the posture only;
 #  4. the joints' viscous friction is compensated (the controller knows b = 0.5 N m s/rad);
 # and the tool-tip stiffness at the iiwa's own Cartesian-impedance limit (5000 N/m), with the
 # damping chosen for the heavy pivoting direction of the tip in the RCM's null space
@@ -38,6 +39,7 @@ controller:
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
     observer_gain: 200.0      # [1/s]
+    estimator: observer       # the momentum observer: q̇, the model and the commanded torque
   stack:
     - name: rcm
       type: rcm

@@ -37,6 +37,7 @@ controller:
   external_torque:
     compensate_levels: 2
     observer_gain: 200.0
+    estimator: observer
   stack:
     - name: rcm
       type: rcm

@@ -90,6 +90,7 @@ def build_controller(
             cc.external_torque.observer_gain,
             scenario.simulation.control_period,
             cc.rank_tolerance,
+            cc.external_torque.estimator,
         )
     gravity, coriolis = cc.compensation.gravity, cc.compensation.coriolis
     # the measurements the controller accepts: within the joint and velocity limits (with a margin)

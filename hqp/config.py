@@ -133,6 +133,9 @@ class ExternalTorqueConfig(Strict):
 
     compensate_levels: Annotated[int, Field(ge=1)]
     observer_gain: Positive = 200.0
+    # observer: the momentum observer on q̇, the model and the commanded torque (what a robot
+    # has); sensor: the simulator's contact torque, low-passed (an ideal sensor)
+    estimator: Literal["observer", "sensor"] = "observer"
 
 
 class QPConfig(Strict):

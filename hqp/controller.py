@@ -212,14 +212,18 @@ class Controller:
         terms = [task.compute(st, t) for task in self.tasks]
         h = self.compensation()
         if self.external is not None:
-            if tau_ext is None:
-                raise ControllerError(
-                    "this controller compensates external torques: pass the measured tau_ext"
-                )
-            tau_ext = np.asarray(tau_ext, dtype=float)
-            if tau_ext.shape != (st.n,) or not np.all(np.isfinite(tau_ext)):
-                raise ControllerError(f"tau_ext must be {st.n} finite values, got {tau_ext}")
-            self.external.observe(tau_ext)
+            if self.external.needs_measurement:
+                if tau_ext is None:
+                    raise ControllerError(
+                        "this controller compensates a measured external torque: pass tau_ext"
+                    )
+                tau_ext = np.asarray(tau_ext, dtype=float)
+                if tau_ext.shape != (st.n,) or not np.all(np.isfinite(tau_ext)):
+                    raise ControllerError(f"tau_ext must be {st.n} finite values, got {tau_ext}")
+                self.external.observe(tau_ext)
+            else:
+                previous = None if self.last is None else self.last.tau_c
+                self.external.observe_momentum(st.M, st.v, h, previous)
             h = h + self.external.torque(terms, Dynamics(st.M, st.M_chol, st.M_inv, h))
         dynamics = Dynamics(st.M, st.M_chol, st.M_inv, h)
         solution = self.solver.solve(terms, dynamics)

@@ -24,24 +24,71 @@ from .solver import Dynamics, Term
 
 
 class ExternalTorqueCompensation:
-    """Observer and compensation torque for the top ``levels`` levels.
+    """Estimate of τ_ext and its compensation torque for the top ``levels`` levels.
+
+    Two estimates:
+
+    - ``observer`` (what a robot has): the generalized-momentum observer (De Luca et al.),
+      from q̇, the controller's model and the commanded torque only,
+
+          r = K_O (p − p(0) − ∫ (τ_c − ĥ + Ṁq̇ + r) dt),   p = M q̇,
+
+      so that ṙ = K_O (τ_ext − r). Whatever the model does not explain ends up in r: the
+      contact's torque, and the model's own errors (a wrong mass, unmodelled friction).
+      Discretised with Ṁq̇ dt ≈ (M_k − M_{k−1}) q̇ and the torque held over the period.
+    - ``sensor``: the simulator's contact torque, low-passed at K_O: an ideal torque sensor.
 
     Args:
         levels: how many levels (from the top) the external torque is kept out of.
-        observer_gain: K_O [1/s], the bandwidth of the external-torque estimate.
+        observer_gain: K_O [1/s], the bandwidth of the estimate.
         period: the control period [s].
+        estimator: ``observer`` or ``sensor``.
     """
 
     def __init__(
-        self, levels: int, observer_gain: float, period: float, rank_tol: float = DEFAULT_RANK_TOL
+        self,
+        levels: int,
+        observer_gain: float,
+        period: float,
+        rank_tol: float = DEFAULT_RANK_TOL,
+        estimator: str = "observer",
     ) -> None:
+        if estimator not in ("observer", "sensor"):
+            raise ValueError(f"unknown estimator {estimator!r}: 'observer' or 'sensor'")
         self.levels = levels
+        self.gain = observer_gain
+        self.period = period
         self.alpha = 1.0 - math.exp(-observer_gain * period)  # exact discretisation
         self.rank_tol = rank_tol
+        self.estimator = estimator
         self.estimate: np.ndarray | None = None
+        self._previous: tuple[np.ndarray, ...] | None = None
+
+    @property
+    def needs_measurement(self) -> bool:
+        return self.estimator == "sensor"
 
     def reset(self) -> None:
         self.estimate = None
+        self._previous = None
+
+    def observe_momentum(
+        self, M: np.ndarray, qdot: np.ndarray, h: np.ndarray, tau_c_previous: np.ndarray | None
+    ) -> np.ndarray:
+        """One step of the momentum observer; ``h`` is the model's ĥ (friction included) and
+        ``tau_c_previous`` the torque commanded at the previous tick (None at the first)."""
+        p = M @ qdot
+        if self._previous is None or tau_c_previous is None:
+            self.estimate = np.zeros_like(qdot)
+            self._integral = np.zeros_like(qdot)
+            self._p0 = p
+        else:
+            M_prev, qdot_prev, h_prev = self._previous
+            self._integral += self.period * (tau_c_previous - h_prev + self.estimate)
+            self._integral += (M - M_prev) @ qdot_prev
+            self.estimate = self.gain * (p - self._p0 - self._integral)
+        self._previous = (M.copy(), qdot.copy(), h.copy())
+        return self.estimate
 
     def observe(self, tau_ext: np.ndarray) -> np.ndarray:
         """Feed the measured external torque [N m]; returns the estimate τ̂_ext."""

@@ -114,9 +114,12 @@ def test_a_refused_tick_leaves_the_controller_as_it_was(paper_scenario):
 
 
 def test_external_torque_controller_needs_a_finite_measured_torque():
-    c = hqp.build_controller(scenario(IMPROVED))
+    """With the ``sensor`` estimate the controller needs τ_ext; the observer does not."""
     q = np.deg2rad(IMPROVED["robot"]["q0_deg"])
-    with pytest.raises(hqp.ControllerError, match="pass the measured tau_ext"):
+    observer = hqp.build_controller(scenario(IMPROVED))
+    assert np.all(np.isfinite(observer(0.0, q, np.zeros(7))))
+    c = hqp.build_controller(scenario(IMPROVED, controller__external_torque__estimator="sensor"))
+    with pytest.raises(hqp.ControllerError, match="pass tau_ext"):
         c(0.0, q, np.zeros(7))
     with pytest.raises(hqp.ControllerError, match="tau_ext must be 7 finite values"):
         c(0.0, q, np.zeros(7), np.full(7, np.nan))
