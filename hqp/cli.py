@@ -183,15 +183,16 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser(
         "bench", help="time each solver's tick, the cascade's QPs on every QP backend, scaling"
     )
+    default = " (default: %(default)s)"
     bench.add_argument("config", nargs="?", default="configs/paper.yaml", metavar="CONFIG")
-    bench.add_argument("--out", default="bench/results", metavar="DIR", help="output folder")
-    bench.add_argument("--ticks", type=int, default=5000, metavar="N", help="timed ticks")
-    bench.add_argument("--warmup", type=int, default=500, metavar="N", help="untimed first ticks")
+    bench.add_argument("--out", default="bench/results", metavar="DIR", help="folder" + default)
+    bench.add_argument("--ticks", type=int, default=5000, metavar="N", help="timed ticks" + default)
+    bench.add_argument("--warmup", type=int, default=500, metavar="N", help="untimed" + default)
     bench.add_argument(
-        "--scaling-ticks", type=int, default=1000, metavar="N", help="timed ticks per scaling point"
+        "--scaling-ticks", type=int, default=1000, metavar="N", help="per scaling point" + default
     )
-    bench.add_argument("--levels", default="1,2,3,4,5,6", metavar="LIST", help="level counts")
-    bench.add_argument("--joints", default="7,14,28", metavar="LIST", help="synthetic arm sizes")
+    bench.add_argument("--levels", default="1,2,3,4,5,6", metavar="LIST", help="levels" + default)
+    bench.add_argument("--joints", default="7,14,28", metavar="LIST", help="arm sizes" + default)
     bench.add_argument("--backends", metavar="LIST", help="qpsolvers backends (default: all)")
     bench.add_argument("--no-plots", action="store_true", help="write bench.json and .csv only")
     bench.set_defaults(func=_bench)

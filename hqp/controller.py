@@ -73,8 +73,22 @@ class JointRanges:
     q_tolerance: float = Q_RANGE_TOLERANCE
     velocity_factor: float = VELOCITY_RANGE_FACTOR
 
+    def __post_init__(self) -> None:
+        # the bounds of the fast path, computed once: (n,) each
+        object.__setattr__(self, "_lo", self.q_lower - self.q_tolerance)
+        object.__setattr__(self, "_hi", self.q_upper + self.q_tolerance)
+        object.__setattr__(self, "_vmax", self.velocity_factor * self.velocity)
+
     def check(self, q: np.ndarray, qdot: np.ndarray) -> None:
         """Raise ``StateError`` (wrong shape) or ``MeasurementError`` naming the first bad joint."""
+        if (
+            q.shape == self._lo.shape
+            and qdot.shape == self._lo.shape
+            and (self._lo <= q).all()
+            and (q <= self._hi).all()
+            and (np.abs(qdot) <= self._vmax).all()
+        ):
+            return  # the usual tick: everything in range (NaN fails every comparison)
         n = len(self.names)
         if q.shape != (n,) or qdot.shape != (n,):
             raise StateError(f"expected q and qdot of shape ({n},), got {q.shape} and {qdot.shape}")
@@ -226,7 +240,12 @@ class Controller:
                 self.external.observe_momentum(st.M, st.v, h, previous)
             h = h + self.external.torque(terms, Dynamics(st.M, st.M_chol, st.M_inv, h))
         dynamics = Dynamics(st.M, st.M_chol, st.M_inv, h)
-        solution = self.solver.solve(terms, dynamics)
+        try:
+            solution = self.solver.solve(terms, dynamics)
+        except np.linalg.LinAlgError as error:  # a non-finite task term reached an SVD
+            raise ControllerError(
+                f"the {self.solver.name} solver failed at t = {t:.4f} s: {error}"
+            ) from None
         tau_raw = solution.tau + h
         if not np.all(np.isfinite(tau_raw)):
             raise ControllerError(

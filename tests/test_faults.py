@@ -196,9 +196,13 @@ def test_rcm_exactly_at_its_goal_gives_finite_torques(paper_robot, solver, formu
 # -- a QP that fails is reported --------------------------------------------------------------
 @pytest.fixture(scope="module")
 def starved_cascade():
-    """The cascade with one outer ProxSuite iteration: its level QPs cannot converge."""
+    """The cascade with one outer ProxSuite iteration and limits that bind (below the gravity
+    torque at A4), so that its level QPs are needed and cannot converge."""
     return scenario(
-        IMPROVED, controller__solver="cascade_qp", controller__qp={"max_iter": 1, "eps_abs": 1e-9}
+        IMPROVED,
+        controller__solver="cascade_qp",
+        controller__qp={"max_iter": 1, "eps_abs": 1e-9},
+        robot__torque_limits={"scale": 0.1},
     )
 
 

@@ -1,0 +1,103 @@
+"""``hqp bench`` runs end to end on a tiny budget and writes well-formed output.
+
+Nothing here is timed: benchmarks never run as tests; this only checks the outputs' shape.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+from conftest import CONFIGS, ROOT
+
+LEVELS = (1, 3)
+JOINTS = (7, 14)
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def test_bench_writes_well_formed_output(tmp_path):
+    out = tmp_path / "bench"
+    command = [
+        sys.executable,
+        "-m",
+        "hqp.cli",
+        "bench",
+        str(CONFIGS / "paper.yaml"),
+        "--out",
+        str(out),
+        "--ticks",
+        "200",
+        "--warmup",
+        "50",
+        "--scaling-ticks",
+        "30",
+        "--levels",
+        ",".join(map(str, LEVELS)),
+        "--joints",
+        ",".join(map(str, JOINTS)),
+    ]
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "fastest correct" in done.stdout
+
+    for name in ("bench.json", "bench.csv", "bench_ticks.png", "bench_qp.png", "bench_scaling.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+
+    record = json.loads((out / "bench.json").read_text())
+    for solver in ("projector", "cascade"):
+        for stat in ("median", "p95", "max"):
+            assert record[f"{solver}_tick_us_{stat}"] > 0
+        for stage in ("update", "tasks", "solve", "other"):
+            assert _finite(record[f"{solver}_{stage}_us_median"])
+    assert record["ticks"] == 200 and record["warmup"] == 50
+    assert _finite(record["update_pinocchio_us_median"]) and _finite(
+        record["update_coal_us_median"]
+    )
+
+    machine = record["machine"]
+    assert machine["cpu"] and machine["cores"] >= 1
+    for package in ("pin", "proxsuite", "mujoco", "coal", "qpsolvers", "numpy"):
+        assert record["versions"][package], package
+
+    qp = record["qp"]
+    assert qp["qp_count"] == 200 * 3  # three levels per tick
+    assert sum(qp["reference_kinds"].values()) == qp["qp_count"]
+    backends = qp["backends"]
+    installed = {"proxqp", "osqp", "daqp", "quadprog", "clarabel", "piqp", "highs"}
+    assert installed | {
+        "proxsuite_api_warm",
+        "proxsuite_api_warm_keep_scaling",
+        "proxsuite_api_cold",
+    } <= set(backends)
+    for name, entry in backends.items():
+        assert _finite(entry["qp_max_abs_error"]), name
+        assert isinstance(entry["correct"], bool) and entry["failed"] >= 0
+        if name != "cascade (in the loop)":
+            assert entry["qp_solve_us_median"] > 0, name
+    fastest = record["fastest_correct_backend"]
+    assert fastest is None or backends[fastest]["correct"]
+    assert qp["capture_max_abs_diff_nm"] < 1e-6  # the rebuilt QPs are the cascade's
+
+    scaling = record["scaling"]
+    assert sorted(map(int, scaling["levels"])) == list(LEVELS)
+    assert sorted(map(int, scaling["joints"])) == list(JOINTS)
+    for axis in ("levels", "joints"):
+        for entry in scaling[axis].values():
+            for solver in ("projector", "cascade_qp"):
+                assert entry[solver]["total"] > 0
+        for solver in ("projector", "cascade_qp"):
+            assert _finite(scaling["exponents"][f"{solver}_total_vs_{axis}"])
+
+    with (out / "bench.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    sections = {row["section"] for row in rows}
+    assert {"tick", "qp", "scaling_levels", "scaling_joints"} <= sections
+    for row in rows:
+        if row["median_us"]:
+            assert float(row["median_us"]) >= 0.0 and math.isfinite(float(row["median_us"]))
