@@ -11,6 +11,7 @@ import math
 import subprocess
 import sys
 
+import qpsolvers
 from conftest import CONFIGS, ROOT
 
 LEVELS = (1, 3)
@@ -69,7 +70,10 @@ def test_bench_writes_well_formed_output(tmp_path):
     assert qp["qp_count"] == 200 * 3  # three levels per tick
     assert sum(qp["reference_kinds"].values()) == qp["qp_count"]
     backends = qp["backends"]
-    installed = {"proxqp", "osqp", "daqp", "quadprog", "clarabel", "piqp", "highs"}
+    # every backend of the `bench` extra that is installed here (the test extra has proxqp, daqp)
+    wanted = {"proxqp", "osqp", "daqp", "quadprog", "clarabel", "piqp", "highs"}
+    installed = wanted & set(qpsolvers.available_solvers)
+    assert {"proxqp", "daqp"} <= installed
     assert installed | {
         "proxsuite_api_warm",
         "proxsuite_api_warm_keep_scaling",
