@@ -204,7 +204,11 @@ def simulate(
             max(np.max(lo - tau_c), np.max(tau_c - hi), 0.0)
         )
     summary["collisions"] = [  # how each obstacle was placed (see hqp.sim)
-        {"link": ob.event.link, "lever_arm_m": ob.lever_arm, "stiffness_n_per_m": ob.stiffness}
+        {
+            "link": ob.event.link,
+            "lever_arm_m": float(ob.lever_arm),
+            "stiffness_n_per_m": float(ob.stiffness),
+        }
         for ob in plant.obstacles
         if ob.placed
     ]
