@@ -64,7 +64,7 @@ from .config import Scenario, load_scenario, parse_scenario
 from .controller import Controller, solver_class
 from .errors import ConfigError, HqpError
 from .linalg import feedforward_force, row_basis
-from .run import machine_description, simulate
+from .run import cpu_model, machine_description, simulate
 from .solver import TorqueLimits
 from .state import FLANGE, TOOL_TIP, RobotState
 
@@ -894,14 +894,7 @@ def versions() -> dict[str, str | None]:
 
 
 def machine() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     try:
         load = os.getloadavg()
     except OSError:
