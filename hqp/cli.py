@@ -108,7 +108,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .benchmark import BenchOptions, main, parse_list
+    from .bench import BenchOptions, main, parse_list
 
     backends = None if args.backends is None else parse_list(args.backends, str)
     options = BenchOptions(

@@ -1,0 +1,147 @@
+"""``hqp bench``: how long a control tick takes, and what the cascade's QPs cost on each QP solver.
+
+Everything is measured on the classes the product runs (``Controller``, ``RobotState``, the tasks,
+``ProjectorSolver``, ``CascadeQPSolver``); nothing of the tick is re-implemented here.
+
+1. **Ticks** (``hqp.bench.ticks``). The scenario runs once in closed loop and its states are
+   recorded; each solver's controller replays them, timed whole and by stage.
+2. **QP shootout** (``hqp.bench.levelqp``, ``hqp.bench.shootout``). Every level QP of the
+   cascade is rebuilt, checked against the cascade's own δ_i and a reference, and solved by
+   ProxSuite through its own API and by every installed qpsolvers backend.
+3. **Scaling** (``hqp.bench.scaling``). Tick time against the number of levels and the number
+   of joints, with the exponent of a log-log fit.
+
+The record, its files and the printed report are ``hqp.bench.report``; the constants and
+options ``hqp.bench.settings``.
+
+Timing is wall time (``time.perf_counter_ns``) of single calls, the garbage collector left on (as
+in a run). The timed replays (and the QP solvers) run interleaved, ``CHUNK`` ticks (QPs) at a
+time, so that a burst of load from another process on a shared machine slows them alike; quote
+medians, and compare solvers within one run.
+"""
+
+from __future__ import annotations
+
+import functools
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from ..build import build_controller
+from ..config import load_scenario
+from .levelqp import capture_level_qps
+from .report import _git_commit, format_report, machine, versions, write_outputs
+from .scaling import scaling
+from .settings import SOLVERS, BenchError, BenchOptions, _progress
+from .shootout import _installed_backends, qp_shootout
+from .ticks import Timing, _stats, interleave, library_times, record_states
+
+__all__ = [
+    "BenchError",
+    "BenchOptions",
+    "format_report",
+    "main",
+    "parse_list",
+    "run_benchmark",
+    "write_outputs",
+]
+
+
+def _resolve_config(path: str) -> Path:
+    p = Path(path)
+    if not p.exists() and not p.is_absolute():
+        repo = Path(__file__).resolve().parents[2] / p  # the default, run from elsewhere
+        if repo.exists():
+            return repo
+    return p
+
+
+def run_benchmark(options: BenchOptions) -> dict:
+    """All measurements; returns the record written to ``bench.json``."""
+    options.check()
+    config = _resolve_config(options.config)
+    scenario = load_scenario(config)
+    installed = _installed_backends()
+    backends = list(options.backends) if options.backends is not None else installed
+    missing = [b for b in backends if b not in installed]
+    if missing:
+        raise BenchError(f"backends not installed: {missing}; installed: {installed}")
+    n_ticks = options.warmup + options.ticks
+    _progress(f"recording {n_ticks} closed-loop ticks of {scenario.name}")
+    rec = record_states(scenario, n_ticks)
+    record: dict = {
+        "scenario": scenario.name,
+        "config": str(config),
+        "recorded_with": rec.solver,
+        "ticks": options.ticks,
+        "warmup": options.warmup,
+        "date_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "git_commit": _git_commit(),
+        "machine": machine(),
+        "versions": versions(),
+        "stack": [f"{t.name} ({t.type})" for t in scenario.controller.stack],
+    }
+    ticks: dict = {}
+    _progress(f"timing {', '.join(SOLVERS)}, interleaved: {options.warmup} + {options.ticks} ticks")
+    timings = {
+        solver: Timing(
+            functools.partial(build_controller, scenario, solver),
+            rec,
+            options.warmup,
+            options.ticks,
+        )
+        for solver in SOLVERS
+    }
+    interleave([job for timing in timings.values() for job in timing.jobs])
+    for solver, timing in timings.items():
+        stages, iterations, failures = timing.result()
+        key = "projector" if solver == "projector" else "cascade"
+        entry = {name: _stats(values) for name, values in stages.items()}
+        entry["solver_failures"] = failures
+        if iterations.size and iterations.any():
+            entry["iterations_median_per_level"] = np.median(iterations, axis=0).tolist()
+            entry["iterations_max_per_level"] = iterations.max(axis=0).tolist()
+        ticks[solver] = entry
+        record[f"{key}_tick_us_median"] = entry["total"]["median"]
+        record[f"{key}_tick_us_p95"] = entry["total"]["p95"]
+        record[f"{key}_tick_us_max"] = entry["total"]["max"]
+        for stage in ("update", "tasks", "solve", "other"):
+            record[f"{key}_{stage}_us_median"] = entry[stage]["median"]
+            record[f"{key}_{stage}_us_p95"] = entry[stage]["p95"]
+        record.setdefault("_tick_ns", {})[solver] = stages["total"]  # plot only, not in the JSON
+    lib = library_times(build_controller(scenario, "projector"), rec, options.warmup, options.ticks)
+    record["update_pinocchio_us_median"] = _stats(lib["pinocchio"])["median"]
+    record["update_coal_us_median"] = (
+        _stats(lib["coal"])["median"] if lib["coal"] is not None else None
+    )
+    record["tick_stages"] = ticks
+
+    _progress(f"capturing the cascade's level QPs of {options.ticks} ticks")
+    qps, skipped = capture_level_qps(
+        build_controller(scenario, "cascade_qp"), rec, options.warmup, options.ticks
+    )
+    _progress(f"QP shootout: {len(qps)} QPs, ProxSuite API + {', '.join(backends)}")
+    shootout = qp_shootout(qps, backends)
+    shootout["skipped_ticks"] = skipped
+    record["qp"] = shootout
+    record["fastest_correct_backend"] = shootout["fastest_correct"]
+    record["scaling"] = scaling(scenario, rec, options)
+    return record
+
+
+def main(options: BenchOptions) -> int:
+    record = run_benchmark(options)
+    out = Path(options.out)
+    files = write_outputs(record, out, options.plots)
+    print(format_report(record))
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
+def parse_list(text: str, cast=int) -> tuple:
+    """'1,2,3' → (1, 2, 3)."""
+    try:
+        return tuple(cast(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise BenchError(f"expected a comma-separated list, got {text!r}") from None

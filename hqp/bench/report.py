@@ -1,0 +1,300 @@
+"""The record and what ``hqp bench`` writes: the versions and machine it names, ``bench.json``,
+``bench.csv``, the plots (``bench_ticks.png``, ``bench_qp.png``, ``bench_scaling.png``) and the
+printed report."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import platform
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..run import cpu_model, machine_description
+from .settings import PACKAGES, QP_TOLERANCE, SOLVERS
+
+
+def versions() -> dict[str, str | None]:
+    found = {}
+    for package in PACKAGES:
+        try:
+            found[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            found[package] = None
+    found["pinocchio (module)"] = pin.__version__
+    found["python"] = platform.python_version()
+    return found
+
+
+def machine() -> dict:
+    cpu = cpu_model()
+    try:
+        load = os.getloadavg()
+    except OSError:
+        load = None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "load_average": load,
+        "description": machine_description(),
+    }
+
+
+def _git_commit() -> str | None:
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, timeout=5
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (commit + ("+dirty" if dirty else "")) or None
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items() if not str(k).startswith("_")}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def write_outputs(record: dict, out: Path, plots: bool = True) -> list[Path]:
+    """bench.json, bench.csv and the plots in ``out``; returns the files written."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = [out / "bench.json", out / "bench.csv"]
+    files[0].write_text(json.dumps(_json_safe(record), indent=2) + "\n")
+    with files[1].open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(
+            [
+                "section",
+                "name",
+                "x",
+                "stage",
+                "median_us",
+                "p95_us",
+                "max_us",
+                "max_abs_error_nm",
+                "failed",
+                "correct",
+            ]
+        )
+        for solver, entry in record["tick_stages"].items():
+            for stage in ("total", "update", "tasks", "solve", "other"):
+                s = entry[stage]
+                writer.writerow(
+                    [
+                        "tick",
+                        solver,
+                        "",
+                        stage,
+                        s["median"],
+                        s["p95"],
+                        s["max"],
+                        "",
+                        entry["solver_failures"],
+                        "",
+                    ]
+                )
+        for name, entry in record["qp"]["backends"].items():
+            writer.writerow(
+                [
+                    "qp",
+                    name,
+                    "",
+                    "solve",
+                    entry.get("qp_solve_us_median", ""),
+                    entry.get("qp_solve_us_p95", ""),
+                    entry.get("qp_solve_us_max", ""),
+                    entry["qp_max_abs_error"],
+                    entry["failed"],
+                    entry["correct"],
+                ]
+            )
+        for axis in ("levels", "joints"):
+            for x, entry in record["scaling"][axis].items():
+                for solver in SOLVERS:
+                    for stage in ("total", "update", "tasks", "solve", "other"):
+                        writer.writerow(
+                            [
+                                f"scaling_{axis}",
+                                solver,
+                                x,
+                                stage,
+                                entry[solver][stage],
+                                "",
+                                "",
+                                "",
+                                "",
+                                "",
+                            ]
+                        )
+    if plots:
+        files += plot(record, out)
+    return files
+
+
+def plot(record: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import ticker
+
+    files = []
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for solver, ns in record["_tick_ns"].items():
+        us = np.asarray(ns) / 1e3
+        lo = max(float(us.min()), 1.0)
+        hi = max(float(us.max()), 1.01 * lo)
+        ax1.hist(us, bins=np.geomspace(lo, hi, 80), histtype="step", label=solver)
+    ax1.set(
+        xscale="log",
+        xlabel="tick [us]",
+        ylabel="ticks",
+        title=f"Controller.compute, {record['scenario']}",
+    )
+    ax1.legend()
+    bottom = np.zeros(2)
+    names = list(record["tick_stages"])
+    for stage in ("update", "tasks", "solve", "other"):
+        values = np.array([record["tick_stages"][s][stage]["median"] for s in names])
+        ax2.bar(names, values, bottom=bottom, label=stage)
+        bottom += values
+    ax2.set(ylabel="median [us]", title="breakdown (medians, instrumented replay)")
+    ax2.legend()
+    fig.tight_layout()
+    files.append(out / "bench_ticks.png")
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    entries = [(n, e) for n, e in record["qp"]["backends"].items() if "qp_solve_us_median" in e]
+    entries.sort(key=lambda item: item[1]["qp_solve_us_median"])
+    labels = [n for n, _ in entries]
+    medians = [e["qp_solve_us_median"] for _, e in entries]
+    colors = ["tab:green" if e["correct"] else "tab:red" for _, e in entries]
+    ax.barh(labels, medians, color=colors)
+    for i, (_, e) in enumerate(entries):
+        err = e["qp_max_abs_error"]
+        ax.text(
+            medians[i],
+            i,
+            f"  err {err:.1e} N m" + ("" if not e["failed"] else f", {e['failed']} failed"),
+            va="center",
+            fontsize=8,
+        )
+    ax.set(
+        xscale="log",
+        xlabel="median solve time per level QP [us]",
+        title=f"{record['qp']['qp_count']} level QPs of the cascade; "
+        f"green: max error < {QP_TOLERANCE:g} N m",
+    )
+    ax.invert_yaxis()
+    fig.tight_layout()
+    files.append(out / "bench_qp.png")
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fits = record["scaling"]["exponents"]
+    for ax, axis, label in zip(
+        axes, ("levels", "joints"), ("levels (tasks)", "joints n"), strict=True
+    ):
+        xs = sorted(record["scaling"][axis], key=float)
+        for solver in SOLVERS:
+            ys = [record["scaling"][axis][x][solver]["total"] for x in xs]
+            slope = fits.get(f"{solver}_total_vs_{axis}")
+            text = f"{solver} (∝ {axis}^{slope:.2f})" if slope is not None else solver
+            ax.plot([float(x) for x in xs], ys, "o-", label=text)
+        ax.set(xscale="log", yscale="log", xlabel=label, ylabel="tick median [us]")
+        ax.xaxis.set_major_locator(ticker.FixedLocator([float(x) for x in xs]))
+        ax.xaxis.set_major_formatter(ticker.ScalarFormatter())
+        ax.xaxis.set_minor_locator(ticker.NullLocator())
+        ax.yaxis.set_major_formatter(ticker.ScalarFormatter())
+        ax.yaxis.set_minor_formatter(ticker.ScalarFormatter())
+        ax.legend()
+    axes[0].set_title(f"{record['scenario']}: levels")
+    axes[1].set_title("synthetic serial arms: tip > RCM > posture")
+    fig.tight_layout()
+    files.append(out / "bench_scaling.png")
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+    return files
+
+
+def format_report(record: dict) -> str:
+    """The tables ``hqp bench`` prints."""
+    m = record["machine"]
+    lines = [
+        f"hqp bench: {record['scenario']} ({record['config']}), {record['ticks']} ticks after "
+        f"{record['warmup']} warm-up, states recorded with {record['recorded_with']}",
+        f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average']}",
+        "",
+        "per tick [us]       median      p95      max | medians: update  tasks  solve  other",
+    ]
+    for solver, e in record["tick_stages"].items():
+        lines.append(
+            f"{solver:<16}{e['total']['median']:>10.1f}{e['total']['p95']:>9.1f}{e['total']['max']:>9.0f}"
+            f" |          {e['update']['median']:>6.1f} {e['tasks']['median']:>6.1f}"
+            f" {e['solve']['median']:>6.1f} {e['other']['median']:>6.1f}"
+        )
+    coal_us = record["update_coal_us_median"]
+    lines.append(
+        f"in the update: Pinocchio {record['update_pinocchio_us_median']:.1f} us, Coal "
+        + (f"{coal_us:.1f} us" if coal_us is not None else "-")
+        + " (medians)"
+    )
+    qp = record["qp"]
+    kinds = ", ".join(f"{v} {k}" for k, v in qp["reference_kinds"].items())
+    lines += [
+        "",
+        f"QP shootout: {qp['qp_count']} level QPs ({qp['qps_with_active_bound']} with an active "
+        f"bound); reference: {kinds}; rebuilt vs the cascade's δ: "
+        f"{qp['capture_max_abs_diff_nm']:.1e} N m",
+        "solver                            median us   p95 us   max abs err [N m]  failed  correct",
+    ]
+    for name, e in sorted(
+        qp["backends"].items(), key=lambda item: item[1].get("qp_solve_us_median", math.inf)
+    ):
+        med = e.get("qp_solve_us_median")
+        p95 = e.get("qp_solve_us_p95")
+        lines.append(
+            f"{name:<32}{(f'{med:10.1f}' if med is not None else '         -')}"
+            f"{(f'{p95:9.1f}' if p95 is not None else '        -')}"
+            f"{e['qp_max_abs_error']:>20.2e}{e['failed']:>8}  {'yes' if e['correct'] else 'no'}"
+        )
+    lines.append(
+        f"fastest correct (max abs error < {qp['qp_tolerance_nm']:g} N m, no failure): "
+        f"{qp['fastest_correct']}"
+    )
+    sc = record["scaling"]
+    lines += ["", f"scaling (tick medians [us], {sc['ticks']} ticks each)"]
+    for axis in ("levels", "joints"):
+        xs = sorted(sc[axis], key=float)
+        head = f"{axis:<10}" + "".join(f"{x:>9}" for x in xs)
+        lines.append(head + f"   exponent   us per {axis[:-1]}")
+        for solver in SOLVERS:
+            slope = sc["exponents"].get(f"{solver}_total_vs_{axis}")
+            linear = sc["linear_slopes"].get(f"{solver}_total_us_per_{axis[:-1]}")
+            lines.append(
+                f"{solver:<10}"
+                + "".join(f"{sc[axis][x][solver]['total']:>9.1f}" for x in xs)
+                + (f"   {slope:8.2f}   {linear:10.1f}" if slope is not None else "          -")
+            )
+    return "\n".join(lines)
