@@ -49,3 +49,15 @@ def test_compensation_keeps_the_estimate_out_of_the_top_levels(paper_scenario):
     assert np.linalg.norm(J_A @ st.M_inv @ (tau_ext + tau_comp)) < 1e-9 * np.linalg.norm(tau_ext)
     # the posture still feels the rest: the compensation is not the whole torque
     assert np.linalg.norm(tau_ext + tau_comp) > 0.1 * np.linalg.norm(tau_ext)
+
+
+def test_known_joint_friction_is_compensated(paper_scenario):
+    data = paper_scenario.model_dump()
+    data["controller"]["compensation"]["joint_damping"] = [0.5, 0.5, 0.4, 0.4, 0.3, 0.2, 0.2]
+    scenario = hqp.parse_scenario(data, "friction")
+    q0, _ = hqp.initial_state(scenario)
+    qdot = np.linspace(-0.3, 0.3, 7)
+    plain = hqp.build_controller(paper_scenario).compute(1.0, q0, qdot)
+    known = hqp.build_controller(scenario).compute(1.0, q0, qdot)
+    b = np.array([0.5, 0.5, 0.4, 0.4, 0.3, 0.2, 0.2])
+    np.testing.assert_allclose(known.h - plain.h, b * qdot, atol=1e-12)

@@ -162,3 +162,26 @@ def test_row_basis_is_whitened_orthogonal():
     # the kept rows span the rows of J
     P = basis.B.T @ np.linalg.pinv(basis.B.T)
     np.testing.assert_allclose(P @ J.T, J.T, atol=1e-10)
+
+
+def test_nullspace_task_inertia_is_the_inverse_of_the_projected_mobility():
+    """Λ_{i|N} = (J_i M⁻¹ N_i J_iᵀ)⁻¹ against an explicit inverse; bounded where blocked."""
+    from hqp.linalg import nullspace_task_inertia
+
+    rng = np.random.default_rng(16)
+    for _ in range(50):
+        A = rng.normal(size=(7, 7))
+        M = A @ A.T + np.diag(rng.uniform(3e-4, 2.0, size=7))
+        L = np.linalg.cholesky(M)
+        J_above, J = rng.normal(size=(2, 7)), rng.normal(size=(3, 7))
+        N = nullspace_projector(J_above, M)
+        explicit = np.linalg.inv(J @ np.linalg.inv(M) @ N @ J.T)
+        np.testing.assert_allclose(
+            nullspace_task_inertia(J, J_above, L, damping=0.0), explicit, rtol=1e-6
+        )
+    # a direction the level above blocks entirely: finite, and bounded by the damping
+    J_above = J[:1].copy()
+    Lambda = nullspace_task_inertia(J, J_above, L, damping=1e-5)
+    assert np.all(np.isfinite(Lambda))
+    scale = np.linalg.eigvalsh(J @ np.linalg.inv(M) @ J.T).max()
+    assert np.linalg.eigvalsh(Lambda).max() <= 1.0 / (2e-5 * scale) * (1 + 1e-9)
