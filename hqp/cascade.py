@@ -185,7 +185,7 @@ class CascadeQPSolver:
         if not np.isfinite(total):
             return None
         above = np.vstack(rows) if rows else None  # (Σ m_j, n)
-        F = feedforward_force(term, above, dynamics.M_chol, H, tau, self.rank_tol)  # (m,)
+        F = feedforward_force(term, above, dynamics.M_chol, self.rank_tol)  # (m,)
         g = term.J.T @ F
         A, free, dropped = np.zeros((n_eq, H.shape[0])), g, 0
         if above is not None:

@@ -138,8 +138,6 @@ def feedforward_force(
     term,
     J_above: np.ndarray | None,
     M_chol: np.ndarray,
-    M_inv: np.ndarray,
-    tau_above: np.ndarray,
     rank_tol: float = DEFAULT_RANK_TOL,
     basis: RowBasis | None = None,
 ) -> np.ndarray:
@@ -148,8 +146,8 @@ def feedforward_force(
         F_i + Λ_{i|N} a_i        (a_i = ẍ_d − J̇q̇)
 
     so that the level's own projected torque gives the task the reference's acceleration.
-    ``tau_above`` (τ_{<i}) is not used yet: cancelling the acceleration the levels above cause,
-    −Λ_{i|N} J_i M⁻¹ τ_{<i}, was tried and destabilised the closed loop (see the README).
+    Cancelling also the acceleration the levels above cause, −Λ_{i|N} J_i M⁻¹ τ_{<i}, was tried
+    and destabilised the closed loop (see the README).
     ``basis``: ``row_basis(J_above, M_chol, rank_tol)`` if the caller has it already.
     """
     if getattr(term, "acceleration", None) is None:

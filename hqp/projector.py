@@ -63,7 +63,7 @@ class ProjectorSolver:
             if getattr(term, "acceleration", None) is None:
                 F = term.F  # what feedforward_force returns then, without the call
             else:
-                F = feedforward_force(term, above, M_chol, M_inv, tau, rank_tol, basis)
+                F = feedforward_force(term, above, M_chol, rank_tol, basis)
             g = J.T @ F
             if basis is not None and basis.rank:
                 B = basis.B

@@ -74,7 +74,7 @@ def capture_level_qps(controller: Controller, rec: Recording, warmup: int, ticks
         rows: list[np.ndarray] = []
         for i, (term, delta) in enumerate(zip(out.terms, out.solution.levels, strict=True)):
             above = np.vstack(rows) if rows else None
-            F = feedforward_force(term, above, st.M_chol, H, tau, rank_tol)
+            F = feedforward_force(term, above, st.M_chol, rank_tol)
             g = term.J.T @ F
             A, free = np.zeros((0, n)), g
             if above is not None:
