@@ -8,7 +8,8 @@ Level i (highest priority first) adds the torque δ_i [N m] that solves
     τ_i = τ_{i−1} + δ_i
 
 (F_i includes the feed-forward Λ_{i|N} a_i of a task that carries an acceleration, through the
-projector's ``hqp.linalg.feedforward_force``.)
+projector's ``hqp.linalg.feedforward_force``.) ``level_problem`` builds this QP; the cascade
+and ``hqp bench`` (through ``CascadeQPSolver.recorder``) see the same object.
 
 M⁻¹(δ − g_i) is the joint acceleration [rad/s²] by which δ misses the level's own torque. With
 no limit active the solution is the projector's N_i g_i (Lagrange), so both solvers agree; with
@@ -19,37 +20,45 @@ Feasibility, whatever ĥ and the limits (``TorqueLimits`` ensures τ_min < τ_ma
 - level 1 has no equality and a non-empty box: feasible. If g_1 lies outside the box (a large
   force, or ĥ itself outside the limits, e.g. limits below the gravity torque) the QP returns the
   feasible torque nearest g_1 in the M⁻¹ metric: τ + ĥ is within the limits, but the top task is
-  not realised, so ``Solution.ok`` is False and the message says "level 1 saturated: …";
+  not realised: level 1 is ``SATURATED`` (``Solution.ok`` is False) and the message says
+  "level 1 saturated: …";
 - each δ_i is clipped into its box, so τ_i + ĥ is within the limits and every lower box holds
   δ = 0, which meets every equality: levels 2… are feasible by construction. A saturated lower
-  level is the designed behaviour: it is listed in the message, ``ok`` stays True.
+  level is the designed behaviour: ``ok`` stays True.
 
-A level whose QP does not converge, or whose J, F or acceleration is not finite, gets the
-fallback δ = 0 for itself and every level below (at level 1: the point of the box nearest 0):
-the higher levels are kept, the command stays within the limits, ``ok`` is False and the message
-names the level and ProxSuite's status. The output is never NaN.
+A level whose QP does not converge (``NOT_CONVERGED``), or whose J, F or acceleration is not
+finite (``INVALID_INPUT``), gets the fallback δ = 0 (at level 1: the point of the box nearest 0)
+and every level below is ``SKIPPED`` (δ = 0): the higher levels are kept, the command stays
+within the limits, and the message names the level and ProxSuite's status. The output is never
+NaN. How the settings below were chosen, with the measurements, is in ``bench/README.md``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from proxsuite import proxqp
 
-from .linalg import DEFAULT_RANK_TOL, feedforward_force, row_basis
-from .solver import Dynamics, Solution, Term, TorqueLimits
+from .errors import SolverError
+from .linalg import DEFAULT_RANK_TOL, AugmentedJacobians, RowBasis, feedforward_force
+from .solver import Dynamics, LevelStatus, Solution, Term, TorqueLimits
+
+if TYPE_CHECKING:
+    from .config import ControllerConfig
 
 #: A bound of level ≥ 2 within PIN_FACTOR × (the largest QP tolerance of the levels above) of
 #: zero is set to zero: the joint is pinned at its limit. The levels above are only accurate to
-#: their tolerance, which leaves slivers like [−5e-8, 5e-9] N m; on them ProxQP stalled (70 of
-#: 3,600 random binding ticks unsolved; 1 once pinned). Pinning tightens the box, or relaxes it
-#: by rounding only (τ_{i−1} is clipped into it), so the limits are still met.
+#: their tolerance, which leaves slivers like [−5e-8, 5e-9] N m on which ProxQP stalls. Pinning
+#: tightens the box, or relaxes it by rounding only (τ_{i−1} is clipped into it), so the limits
+#: are still met.
 PIN_FACTOR = 1e3
 #: Outer-iteration budget of the warm-started attempt before the cold retry (``_solve_level``).
 WARM_MAX_ITER = 20
-#: Inner (Newton) iterations per outer one. ProxSuite's default, 1,500, let one stalled warm
-#: start run ~2.5e5 Newton steps with ``max_iter`` (outer) bounded.
+#: Inner (Newton) iterations per outer one: ProxSuite's default (1,500) lets one stalled warm
+#: start run for ~1e5 Newton steps with ``max_iter`` (outer) bounded.
 MAX_ITER_IN = 20
 #: A level is "saturated" when the limits move δ_i from its unlimited value N_i g_i by more than
 #: this fraction of max(‖N_i g_i‖∞, 1 N m).
@@ -57,6 +66,77 @@ SATURATION_TOL = 1e-6
 
 _IG = proxqp.InitialGuess
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
+
+
+@dataclass(frozen=True)
+class LevelProblem:
+    """One level's QP of the module docstring, ``min ½ δᵀHδ − (H g)ᵀδ  s.t.  A δ = 0,
+    lb ≤ δ ≤ ub``, for n joints.
+
+    Attributes:
+        H: (n, n) M⁻¹, symmetrised [1/(kg m²)].
+        g: (n,) the level's own torque J_iᵀ F_i [N m].
+        A: (n_eq, n) rows B M⁻¹ / σ (so that A M Aᵀ = I on them), then zero rows up to the
+            QP's fixed n_eq; ``rank`` rows are independent.
+        rank: the number of independent rows of A.
+        free: (n,) the unlimited optimum N_i g_i [N m] (the projector's level torque).
+        dropped: rows of the augmented Jacobian above found dependent.
+        lb, ub: (n,) the box on δ [N m], or None without torque limits.
+        scale: the level's torque scale [N m] (``_torque_scale``), which its tolerance scales.
+    """
+
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    rank: int
+    free: np.ndarray
+    dropped: int
+    lb: np.ndarray | None
+    ub: np.ndarray | None
+    scale: float
+
+    def free_is_feasible(self) -> bool:
+        """Whether N_i g_i meets the box: it is then the QP's exact solution."""
+        lb, ub = self.lb, self.ub
+        return lb is None or ub is None or bool(np.all((self.free >= lb) & (self.free <= ub)))
+
+
+def level_problem(
+    term: Term,
+    basis: RowBasis | None,
+    H: np.ndarray,
+    M_chol: np.ndarray,
+    n_eq: int,
+    box: tuple[np.ndarray, np.ndarray] | None,
+) -> LevelProblem | None:
+    """Level QP of ``term`` below the levels whose row basis is ``basis`` (None at the top),
+    with the box ``box`` = (lb, ub) on δ [N m]; None if J, F or the acceleration is not finite."""
+    a = term.acceleration
+    # one reduction instead of one per array: a NaN or inf anywhere makes the sum non-finite
+    # (the rows above were checked at their own level)
+    total = term.J.sum() + term.F.sum() + (0.0 if a is None else a.sum())
+    if not np.isfinite(total):
+        return None
+    F = term.F if a is None else feedforward_force(term.J, term.F, a, M_chol, basis)  # (m,)
+    g = term.J.T @ F
+    A, free, dropped, rank = np.zeros((n_eq, H.shape[0])), g, 0, 0
+    if basis is not None:
+        rank, dropped = basis.rank, basis.dropped
+        if rank:
+            A[:rank] = (basis.B @ H) / basis.sigma[:, None]
+            free = g - basis.B.T @ ((basis.B @ (H @ g)) / basis.sigma**2)
+    lb, ub = box if box is not None else (None, None)
+    return LevelProblem(H, g, A, rank, free, dropped, lb, ub, _torque_scale(g, lb, ub))
+
+
+@dataclass
+class _LevelResult:
+    delta: np.ndarray | None  # None: not solved
+    status: LevelStatus
+    iterations: int = 0
+    primal_residual: float = 0.0
+    dual_residual: float = 0.0
+    note: str = ""
 
 
 class CascadeQPSolver:
@@ -69,22 +149,22 @@ class CascadeQPSolver:
         max_iter: ProxSuite's outer-iteration bound for a cold solve of one level.
         eps_abs: tolerance of each level QP relative to the level's torque scale s_i =
             max(1 N m, ‖g_i‖∞, distance of its box from 0): ProxSuite's ``eps_abs`` is set to
-            eps_abs·s_i on the primal residual [N m] and the dual residual [rad/s²] (eps_rel =
-            0: it scales the primal test by ‖δ‖, no help at δ ≈ 0, the hard case). A fixed
-            absolute 1e-9 hit the floor of double precision where ‖M⁻¹ g_i‖∞ reached 1e6–1e8
-            rad/s²: levels stalled, and passed or failed with the memory alignment of the
-            rounding. Measured error of δ_i against daqp, relative to s_i, on degenerate levels
-            of the paper's robot: 3e-6 at 1e-9, 3e-7 at 1e-10, 1e-8 at 1e-11; unsolved ticks
-            and iterations hardly change from 1e-9 to 1e-11.
+            eps_abs·s_i on the primal residual [N m] and the dual residual [rad/s²]. eps_rel = 0:
+            it scales the primal test by ‖δ‖, no help at δ ≈ 0, the hard case. A fixed
+            absolute tolerance hits the floor of double precision where ‖M⁻¹ g_i‖∞ is large.
 
     n, the number of joints, comes from ``limits``, else from the first tick. Level i's QP has
     n_eq = min(rows above it, n) ≥ rank B equality rows, fixed: rows beyond rank B are zero with
     zero right-hand side, which ProxQP's proximal steps absorb. ``Solution.iterations`` counts
     ProxSuite's Newton steps (``info.iter``) of the tick, warm attempt and cold retry together:
     at most WARM_MAX_ITER·MAX_ITER_IN + max_iter·MAX_ITER_IN per level.
+
+    ``recorder``: if set, called as ``recorder(i, problem, delta)`` after each level i whose
+    QP was built this tick (``hqp bench`` rebuilds nothing: it records what the cascade solved).
     """
 
     name = "cascade_qp"
+    short_name = "cascade"
 
     def __init__(
         self,
@@ -96,16 +176,29 @@ class CascadeQPSolver:
     ) -> None:
         self.dims = [int(m) for m in dims]
         if not self.dims or min(self.dims) < 1:
-            raise ValueError(f"dims must be a non-empty list of positive sizes, got {dims!r}")
+            raise SolverError(f"dims must be a non-empty list of positive sizes, got {dims!r}")
         if max_iter < 1 or not eps_abs > 0.0:
-            raise ValueError(f"need max_iter >= 1 and eps_abs > 0, got {max_iter}, {eps_abs}")
+            raise SolverError(f"need max_iter >= 1 and eps_abs > 0, got {max_iter}, {eps_abs}")
         self.limits, self.rank_tol = limits, rank_tol
         self.max_iter, self.eps_abs = int(max_iter), float(eps_abs)
         self.n: int | None = None
+        self.recorder: Callable[[int, LevelProblem, np.ndarray], None] | None = None
         self._qps: list[proxqp.dense.QP] = []
         self._warm: list[bool] = []  # level i's last result converged: warm-start from it
         if limits is not None:
             self._allocate(limits.lower.size)
+
+    @classmethod
+    def from_config(
+        cls, dims: Sequence[int], limits: TorqueLimits, config: ControllerConfig
+    ) -> CascadeQPSolver:
+        return cls(
+            dims,
+            limits,
+            rank_tol=config.rank_tolerance,
+            max_iter=config.qp.max_iter,
+            eps_abs=config.qp.eps_abs,
+        )
 
     def _allocate(self, n: int) -> None:
         self.n = n
@@ -120,105 +213,96 @@ class CascadeQPSolver:
             self._qps.append(qp)
             self._warm.append(False)
 
-    def solve(self, terms: Sequence[Term], dynamics: Dynamics) -> Solution:
+    def reset(self) -> None:
+        """Forget the warm starts: the next tick solves every level cold."""
+        self._warm = [False] * len(self._warm)
+
+    def solve(
+        self, terms: Sequence[Term], dynamics: Dynamics, rows: AugmentedJacobians | None = None
+    ) -> Solution:
+        """The hierarchy's τ within the box; ``rows``: the tick's augmented Jacobians."""
         n = dynamics.M.shape[0]
         if self.n is None:
             self._allocate(n)
         if n != self.n or len(terms) != len(self.dims):
-            raise ValueError(
+            raise SolverError(
                 f"expected {len(self.dims)} terms for n = {self.n}, got {len(terms)} for n = {n}"
             )
         H = 0.5 * (dynamics.M_inv + dynamics.M_inv.T)  # (n, n) [1/(kg m²)]
-        zeros = [np.zeros(n) for _ in self.dims]
         if not all(np.all(np.isfinite(a)) for a in (H, dynamics.M_chol, dynamics.h)):
-            message = "level 1 not solved: non-finite dynamics (M⁻¹, its factor or ĥ)"
-            return Solution(np.zeros(n), zeros, False, message, [0] * len(zeros), [0] * len(zeros))
-        box = self.limits is not None
-        if box:  # box on τ, (n,) [N m]
-            lo, hi = self.limits.lower - dynamics.h, self.limits.upper - dynamics.h
+            return _invalid_dynamics(n, len(self.dims))
+        if rows is None:
+            rows = AugmentedJacobians([term.J for term in terms], dynamics.M_chol, self.rank_tol)
+        limits = self.limits
+        lo = hi = None
+        if limits is not None:  # box on τ, (n,) [N m]
+            lo, hi = limits.lower - dynamics.h, limits.upper - dynamics.h
         tau = np.zeros(n)
-        levels, iterations, dropped, notes = [], [], [], []
-        ok, failed = True, False
-        rows: list[np.ndarray] = []  # the J_j above, (m_j, n) each
+        results: list[_LevelResult] = []
+        dropped: list[int] = []
         tol_above = 0.0  # the largest QP tolerance of the levels above [N m]
+        failed = False
         for i, (term, qp) in enumerate(zip(terms, self._qps, strict=True)):
-            lb, ub = _level_box(lo, hi, tau, PIN_FACTOR * tol_above) if box else (None, None)
-            level = None if failed else self._level(term, rows, qp.model.n_eq, dynamics, H, tau)
-            rows.append(term.J)
-            g, A, free, k_dropped = level if level else (None, None, None, 0)
-            delta, its = None, 0
-            if level:
-                scale = _torque_scale(g, lb, ub)  # [N m]
-                tol_above = max(tol_above, self.eps_abs * scale)
-            if not failed and level is None:
-                notes.append(f"level {i + 1} not solved: non-finite J, F or acceleration")
-            elif not failed and (not box or np.all((free >= lb) & (free <= ub))):
-                # the unlimited optimum N_i g_i meets the box: it is the QP's exact solution
-                # (the box only removes points), so ProxSuite is not needed this tick; its next
-                # solve starts cold (its previous result is stale)
-                delta, its, self._warm[i] = free, 0, False
-            elif not failed:
-                delta, its, status = self._solve_level(i, H, g, A, lb, ub, self.eps_abs * scale)
-                if delta is None:
-                    notes.append(f"level {i + 1} not solved: ProxSuite {status} after {its} it")
-                elif box and np.abs(delta - free).max() > SATURATION_TOL * max(
-                    np.abs(free).max(), 1.0
-                ):
-                    notes.append(_saturation_note(i, delta - free, lo, hi))
-                    ok = ok and i > 0  # the top task not realised: say so in ok too
-            if delta is None:  # the fallback: keeps the levels above, meets the box
-                ok, failed = False, True
-                delta = np.zeros(n) if not box else np.clip(0.0, lb, ub)
-            levels.append(delta)
-            iterations.append(its)
-            dropped.append(k_dropped)
-            tau += delta
-        return Solution(tau, levels, ok, "; ".join(notes), iterations, dropped)
+            box = (
+                None
+                if lo is None or hi is None
+                else _level_box(lo, hi, tau, PIN_FACTOR * tol_above)
+            )
+            problem = None
+            if failed:
+                result = _LevelResult(None, LevelStatus.SKIPPED)
+            else:
+                problem = level_problem(term, rows.basis(i), H, dynamics.M_chol, qp.model.n_eq, box)
+                result = self._solve(i, problem, lo, hi)
+            if problem is not None:
+                tol_above = max(tol_above, self.eps_abs * problem.scale)
+            if result.delta is None:  # the fallback: keeps the levels above, meets the box
+                failed = True
+                result.delta = np.zeros(n) if box is None else np.clip(0.0, *box)
+            if problem is not None and self.recorder is not None:
+                self.recorder(i, problem, result.delta)
+            results.append(result)
+            dropped.append(problem.dropped if problem is not None else 0)
+            tau += result.delta
+        return _solution(tau, results, dropped)
 
-    def _level(self, term: Term, rows: list[np.ndarray], n_eq: int, dynamics, H, tau):
-        """Level data: g (n,) [N m], A (n_eq, n) = rows B M⁻¹/σ zero-padded (A M Aᵀ = I), the
-        unlimited solution N_i g (n,) [N m] and the dropped rows; None if an input is not finite."""
-        a = getattr(term, "acceleration", None)
-        # one reduction instead of one per array: a NaN or inf anywhere makes the sum non-finite
-        # (the rows above were checked at their own level)
-        total = term.J.sum() + term.F.sum() + (0.0 if a is None else a.sum())
-        if not np.isfinite(total):
-            return None
-        above = np.vstack(rows) if rows else None  # (Σ m_j, n)
-        F = feedforward_force(term, above, dynamics.M_chol, self.rank_tol)  # (m,)
-        g = term.J.T @ F
-        A, free, dropped = np.zeros((n_eq, H.shape[0])), g, 0
-        if above is not None:
-            basis = row_basis(above, dynamics.M_chol, self.rank_tol)
-            k, dropped = basis.rank, basis.dropped
-            if k:
-                A[:k] = (basis.B @ H) / basis.sigma[:, None]
-                free = g - basis.B.T @ ((basis.B @ (H @ g)) / basis.sigma**2)
-        return g, A, free, dropped
+    def _solve(self, i: int, problem: LevelProblem | None, lo, hi) -> _LevelResult:
+        """Level i's δ: the closed form where it meets the box, else ProxSuite's."""
+        if problem is None:
+            note = f"level {i + 1} not solved: non-finite J, F or acceleration"
+            return _LevelResult(None, LevelStatus.INVALID_INPUT, note=note)
+        if problem.free_is_feasible():
+            # the unlimited optimum N_i g_i meets the box: it is the QP's exact solution (the
+            # box only removes points), so ProxSuite is not needed this tick; its next solve
+            # starts cold (its previous result is stale)
+            self._warm[i] = False
+            return _LevelResult(problem.free, LevelStatus.SOLVED)
+        result = self._solve_level(i, problem, self.eps_abs * problem.scale)
+        if result.delta is not None:
+            change = result.delta - problem.free
+            if np.abs(change).max() > SATURATION_TOL * max(np.abs(problem.free).max(), 1.0):
+                result.status, result.note = (
+                    LevelStatus.SATURATED,
+                    _saturation_note(i, change, lo, hi),
+                )
+        return result
 
-    def _solve_level(
-        self, i: int, H: np.ndarray, g: np.ndarray, A: np.ndarray, lb, ub, eps: float
-    ) -> tuple[np.ndarray | None, int, str]:
-        """Solve level i's QP; return (δ, or None if not converged; Newton steps; status).
-
-        Initial guess, chosen on measured iterations (12 random binding sequences × 300 ticks
-        per stack): WARM_START_WITH_PREVIOUS_RESULT needs a median of 2–6 Newton steps per level
-        against 7–11 for a cold EQUALITY_CONSTRAINED_INITIAL_GUESS, but where the problem jumps
-        between ticks it stalled (2% of ticks unsolved, one solve ~2.5e5 steps). So the warm
-        start gets WARM_MAX_ITER outer iterations, then the level is solved cold after
-        ``cleanup`` (without it the failed attempt's penalties failed the cold solve as well:
-        39 against 3 unsolved ticks of 3,600). WARM_START with the previous x, y was no better
-        than cold, and the box duals z cannot be passed (ProxSuite takes n_in = 0 of them).
-        """
-        qp = self._qps[i]
-        args = (H, -H @ g, A, np.zeros(A.shape[0]), None, None, None)
+    def _solve_level(self, i: int, problem: LevelProblem, eps: float) -> _LevelResult:
+        """Solve level i's QP with ProxSuite: warm-started from the previous tick's result for
+        WARM_MAX_ITER outer iterations (where that result converged), then cold after
+        ``cleanup`` (without it a failed warm attempt fails the cold solve as well).
+        WARM_START_WITH_PREVIOUS_RESULT needs a few Newton steps where the problem moves
+        little between ticks, but can stall where it jumps; box duals cannot be passed as a
+        warm start (ProxSuite takes n_in = 0 of them)."""
+        qp, H, lb, ub = self._qps[i], problem.H, problem.lb, problem.ub
+        args = (H, -H @ problem.g, problem.A, np.zeros(problem.A.shape[0]), None, None, None)
         args += (lb, ub) if lb is not None else ()
         qp.settings.eps_abs = eps
         its, status = 0, ""
         for warm in (True, False) if self._warm[i] else (False,):
             if warm:
                 # the preconditioner of the previous tick is kept: the matrices change little
-                # from one tick to the next (32 → 5 us a level, same accuracy, measured)
+                # from one tick to the next (bench/README.md)
                 qp.update(*args, update_preconditioner=False)
                 qp.settings.initial_guess = _IG.WARM_START_WITH_PREVIOUS_RESULT
                 qp.settings.max_iter = WARM_MAX_ITER
@@ -232,11 +316,41 @@ class CascadeQPSolver:
             its, status = its + int(info.iter), info.status.name
             self._warm[i] = info.status == _SOLVED and bool(np.all(np.isfinite(x)))
             if self._warm[i]:
-                return (x.copy() if lb is None else np.clip(x, lb, ub)), its, status
-        return None, its, status
+                delta = x.copy() if lb is None else np.clip(x, lb, ub)
+                residuals = float(info.pri_res), float(info.dua_res)
+                return _LevelResult(delta, LevelStatus.SOLVED, its, *residuals)
+        note = f"level {i + 1} not solved: ProxSuite {status} after {its} it"
+        residuals = float(info.pri_res), float(info.dua_res)
+        return _LevelResult(None, LevelStatus.NOT_CONVERGED, its, *residuals, note=note)
 
 
-def _level_box(lo: np.ndarray, hi: np.ndarray, tau: np.ndarray, pin: float):
+def _solution(tau: np.ndarray, results: list[_LevelResult], dropped: list[int]) -> Solution:
+    levels = [r.delta for r in results if r.delta is not None]  # each has its δ or fallback
+    return Solution(
+        tau,
+        levels,
+        [r.status for r in results],
+        [r.iterations for r in results],
+        [r.primal_residual for r in results],
+        [r.dual_residual for r in results],
+        dropped,
+        "; ".join(r.note for r in results if r.note),
+    )
+
+
+def _invalid_dynamics(n: int, levels: int) -> Solution:
+    status = [LevelStatus.INVALID_INPUT] + [LevelStatus.SKIPPED] * (levels - 1)
+    message = "level 1 not solved: non-finite dynamics (M⁻¹, its factor or ĥ)"
+    zeros = [0] * levels
+    return Solution(
+        np.zeros(n), [np.zeros(n) for _ in range(levels)], status, zeros,
+        [0.0] * levels, [0.0] * levels, zeros, message,
+    )  # fmt: skip
+
+
+def _level_box(
+    lo: np.ndarray, hi: np.ndarray, tau: np.ndarray, pin: float
+) -> tuple[np.ndarray, np.ndarray]:
     """A level's box on δ [N m], ``lo − τ_{i−1} ≤ δ ≤ hi − τ_{i−1}``, with bounds within ``pin``
     of zero (or beyond it by rounding) set to zero; ``pin`` = 0 at level 1."""
     lb, ub = lo - tau, hi - tau  # (n,)
@@ -245,12 +359,13 @@ def _level_box(lo: np.ndarray, hi: np.ndarray, tau: np.ndarray, pin: float):
     return lb, ub
 
 
-def _torque_scale(g: np.ndarray, lb, ub) -> float:
+def _torque_scale(g: np.ndarray, lb: np.ndarray | None, ub: np.ndarray | None) -> float:
     """A level's torque scale [N m]: its own torque g, or how far its box is from δ = 0."""
-    return max(1.0, np.abs(g).max(), 0.0 if lb is None else np.abs(np.clip(0.0, lb, ub)).max())
+    box = 0.0 if lb is None or ub is None else float(np.abs(np.clip(0.0, lb, ub)).max())
+    return max(1.0, float(np.abs(g).max()), box)
 
 
-def _saturation_note(i: int, change: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> str:
+def _saturation_note(i: int, change: np.ndarray, lo, hi) -> str:
     """How much the limits moved level i's torque; at level 1, also where ĥ alone is outside."""
     note = f"level {i + 1} saturated: the limits move its torque by {np.abs(change).max():.3g} N m"
     outside = np.maximum(lo, -hi)  # (n,) [N m], > 0 where ĥ alone is outside a limit

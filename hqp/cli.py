@@ -126,7 +126,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _solver_name(name: str) -> str:
-    from .controller import SOLVERS
+    from .solver import SOLVERS
 
     if name not in SOLVERS:
         raise argparse.ArgumentTypeError(

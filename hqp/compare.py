@@ -9,8 +9,10 @@ import numpy as np
 
 from .config import Scenario
 from .run import RunResult, simulate, write_outputs
+from .solver import SOLVERS
 
-SOLVER_PAIR = ("projector", "cascade_qp")
+#: the paper's projector and the cascaded QP: the first two solvers of the registry
+SOLVER_PAIR = tuple(SOLVERS)[:2]
 
 
 def _max_abs_diff(a: np.ndarray, b: np.ndarray) -> float | None:

@@ -14,22 +14,19 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
+import pinocchio as pin
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
-from robots import RobotError, available_robots
+from robots import RobotDescription, RobotError, available_robots, load_robot
 from tasks import TASK_TYPES
 
 from .errors import ConfigError
+from .schema import Finite, NonNegative, Positive, Strict, Vec3
+from .solver import SOLVERS
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
-
-
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+#: (key path, message) of one problem with a scenario
+Problem = tuple[str, str]
 
 
 # -- robot ------------------------------------------------------------------------------------
@@ -155,8 +152,6 @@ class ControllerConfig(Strict):
     @field_validator("solver")
     @classmethod
     def _known_solver(cls, solver: str) -> str:
-        from .controller import SOLVERS
-
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r}; available: {', '.join(SOLVERS)}")
         return solver
@@ -310,28 +305,53 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario(data, source)
 
 
-def check_against_robot(scenario: Scenario, source: str) -> None:
-    """The checks that need the robot: sizes, frames, joint limits, reach."""
-    # Imported here: building the robot is the expensive part, and the schema does not need it.
-    from .build import build_robot, reach_sphere
+def build_robot(rc: RobotConfig) -> RobotDescription:
+    """The robot of a scenario: base placement, tool and armature applied to both models."""
+    return load_robot(
+        rc.model,
+        base_position=tuple(rc.base.position),
+        base_rpy_deg=tuple(rc.base.rpy_deg),
+        tool_length=rc.tool.length,
+        tool_radius=rc.tool.radius,
+        armature=rc.armature,
+    )
 
-    problems: list[tuple[str, str]] = []
+
+def reach_sphere(robot: RobotDescription) -> tuple[np.ndarray, float]:
+    """Centre (the A2 joint origin, W) [m] and radius [m] of a sphere that holds every tool-tip
+    position: the distance from A2 to the tool tip with the arm stretched (q = 0)."""
+    model = robot.pin_model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    shoulder = data.oMi[2].translation.copy()
+    tip = data.oMf[model.getFrameId("tool_tip")].translation
+    return shoulder, float(np.linalg.norm(tip - shoulder))
+
+
+def check_against_robot(scenario: Scenario, source: str) -> None:
+    """The checks that need the robot: sizes of per-joint lists, q0 in range, each task's own
+    checks (``Task.check``: frames, gain sizes), the trocar, the events; one ``ConfigError``
+    naming every problem."""
     rc = scenario.robot
     if rc.model not in available_robots():
-        raise ConfigError(
-            source,
-            [
-                (
-                    "robot.model",
-                    f"unknown robot {rc.model!r}; available: {', '.join(available_robots())}",
-                )
-            ],
-        )
+        message = f"unknown robot {rc.model!r}; available: {', '.join(available_robots())}"
+        raise ConfigError(source, [("robot.model", message)])
     try:
         robot = build_robot(rc)
     except RobotError as error:
         raise ConfigError(source, [("robot", str(error))]) from None
-    n = robot.nq
+    problems = [
+        *_robot_problems(scenario, robot),
+        *_stack_problems(scenario, robot),
+        *_scene_problems(scenario, robot),
+    ]
+    if problems:
+        raise ConfigError(source, problems)
+
+
+def _robot_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem]:
+    rc, n = scenario.robot, robot.nq
+    problems: list[Problem] = []
     if len(rc.q0_deg) != n:
         problems.append(("robot.q0_deg", f"expected {n} joint angles [deg], got {len(rc.q0_deg)}"))
     else:
@@ -348,62 +368,51 @@ def check_against_robot(scenario: Scenario, source: str) -> None:
         problems.append(
             ("robot.qdot0_deg_s", f"expected {n} joint velocities, got {len(rc.qdot0_deg_s)}")
         )
-    if isinstance(rc.armature, list) and len(rc.armature) != n:
-        problems.append(("robot.armature", f"expected one value or {n}, got {len(rc.armature)}"))
-    known = scenario.controller.compensation.joint_damping
-    if isinstance(known, list) and len(known) != n:
-        path = "controller.compensation.joint_damping"
-        problems.append((path, f"expected one value or {n}, got {len(known)}"))
-    if isinstance(rc.joint_damping, list) and len(rc.joint_damping) != n:
-        problems.append(
-            ("robot.joint_damping", f"expected one value or {n}, got {len(rc.joint_damping)}")
-        )
-    per_joint = rc.torque_limits.per_joint
-    if per_joint is not None and len(per_joint) != n:
-        problems.append(
-            ("robot.torque_limits.per_joint", f"expected {n} limits [N m], got {len(per_joint)}")
-        )
+    per_joint: list[tuple[str, Any, str]] = [
+        ("robot.armature", rc.armature, f"expected one value or {n}, got"),
+        ("controller.compensation.joint_damping", scenario.controller.compensation.joint_damping,
+         f"expected one value or {n}, got"),
+        ("robot.joint_damping", rc.joint_damping, f"expected one value or {n}, got"),
+        ("robot.torque_limits.per_joint", rc.torque_limits.per_joint,
+         f"expected {n} limits [N m], got"),
+    ]  # fmt: skip
+    for path, value, expected in per_joint:
+        if isinstance(value, list) and len(value) != n:
+            problems.append((path, f"{expected} {len(value)}"))
+    return problems
 
-    frames = {robot.pin_model.frames[i].name for i in range(robot.pin_model.nframes)}
-    needs_trocar = False
-    for i, task in enumerate(scenario.controller.stack):
-        where = f"controller.stack[{i}]"
-        frame = getattr(task, "frame", None)
-        if frame is not None and frame not in frames:
-            problems.append(
-                (
-                    f"{where}.frame",
-                    f"unknown frame {frame!r}; available: {', '.join(sorted(frames))}",
-                )
-            )
-        needs_trocar |= TASK_TYPES[task.type].needs_trocar
-        stiffness = getattr(task, "stiffness", None)
-        ref = getattr(task, "reference", None)
-        if task.type == "joint_compliance":
-            _check_size(problems, f"{where}.stiffness", stiffness, n)
-            if getattr(ref, "q_deg", None) is not None and len(ref.q_deg) != n:
-                problems.append(
-                    (f"{where}.reference.q_deg", f"expected {n} joint angles, got {len(ref.q_deg)}")
-                )
-        elif task.type == "cartesian_impedance":
-            _check_size(problems, f"{where}.stiffness", stiffness, 3)
-            _check_size(problems, f"{where}.damping", task.damping, 3)
+
+def _stack_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem]:
+    """Each task's own checks, with the entry's key path in front; the external compensation."""
+    stack = scenario.controller.stack
+    problems = [
+        (f"controller.stack[{i}].{path}", message)
+        for i, task in enumerate(stack)
+        for path, message in TASK_TYPES[task.type].check(task, robot)
+    ]
     external = scenario.controller.external_torque
-    if external is not None and external.compensate_levels >= len(scenario.controller.stack):
+    if external is not None and external.compensate_levels >= len(stack):
         problems.append(
             (
                 "controller.external_torque.compensate_levels",
-                f"must be below the number of levels ({len(scenario.controller.stack)}): the "
+                f"must be below the number of levels ({len(stack)}): the "
                 "lowest level has to absorb the collision",
             )
         )
-    if needs_trocar and scenario.scene.trocar is None:
+    return problems
+
+
+def _scene_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem]:
+    """The trocar (given where a task needs it, within reach) and the events."""
+    problems: list[Problem] = []
+    trocar = scenario.scene.trocar
+    if trocar is None and any(TASK_TYPES[t.type].needs_trocar for t in scenario.controller.stack):
         problems.append(
             ("scene.trocar", "the stack has an RCM task: give the trocar point [x, y, z] in m")
         )
-    if scenario.scene.trocar is not None:
+    if trocar is not None:
         shoulder, reach = reach_sphere(robot)
-        distance = float(np.linalg.norm(np.asarray(scenario.scene.trocar) - shoulder))
+        distance = float(np.linalg.norm(np.asarray(trocar) - shoulder))
         if distance > reach:
             problems.append(
                 (
@@ -422,16 +431,4 @@ def check_against_robot(scenario: Scenario, source: str) -> None:
             )
         if event.t_start >= scenario.simulation.duration:
             problems.append((f"events[{i}].t_start", "starts after the end of the simulation"))
-    if problems:
-        raise ConfigError(source, problems)
-
-
-def _check_size(problems: list, path: str, gain: Any, m: int) -> None:
-    if isinstance(gain, list) and len(gain) != m:
-        problems.append(
-            (
-                path,
-                f"expected a scalar, {m} diagonal values or a {m}x{m} matrix, "
-                f"got {len(gain)} entries",
-            )
-        )
+    return problems

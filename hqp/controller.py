@@ -1,42 +1,39 @@
 """The controller: state update, the stack's terms, a solver, and the compensation (eq. 2).
 
-    τ_c = τ + ĥ(q, q̇),   ĥ = Ĉ(q, q̇) q̇ + ĝ(q)   (from the controller's model, not the plant)
+    τ_c = τ + ĥ(q, q̇),   ĥ = Ĉ(q, q̇) q̇ + ĝ(q) (+ b q̇ + τ_comp)   (the controller's model)
 
 then clipped to the actuators' range (the actuator saturates anyway; the clipping is recorded
-so a run reports how often it happened).
+so a run reports how often it happened). One tick, in order: the measurement check (once),
+one ``RobotState.update``, each task's term, ĥ, the tick's ``AugmentedJacobians`` (each
+level's row basis, computed once and shared by the external-torque compensation and the
+solver), one ``Dynamics``, the solve.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tasks import Task, TaskTerm
-
 from .disturbance import ExternalTorqueCompensation
-from .errors import ControllerError
-from .linalg import DEFAULT_RANK_TOL
-from .solver import Dynamics, Solution, TorqueLimits
-from .state import RobotState, StateError
+from .errors import ControllerError, HqpError, MeasurementError, StateError
+from .linalg import AugmentedJacobians
+from .solver import Dynamics, Solution, Solver, TorqueLimits
+from .state import RobotState
 
-#: solver name (YAML ``controller.solver``) → "module:Class"; imported on first use so that a
-#: run with the projector does not import the QP solver.
-SOLVERS: dict[str, str] = {
-    "projector": "hqp.projector:ProjectorSolver",
-    "cascade_qp": "hqp.cascade:CascadeQPSolver",
-}
+if TYPE_CHECKING:
+    from tasks import Task, TaskTerm
 
-
-def solver_class(name: str) -> type:
-    """The class registered as ``name`` in ``SOLVERS``."""
-    if name not in SOLVERS:
-        raise ControllerError(f"unknown solver {name!r}; available: {', '.join(SOLVERS)}")
-    module, cls = SOLVERS[name].split(":")
-    return getattr(importlib.import_module(module), cls)
-
+__all__ = [
+    "Q_RANGE_TOLERANCE",
+    "VELOCITY_RANGE_FACTOR",
+    "ControlOutput",
+    "Controller",
+    "JointRanges",
+    "MeasurementError",
+]
 
 #: [rad] a measured q may lie this far outside the joint's range before the controller refuses
 #: it: the plant's joint limits are soft (a joint pressed into its stop passes it; 0.8 deg was
@@ -45,20 +42,6 @@ Q_RANGE_TOLERANCE = float(np.deg2rad(2.0))
 #: a measured |q̇| above this many times the data sheet's velocity limit is refused: the drives
 #: cannot reach it, so it is a sensor fault or a runaway (``hqp.run`` stops a run at 10x)
 VELOCITY_RANGE_FACTOR = 2.0
-
-
-class MeasurementError(StateError):
-    """A measured q [rad] or q̇ [rad/s] the controller refuses: not finite, or out of range.
-
-    Attributes:
-        quantity: "q" or "qdot".
-        joint: the joint's name (e.g. "A4").
-        value: the measured value [rad or rad/s].
-    """
-
-    def __init__(self, message: str, quantity: str, joint: str, value: float) -> None:
-        super().__init__(message)
-        self.quantity, self.joint, self.value = quantity, joint, value
 
 
 @dataclass(frozen=True)
@@ -72,15 +55,25 @@ class JointRanges:
     velocity: np.ndarray
     q_tolerance: float = Q_RANGE_TOLERANCE
     velocity_factor: float = VELOCITY_RANGE_FACTOR
+    # the bounds of the fast path, (n,) each, set by __post_init__
+    _lo: np.ndarray = field(init=False, repr=False)
+    _hi: np.ndarray = field(init=False, repr=False)
+    _vmax: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        # the bounds of the fast path, computed once: (n,) each
         object.__setattr__(self, "_lo", self.q_lower - self.q_tolerance)
         object.__setattr__(self, "_hi", self.q_upper + self.q_tolerance)
         object.__setattr__(self, "_vmax", self.velocity_factor * self.velocity)
 
-    def check(self, q: np.ndarray, qdot: np.ndarray) -> None:
-        """Raise ``StateError`` (wrong shape) or ``MeasurementError`` naming the first bad joint."""
+    def check(self, q, qdot) -> tuple[np.ndarray, np.ndarray]:
+        """q and qdot as float arrays, when they are measurements the controller may act on;
+        else ``StateError`` (not numbers, wrong shape) or ``MeasurementError`` naming the first
+        bad joint."""
+        try:
+            q, qdot = np.asarray(q, dtype=float), np.asarray(qdot, dtype=float)
+        except (TypeError, ValueError) as error:
+            n = len(self.names)
+            raise StateError(f"q and qdot must be arrays of {n} numbers: {error}") from None
         if (
             q.shape == self._lo.shape
             and qdot.shape == self._lo.shape
@@ -88,15 +81,21 @@ class JointRanges:
             and (q <= self._hi).all()
             and (np.abs(qdot) <= self._vmax).all()
         ):
-            return  # the usual tick: everything in range (NaN fails every comparison)
+            return q, qdot  # the usual tick: everything in range (NaN fails every comparison)
+        raise self._refusal(q, qdot)
+
+    def _refusal(self, q: np.ndarray, qdot: np.ndarray) -> StateError:
+        """The error for a measurement that failed the fast check of ``check``."""
         n = len(self.names)
         if q.shape != (n,) or qdot.shape != (n,):
-            raise StateError(f"expected q and qdot of shape ({n},), got {q.shape} and {qdot.shape}")
+            return StateError(
+                f"expected q and qdot of shape ({n},), got {q.shape} and {qdot.shape}"
+            )
         for quantity, x in (("q", q), ("qdot", qdot)):
             bad = ~np.isfinite(x)
             if np.any(bad):
                 j = int(np.argmax(bad))
-                raise MeasurementError(
+                return MeasurementError(
                     f"non-finite measurement: {quantity} of joint {self.names[j]} = {x[j]}",
                     quantity,
                     self.names[j],
@@ -106,7 +105,7 @@ class JointRanges:
         outside = (q < self.q_lower - tol) | (q > self.q_upper + tol)
         if np.any(outside):
             j = int(np.argmax(outside))
-            raise MeasurementError(
+            return MeasurementError(
                 f"measured q of joint {self.names[j]} = {np.rad2deg(q[j]):.2f} deg is outside "
                 f"its range [{np.rad2deg(self.q_lower[j]):g}, {np.rad2deg(self.q_upper[j]):g}] "
                 f"deg by more than {np.rad2deg(tol):g} deg",
@@ -114,29 +113,28 @@ class JointRanges:
                 self.names[j],
                 float(q[j]),
             )
-        fast = np.abs(qdot) > self.velocity_factor * self.velocity
-        if np.any(fast):
-            j = int(np.argmax(fast))
-            raise MeasurementError(
-                f"measured qdot of joint {self.names[j]} = {np.rad2deg(qdot[j]):.1f} deg/s is "
-                f"over {self.velocity_factor:g}x its velocity limit "
-                f"({np.rad2deg(self.velocity[j]):.0f} deg/s)",
-                "qdot",
-                self.names[j],
-                float(qdot[j]),
-            )
+        j = int(np.argmax(np.abs(qdot) > self._vmax))
+        return MeasurementError(
+            f"measured qdot of joint {self.names[j]} = {np.rad2deg(qdot[j]):.1f} deg/s is "
+            f"over {self.velocity_factor:g}x its velocity limit "
+            f"({np.rad2deg(self.velocity[j]):.0f} deg/s)",
+            "qdot",
+            self.names[j],
+            float(qdot[j]),
+        )
 
 
 @dataclass
 class ControlOutput:
-    """One tick's result.
+    """One tick's result. The terms' arrays may be views of the state, valid until the next
+    tick (``tasks.TaskTerm``): copy what you keep.
 
     Attributes:
         tau_c: (n,) commanded joint torque [N m], within the limits.
         tau: (n,) the hierarchy's task torque τ (eq. 3), before compensation and clipping.
-        h: (n,) the compensation ĥ added.
-        terms: each task's (J, F, error).
-        solution: the solver's answer (levels, status).
+        h: (n,) the compensation ĥ added [N m].
+        terms: each task's term: J, F, and what a log reads (reference, value, error).
+        solution: the solver's answer (levels, per-level status, iterations).
         clipped: whether τ + ĥ had to be clipped to the limits.
     """
 
@@ -154,25 +152,27 @@ class Controller:
     Args:
         state: the controller model's RobotState (frames and trocar registered).
         tasks: the stack, highest priority first.
-        solver: an object with ``solve(terms, dynamics) -> Solution``.
+        solver: a ``hqp.solver.Solver`` (``hqp.solver.build_solver``).
         limits: the joint-torque box on τ_c [N m].
         gravity, coriolis: which parts of ĥ to add (eq. 2).
-        external: optional compensation of the measured external torque (``hqp.disturbance``).
+        external: optional compensation of the external torque (``hqp.disturbance``).
         ranges: the joints' ranges; a measurement outside them is refused (``MeasurementError``)
-            instead of acted on. None: only non-finite values are refused (``RobotState``).
+            instead of acted on. None: only a wrong shape or a non-finite value is refused.
+        friction: (n,) viscous joint friction [N m s/rad] the controller knows and compensates
+            (ĥ += b q̇), or None.
     """
 
     def __init__(
         self,
         state: RobotState,
         tasks: Sequence[Task],
-        solver,
+        solver: Solver,
         limits: TorqueLimits,
         gravity: bool = True,
         coriolis: bool = True,
         external: ExternalTorqueCompensation | None = None,
-        rank_tol: float = DEFAULT_RANK_TOL,
         ranges: JointRanges | None = None,
+        friction: np.ndarray | None = None,
     ) -> None:
         self.state = state
         self.tasks = list(tasks)
@@ -181,8 +181,8 @@ class Controller:
         self.gravity = gravity
         self.coriolis = coriolis
         self.external = external
-        self.rank_tol = rank_tol
         self.ranges = ranges
+        self.friction = friction
         self.last: ControlOutput | None = None
 
     @property
@@ -190,14 +190,14 @@ class Controller:
         return [task.name for task in self.tasks]
 
     def reset(self) -> None:
+        """Forget everything of the previous ticks: latched references, the observer's
+        estimate, the QP warm starts."""
         for task in self.tasks:
             task.reset()
         if self.external is not None:
             self.external.reset()
+        self.solver.reset()
         self.last = None
-
-    #: (n,) viscous joint friction [N m s/rad] the controller compensates (ĥ += b q̇), or None
-    friction: np.ndarray | None = None
 
     def compensation(self) -> np.ndarray:
         """ĥ of eq. (2) from the updated state, plus the known joint friction b q̇ if any."""
@@ -217,35 +217,30 @@ class Controller:
         """The torque for time t [s], joint positions q [rad] and velocities qdot [rad/s].
 
         ``tau_ext`` is the measured external joint torque [N m]; it is needed (and only used)
-        when the controller compensates external torques. A measurement out of ``ranges``
-        raises ``MeasurementError`` (a ``ControllerError``): no torque is returned for it.
+        when the controller compensates a sensed external torque. Every refusal is a
+        ``ControllerError``: a measurement out of ``ranges`` (``MeasurementError``), a task or
+        solver that fails on this state. No torque is returned for a refused tick.
         """
         if self.ranges is not None:
-            self.ranges.check(np.asarray(q, dtype=float), np.asarray(qdot, dtype=float))
-        st = self.state.update(q, qdot)
+            q, qdot = self.ranges.check(q, qdot)
+        try:
+            return self._tick(t, q, qdot, tau_ext)
+        except HqpError:
+            raise
+        except (ValueError, ArithmeticError) as error:  # LinAlgError is a ValueError
+            raise ControllerError(
+                f"the {self.solver.name} controller failed at t = {t:.4f} s: "
+                f"{type(error).__name__}: {error}"
+            ) from error
+
+    def _tick(self, t: float, q, qdot, tau_ext) -> ControlOutput:
+        st = self.state.update(q, qdot, validate=self.ranges is None)
         terms = [task.compute(st, t) for task in self.tasks]
         h = self.compensation()
+        rows = AugmentedJacobians([term.J for term in terms], st.M_chol, self.solver.rank_tol)
         if self.external is not None:
-            if self.external.needs_measurement:
-                if tau_ext is None:
-                    raise ControllerError(
-                        "this controller compensates a measured external torque: pass tau_ext"
-                    )
-                tau_ext = np.asarray(tau_ext, dtype=float)
-                if tau_ext.shape != (st.n,) or not np.all(np.isfinite(tau_ext)):
-                    raise ControllerError(f"tau_ext must be {st.n} finite values, got {tau_ext}")
-                self.external.observe(tau_ext)
-            else:
-                previous = None if self.last is None else self.last.tau_c
-                self.external.observe_momentum(st.M, st.v, h, previous)
-            h = h + self.external.torque(terms, Dynamics(st.M, st.M_chol, st.M_inv, h))
-        dynamics = Dynamics(st.M, st.M_chol, st.M_inv, h)
-        try:
-            solution = self.solver.solve(terms, dynamics)
-        except np.linalg.LinAlgError as error:  # a non-finite task term reached an SVD
-            raise ControllerError(
-                f"the {self.solver.name} solver failed at t = {t:.4f} s: {error}"
-            ) from None
+            h = h + self._external_compensation(rows, h, tau_ext)
+        solution = self.solver.solve(terms, Dynamics(st.M, st.M_chol, st.M_inv, h), rows)
         tau_raw = solution.tau + h
         if not np.all(np.isfinite(tau_raw)):
             raise ControllerError(
@@ -255,6 +250,27 @@ class Controller:
         clipped = bool(np.any(np.abs(tau_c - tau_raw) > 1e-9))
         self.last = ControlOutput(tau_c, solution.tau, h, terms, solution, clipped)
         return self.last
+
+    def _external_compensation(
+        self, rows: AugmentedJacobians, h: np.ndarray, tau_ext: np.ndarray | None
+    ) -> np.ndarray:
+        """τ_comp: the external-torque estimate, updated with this tick's measurement, kept out
+        of the top levels (``hqp.disturbance``)."""
+        st, external = self.state, self.external
+        assert external is not None  # (only called with one)
+        if external.needs_measurement:
+            if tau_ext is None:
+                raise ControllerError(
+                    "this controller compensates a measured external torque: pass tau_ext"
+                )
+            tau_ext = np.asarray(tau_ext, dtype=float)
+            if tau_ext.shape != (st.n,) or not np.all(np.isfinite(tau_ext)):
+                raise ControllerError(f"tau_ext must be {st.n} finite values, got {tau_ext}")
+            external.observe(tau_ext)
+        else:
+            previous = None if self.last is None else self.last.tau_c
+            external.observe_momentum(st.M, st.v, h, previous)
+        return external.torque(rows, st.M_inv)
 
     def __call__(
         self, t: float, q: np.ndarray, qdot: np.ndarray, tau_ext: np.ndarray | None = None

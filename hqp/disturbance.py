@@ -15,12 +15,11 @@ the lower levels: the joint compliance yields to the collision and the tool does
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
-from .linalg import DEFAULT_RANK_TOL, row_basis
-from .solver import Dynamics, Term
+from .errors import ConfigError
+from .linalg import AugmentedJacobians
 
 
 class ExternalTorqueCompensation:
@@ -50,16 +49,15 @@ class ExternalTorqueCompensation:
         levels: int,
         observer_gain: float,
         period: float,
-        rank_tol: float = DEFAULT_RANK_TOL,
         estimator: str = "observer",
     ) -> None:
         if estimator not in ("observer", "sensor"):
-            raise ValueError(f"unknown estimator {estimator!r}: 'observer' or 'sensor'")
+            message = f"unknown estimator {estimator!r}: 'observer' or 'sensor'"
+            raise ConfigError("<controller>", [("controller.external_torque.estimator", message)])
         self.levels = levels
         self.gain = observer_gain
         self.period = period
         self.alpha = 1.0 - math.exp(-observer_gain * period)  # exact discretisation
-        self.rank_tol = rank_tol
         self.estimator = estimator
         self.estimate: np.ndarray | None = None
         self._previous: tuple[np.ndarray, ...] | None = None
@@ -97,13 +95,13 @@ class ExternalTorqueCompensation:
         self.estimate += self.alpha * (tau_ext - self.estimate)
         return self.estimate
 
-    def torque(self, terms: Sequence[Term], dynamics: Dynamics) -> np.ndarray:
-        """τ_comp [N m] for the current estimate."""
+    def torque(self, rows: AugmentedJacobians, M_inv: np.ndarray) -> np.ndarray:
+        """τ_comp [N m] for the current estimate; ``rows``: the tick's augmented Jacobians (the
+        row basis of the top ``levels`` levels is the one the solver uses below them)."""
         if self.estimate is None:
-            return np.zeros(dynamics.M.shape[0])
-        J_A = np.vstack([term.J for term in terms[: self.levels]])
-        basis = row_basis(J_A, dynamics.M_chol, self.rank_tol)
-        if basis.rank == 0:
+            return np.zeros(M_inv.shape[0])
+        basis = rows.basis(self.levels)
+        if basis is None or basis.rank == 0:
             return np.zeros_like(self.estimate)
-        y = basis.B @ (dynamics.M_inv @ self.estimate)
+        y = basis.B @ (M_inv @ self.estimate)
         return -basis.B.T @ (y / basis.sigma**2)

@@ -1,4 +1,17 @@
-"""The project's exceptions: one base class, each message says what to fix."""
+"""The project's exceptions: one base class, each message says what and where.
+
+    HqpError
+    ├── ConfigError (ValueError)       a scenario that does not describe a valid scenario
+    ├── TaskError (ValueError)         a task built or computed from bad inputs
+    ├── SolverError (ValueError)       a solver built with bad arguments (sizes, limits, options)
+    └── ControllerError (RuntimeError) the controller refuses to compute a torque this tick
+        └── StateError                 a measurement it cannot use (wrong shape, not finite)
+            └── MeasurementError       a measurement out of the joints' ranges
+
+``SweepError`` and ``BenchError`` (``hqp.sweep``, ``hqp.bench``) derive from ``HqpError`` too.
+The robot loader's ``robots.RobotError`` stays outside (``robots`` imports nothing of ``hqp``);
+loading a scenario turns it into a ``ConfigError``.
+"""
 
 from __future__ import annotations
 
@@ -25,5 +38,31 @@ class ConfigError(HqpError, ValueError):
         super().__init__("\n".join(lines))
 
 
+class TaskError(HqpError, ValueError):
+    """A task that cannot be built from its configuration, or cannot compute its term."""
+
+
+class SolverError(HqpError, ValueError):
+    """A solver, or its torque limits, built with arguments it cannot work with."""
+
+
 class ControllerError(HqpError, RuntimeError):
     """The controller refuses to compute a torque (bad measurement, failed solve)."""
+
+
+class StateError(ControllerError):
+    """A measurement the controller refuses to act on (non-finite or wrong shape)."""
+
+
+class MeasurementError(StateError):
+    """A measured q [rad] or q̇ [rad/s] the controller refuses: not finite, or out of range.
+
+    Attributes:
+        quantity: "q" or "qdot".
+        joint: the joint's name (e.g. "A4").
+        value: the measured value [rad or rad/s].
+    """
+
+    def __init__(self, message: str, quantity: str, joint: str, value: float) -> None:
+        super().__init__(message)
+        self.quantity, self.joint, self.value = quantity, joint, value

@@ -27,7 +27,9 @@ rather than ``np.linalg``'s (~1 us instead of ~4–5 us a call, same results to 
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,16 +119,16 @@ def nullspace_task_inertia(
     entirely (the tip's lateral motion with the tool tip at the trocar) get a bounded inertia
     instead of an infinite one.
 
-    ``basis``: ``row_basis(J_above, M_chol, rank_tol)`` if the caller has it already.
+    ``basis``: ``row_basis(J_above, M_chol, rank_tol)`` if the caller has it already (then
+    ``J_above`` is not read).
     """
     J_white = whiten(J, M_chol)
     P = J_white
-    if J_above is not None and J_above.shape[0]:
-        if basis is None:
-            basis = row_basis(J_above, M_chol, rank_tol)
-        if basis.rank:
-            W = whiten(basis.B, M_chol) / basis.sigma[:, None]  # (k, n), orthonormal rows
-            P = P - (P @ W.T) @ W
+    if basis is None and J_above is not None and J_above.shape[0]:
+        basis = row_basis(J_above, M_chol, rank_tol)
+    if basis is not None and basis.rank:
+        W = whiten(basis.B, M_chol) / basis.sigma[:, None]  # (k, n), orthonormal rows
+        P = P - (P @ W.T) @ W
     w, V = np.linalg.eigh(P @ P.T)
     scale = max(float(np.linalg.eigvalsh(J_white @ J_white.T).max()), 1e-300)
     mu = damping * scale
@@ -135,22 +137,63 @@ def nullspace_task_inertia(
 
 
 def feedforward_force(
-    term,
-    J_above: np.ndarray | None,
+    J: np.ndarray,
+    F: np.ndarray,
+    acceleration: np.ndarray,
     M_chol: np.ndarray,
-    rank_tol: float = DEFAULT_RANK_TOL,
-    basis: RowBasis | None = None,
+    basis: RowBasis | None,
 ) -> np.ndarray:
-    """The level's force with its feed-forward acceleration a_i = ``term.acceleration``:
+    """A level's force with its feed-forward acceleration a_i (m,) [task units / s²]:
 
         F_i + Λ_{i|N} a_i        (a_i = ẍ_d − J̇q̇)
 
     so that the level's own projected torque gives the task the reference's acceleration.
-    Cancelling also the acceleration the levels above cause, −Λ_{i|N} J_i M⁻¹ τ_{<i}, was tried
-    and destabilised the closed loop (see the README).
-    ``basis``: ``row_basis(J_above, M_chol, rank_tol)`` if the caller has it already.
+    ``basis``: the row basis of the levels above (``AugmentedJacobians.basis``), None at the
+    top level. Cancelling also the acceleration the levels above cause, −Λ_{i|N} J_i M⁻¹ τ_{<i},
+    was tried and destabilised the closed loop (see the README).
     """
-    if getattr(term, "acceleration", None) is None:
-        return term.F
-    Lambda = nullspace_task_inertia(term.J, J_above, M_chol, rank_tol=rank_tol, basis=basis)
-    return term.F + Lambda @ term.acceleration
+    Lambda = nullspace_task_inertia(J, None, M_chol, basis=basis)
+    return F + Lambda @ acceleration
+
+
+class AugmentedJacobians:
+    """The augmented Jacobian above each level of one tick's stack, and its row basis, each
+    computed once and shared by whoever needs it (the solver, the external-torque compensation).
+
+    Level i (0-based) has ``J_A = [J_0; …; J_{i−1}]`` above it: ``above(i)`` is that (r_i, n)
+    block of one stacked array, ``basis(i)`` its ``row_basis`` (None at the top level, where
+    nothing is above), computed on first use and kept for the tick.
+
+    Args:
+        jacobians: each level's J_i (m_i, n), highest priority first.
+        M_chol: (n, n) lower Cholesky factor of M.
+        rank_tol: ``row_basis``'s relative threshold.
+    """
+
+    def __init__(
+        self,
+        jacobians: Sequence[np.ndarray],
+        M_chol: np.ndarray,
+        rank_tol: float = DEFAULT_RANK_TOL,
+    ) -> None:
+        self.M_chol, self.rank_tol = M_chol, rank_tol
+        self.stacked = np.concatenate(jacobians) if len(jacobians) else np.zeros((0, 0))
+        self._ends = [0, *itertools.accumulate(J.shape[0] for J in jacobians)]
+        self._bases: dict[int, RowBasis] = {}
+
+    @property
+    def levels(self) -> int:
+        return len(self._ends) - 1
+
+    def above(self, i: int) -> np.ndarray:
+        """(r_i, n) rows of the levels above level i (a view; (0, n) at the top)."""
+        return self.stacked[: self._ends[i]]
+
+    def basis(self, i: int) -> RowBasis | None:
+        """``row_basis(above(i))``; None for i = 0."""
+        if i == 0:
+            return None
+        basis = self._bases.get(i)
+        if basis is None:
+            basis = self._bases[i] = row_basis(self.above(i), self.M_chol, self.rank_tol)
+        return basis

@@ -5,25 +5,28 @@
 
 with Λ_A the truncated inverse of ``hqp.linalg`` (rank-deficient levels are well defined).
 N_i is never formed: ``N_i g = g − Bᵀ diag(σ⁻²) B M⁻¹ g`` with B the independent rows of J_A.
-A level that carries a feed-forward acceleration gets ``F_i + Λ_{i|N}(a_i − J_i M⁻¹ τ_{<i})``
+A level that carries a feed-forward acceleration gets ``F_i + Λ_{i|N} a_i``
 (``hqp.linalg.feedforward_force``) in place of F_i.
 
 The projector knows no torque limits: the controller clips τ_c to the actuators' range, which
 keeps the command feasible but no longer respects the hierarchy (see ``hqp.cascade``).
 
-Speed: J_A grows in one buffer allocated once (instead of ``np.vstack`` per level), each level's
-row basis is computed once and shared with the feed-forward term, and the loop reads
-attributes once; the arithmetic is the same, term for term.
+Each level's row basis comes from the tick's ``AugmentedJacobians`` (computed once, shared
+with the feed-forward term and the external-torque compensation).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .linalg import DEFAULT_RANK_TOL, feedforward_force, row_basis
-from .solver import Dynamics, Solution, Term, TorqueLimits
+from .linalg import DEFAULT_RANK_TOL, AugmentedJacobians, feedforward_force
+from .solver import Dynamics, LevelStatus, Solution, Term, TorqueLimits
+
+if TYPE_CHECKING:
+    from .config import ControllerConfig
 
 
 class ProjectorSolver:
@@ -36,6 +39,7 @@ class ProjectorSolver:
     """
 
     name = "projector"
+    short_name = "projector"
 
     def __init__(
         self,
@@ -45,26 +49,31 @@ class ProjectorSolver:
     ) -> None:
         self.dims = list(dims)
         self.rank_tol = rank_tol
-        self._stack = np.zeros((sum(self.dims), 0))  # J_A = [J_1; …] of a tick, rows filled in turn
 
-    def solve(self, terms: Sequence[Term], dynamics: Dynamics) -> Solution:
-        M_chol, M_inv, rank_tol = dynamics.M_chol, dynamics.M_inv, self.rank_tol
-        n = M_inv.shape[0]
-        if self._stack.shape[1] != n:
-            self._stack = np.zeros((sum(self.dims), n))
-        stack = self._stack
-        tau = np.zeros(n)
+    @classmethod
+    def from_config(
+        cls, dims: Sequence[int], limits: TorqueLimits, config: ControllerConfig
+    ) -> ProjectorSolver:
+        return cls(dims, limits, rank_tol=config.rank_tolerance)
+
+    def reset(self) -> None:
+        """Nothing to forget: the projector keeps no state between ticks."""
+
+    def solve(
+        self, terms: Sequence[Term], dynamics: Dynamics, rows: AugmentedJacobians | None = None
+    ) -> Solution:
+        """τ of eqs. (3)–(5); ``rows``: the tick's augmented Jacobians, if the caller has them."""
+        M_chol, M_inv = dynamics.M_chol, dynamics.M_inv
+        if rows is None:
+            rows = AugmentedJacobians([term.J for term in terms], M_chol, self.rank_tol)
+        tau = np.zeros(M_inv.shape[0])
         levels, dropped = [], []
-        r = 0  # rows of J_A filled: the levels above this one
-        for term in terms:
-            J = term.J
-            above = stack[:r] if r else None
-            basis = row_basis(above, M_chol, rank_tol) if r else None
-            if getattr(term, "acceleration", None) is None:
-                F = term.F  # what feedforward_force returns then, without the call
-            else:
-                F = feedforward_force(term, above, M_chol, rank_tol, basis)
-            g = J.T @ F
+        for i, term in enumerate(terms):
+            basis = rows.basis(i)
+            F = term.F
+            if term.acceleration is not None:
+                F = feedforward_force(term.J, F, term.acceleration, M_chol, basis)
+            g = term.J.T @ F
             if basis is not None and basis.rank:
                 B = basis.B
                 y = B @ (M_inv @ g)
@@ -72,9 +81,7 @@ class ProjectorSolver:
             levels.append(g)
             dropped.append(basis.dropped if basis is not None else 0)
             tau += g
-            m = J.shape[0]
-            if r + m > stack.shape[0]:  # terms larger than ``dims`` said: grow the buffer
-                stack = self._stack = np.vstack([stack[:r], np.zeros((r + m, n))])
-            stack[r : r + m] = J
-            r += m
-        return Solution(tau, levels, True, "", [0] * len(levels), dropped)
+        k = len(levels)
+        return Solution(
+            tau, levels, [LevelStatus.SOLVED] * k, [0] * k, [0.0] * k, [0.0] * k, dropped
+        )

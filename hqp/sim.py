@@ -226,6 +226,18 @@ class Plant:
             tau += sign * self._jacp[:, self.dof_adr].T @ f_world
         return tau
 
+    def collision_record(self) -> list[dict]:
+        """How each obstacle placed so far was placed: link, lever arm [m], stiffness [N/m]."""
+        return [
+            {
+                "link": ob.event.link,
+                "lever_arm_m": float(ob.lever_arm),
+                "stiffness_n_per_m": float(ob.stiffness),
+            }
+            for ob in self.obstacles
+            if ob.placed
+        ]
+
     def step(self, tau_c: np.ndarray, substeps: int, t: float) -> None:
         """Hold tau_c [N m] for ``substeps`` physics steps (zero-order hold)."""
         self.data.ctrl[self.robot_actuators] = tau_c

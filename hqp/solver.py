@@ -1,26 +1,57 @@
-"""What every solver takes and returns, and the registry of solvers.
+"""The solver contract: what every solver reads and returns, and the one registry of solvers.
 
-A solver knows nothing of robots, tasks or MuJoCo: it receives, per tick, the stack's terms
-(anything with a Jacobian ``J`` (m_i, n) and a force ``F`` (m_i,), highest priority first) and
-the controller model's dynamics, and returns the task torque τ of eq. (3). The controller adds
-the compensation ĥ = Ĉ q̇ + ĝ (eq. 2) and sends τ_c = τ + ĥ.
+A solver knows nothing of robots, tasks or MuJoCo. Per tick it receives the stack's terms
+(``Term``: a Jacobian, a force and an optional feed-forward acceleration, highest priority
+first), the controller model's ``Dynamics`` and, from the controller, the tick's
+``AugmentedJacobians`` (each level's row basis, computed once per tick and shared with the
+external-torque compensation). It returns a ``Solution``: the task torque τ of eq. (3) and a
+``LevelStatus`` per level. The controller adds the compensation ĥ and sends τ_c = τ + ĥ.
 
-A new solver is one module defining a class with ``name``, ``__init__(dims, limits, options)``
-and ``solve(terms, dynamics)``, plus one line in ``hqp.solvers.SOLVERS``.
+A new solver is one module with a class that has ``name``, ``short_name``,
+``from_config(dims, limits, controller_config)`` and ``solve(terms, dynamics, rows=None)``,
+plus one line in ``SOLVERS``. Everything that names a solver (the YAML schema, the CLI,
+``compare``, ``bench``, ``sweep``) reads ``SOLVERS``; every solver is built by ``build_solver``.
 """
 
 from __future__ import annotations
 
+import enum
+import importlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from .errors import SolverError
+from .linalg import AugmentedJacobians
+
+if TYPE_CHECKING:
+    from .config import ControllerConfig
+
+#: YAML ``controller.solver`` name → "module:Class", imported on first use (a run with the
+#: projector does not import ProxSuite).
+SOLVERS: dict[str, str] = {
+    "projector": "hqp.projector:ProjectorSolver",
+    "cascade_qp": "hqp.cascade:CascadeQPSolver",
+}
+
 
 class Term(Protocol):
-    J: np.ndarray  # (m, n)
-    F: np.ndarray  # (m,)
+    """Everything a solver reads of a task's term (``tasks.TaskTerm`` has these and more)."""
+
+    @property
+    def J(self) -> np.ndarray:
+        """(m, n) task Jacobian."""
+
+    @property
+    def F(self) -> np.ndarray:
+        """(m,) task force (the impedance law's output)."""
+
+    @property
+    def acceleration(self) -> np.ndarray | None:
+        """(m,) feed-forward task acceleration ẍ_d − J̇q̇, or None: the solvers then add
+        Λ_{i|N} a to F (``hqp.linalg.feedforward_force``)."""
 
 
 @dataclass(frozen=True)
@@ -31,7 +62,9 @@ class Dynamics:
         M: (n, n) joint-space inertia [kg m²].
         M_chol: (n, n) lower Cholesky factor L of M = L Lᵀ.
         M_inv: (n, n) M⁻¹.
-        h: (n,) Ĉ(q, q̇) q̇ + ĝ(q) [N m].
+        h: (n,) ĥ [N m], the torque the controller adds to the hierarchy's τ: Ĉ(q, q̇) q̇ + ĝ(q)
+            (eq. 2, each part only when compensated), the known joint friction b q̇, and the
+            external-torque compensation τ_comp (``hqp.disturbance``).
     """
 
     M: np.ndarray
@@ -49,7 +82,24 @@ class TorqueLimits:
 
     def __post_init__(self) -> None:
         if self.lower.shape != self.upper.shape or np.any(self.lower >= self.upper):
-            raise ValueError("torque limits need lower < upper for every joint")
+            raise SolverError(
+                f"torque limits need lower < upper for every joint, got lower {self.lower} "
+                f"and upper {self.upper} [N m]"
+            )
+
+
+class LevelStatus(enum.Enum):
+    """How one level of the hierarchy was solved this tick."""
+
+    SOLVED = "solved"  # the level's torque is its exact (or QP-optimal) share
+    SATURATED = "saturated"  # solved, but the torque limits moved it from its unlimited value
+    NOT_CONVERGED = "not converged"  # the QP did not converge: fallback δ = 0 (level 1: the box)
+    INVALID_INPUT = "invalid input"  # a non-finite J, F, acceleration or dynamics: fallback
+    SKIPPED = "skipped"  # below a level that failed: δ = 0, the levels above are kept
+
+    @property
+    def failed(self) -> bool:
+        return self in (LevelStatus.NOT_CONVERGED, LevelStatus.INVALID_INPUT)
 
 
 @dataclass
@@ -58,22 +108,65 @@ class Solution:
 
     Attributes:
         tau: (n,) task torque τ of eq. (3) [N m] (compensation not included).
-        levels: per level, the torque δ_i it adds (τ = Σ δ_i).
-        ok: False when a level could not be solved; ``message`` says why.
-        iterations: per level, the QP iterations (0 for closed-form solvers).
+        levels: per level, the torque δ_i it adds (τ = Σ δ_i) [N m].
+        status: per level, a ``LevelStatus``.
+        iterations: per level, the QP's Newton steps (0 for a closed-form level).
+        primal_residuals: per level, the QP's primal residual [N m] (0 for a closed form).
+        dual_residuals: per level, the QP's dual residual [rad/s²] (0 for a closed form).
         rank_dropped: per level, how many rows of the augmented Jacobian above it were
-            dependent and dropped (see ``hqp.linalg``).
+            dependent and dropped (``hqp.linalg.row_basis``).
+        message: for people: what saturated or failed, where ("" when all levels solved).
     """
 
     tau: np.ndarray
     levels: list[np.ndarray] = field(default_factory=list)
-    ok: bool = True
-    message: str = ""
+    status: list[LevelStatus] = field(default_factory=list)
     iterations: list[int] = field(default_factory=list)
+    primal_residuals: list[float] = field(default_factory=list)
+    dual_residuals: list[float] = field(default_factory=list)
     rank_dropped: list[int] = field(default_factory=list)
+    message: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """Every level solved (saturation of a lower level is the designed behaviour), and the
+        top level realised (not saturated)."""
+        return not any(s.failed or s is LevelStatus.SKIPPED for s in self.status) and (
+            not self.status or self.status[0] is not LevelStatus.SATURATED
+        )
+
+    @property
+    def solved(self) -> bool:
+        """No level failed or was skipped: each δ_i is its level's answer, not a fallback."""
+        return not any(s.failed or s is LevelStatus.SKIPPED for s in self.status)
 
 
 class Solver(Protocol):
-    name: str
+    """What the controller calls (``hqp.projector.ProjectorSolver``, ``hqp.cascade``)."""
 
-    def solve(self, terms: Sequence[Term], dynamics: Dynamics) -> Solution: ...
+    name: str
+    short_name: str
+    rank_tol: float
+
+    def solve(
+        self, terms: Sequence[Term], dynamics: Dynamics, rows: AugmentedJacobians | None = None
+    ) -> Solution: ...
+
+    def reset(self) -> None: ...
+
+
+def solver_class(name: str) -> Any:
+    """The class registered as ``name`` in ``SOLVERS``."""
+    if name not in SOLVERS:
+        raise SolverError(f"unknown solver {name!r}; available: {', '.join(SOLVERS)}")
+    module, cls = SOLVERS[name].split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def build_solver(
+    name: str, dims: Sequence[int], limits: TorqueLimits, config: ControllerConfig
+) -> Solver:
+    """The solver ``name`` for levels of dimensions ``dims``, from the scenario's
+    ``controller`` section (each solver reads the options it has)."""
+    solver: Solver = solver_class(name).from_config(dims, limits, config)
+    return solver

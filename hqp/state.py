@@ -36,14 +36,12 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
-from .errors import ControllerError
+from .errors import ControllerError, StateError
+
+__all__ = ["FLANGE", "TOOL_TIP", "RobotState", "ShaftGeometry", "StateError", "skew"]
 
 TOOL_TIP = "tool_tip"
 FLANGE = "flange"
-
-
-class StateError(ControllerError):
-    """A measurement the controller refuses to act on (non-finite or wrong shape)."""
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -144,18 +142,13 @@ class RobotState:
         self._zeros = np.zeros(self.n)
 
     # -- the tick ---------------------------------------------------------------------------
-    def update(self, q: np.ndarray, v: np.ndarray) -> RobotState:
-        """Recompute everything for joint positions q [rad] and velocities v [rad/s]."""
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
-        if q.shape != (self.n,) or v.shape != (self.n,):
-            raise StateError(
-                f"expected q and qdot of shape ({self.n},), got {q.shape} and {v.shape}"
-            )
-        # x·0 is 0 for a finite x and NaN for NaN or ±inf: one dot product per vector tests
-        # all its entries (np.isfinite(...).all() costs twice as much)
-        if not math.isfinite(q @ self._zeros + v @ self._zeros):
-            raise StateError(f"non-finite measurement: q={q}, qdot={v}")
+    def update(self, q: np.ndarray, v: np.ndarray, *, validate: bool = True) -> RobotState:
+        """Recompute everything for joint positions q [rad] and velocities v [rad/s].
+
+        ``validate=False``: the caller has checked that q and v are finite float arrays of
+        shape (n,) (the controller does, once per tick, against the joints' ranges)."""
+        if validate:
+            q, v = self._validated(q, v)
         model, data = self.model, self.data
         self.q[:] = q
         self.v[:] = v
@@ -166,7 +159,9 @@ class RobotState:
         # trtri for L⁻¹; M⁻¹ = L⁻ᵀ L⁻¹ is exactly symmetric.
         L, info = lapack.dpotrf(self.M, lower=1)
         if info:
-            raise np.linalg.LinAlgError("Matrix is not positive definite")
+            raise ControllerError(
+                f"the model's joint-space inertia M(q) is not positive definite at q = {self.q}"
+            )
         L_inv, _ = lapack.dtrtri(L, lower=1)  # L is non-singular: potrf succeeded
         self.M_chol = L
         self.M_inv = L_inv.T @ L_inv
@@ -175,6 +170,22 @@ class RobotState:
         if self.trocar is not None:
             self._update_shaft()
         return self
+
+    def _validated(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+        """q, v as float arrays of shape (n,) with finite entries, else ``StateError``."""
+        try:
+            q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        except (TypeError, ValueError) as error:
+            raise StateError(f"q and qdot must be arrays of {self.n} numbers: {error}") from None
+        if q.shape != (self.n,) or v.shape != (self.n,):
+            raise StateError(
+                f"expected q and qdot of shape ({self.n},), got {q.shape} and {v.shape}"
+            )
+        # x·0 is 0 for a finite x and NaN for NaN or ±inf: one dot product per vector tests
+        # all its entries (np.isfinite(...).all() costs twice as much)
+        if not math.isfinite(q @ self._zeros + v @ self._zeros):
+            raise StateError(f"non-finite measurement: q={q}, qdot={v}")
+        return q, v
 
     def _update_shaft(self) -> None:
         R, p_tip = self._rotations[TOOL_TIP], self._positions[TOOL_TIP]

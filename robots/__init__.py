@@ -94,20 +94,58 @@ def load_robot(
     Raises:
         RobotError: unknown robot, or an argument of the wrong shape or sign.
     """
+    position, rotation = _check_placement(name, base_position, base_rpy_deg)
+    _check_tool(tool_length, tool_radius)
+
+    root = ET.parse(_ROOT / name / f"{name}.xml").getroot()
+    joints = [j for j in root.iter("joint") if j.get("name")]
+    joint_names = tuple(j.get("name", "") for j in joints)
+    arm = _armature(armature, len(joints))
+    xml = _edit_mjcf(root, joints, arm, position, rotation, tool_length, tool_radius)
+    mj = _read_mujoco(name, xml, joint_names)
+    model = _build_pinocchio(name, xml, pin.SE3(rotation, position), mj, arm, joint_names)
+
+    return RobotDescription(
+        name=name,
+        joint_names=joint_names,
+        link_names=mj.link_names,
+        q_lower=_ro(mj.q_lower),
+        q_upper=_ro(mj.q_upper),
+        velocity_limits=_ro(mj.velocity),
+        torque_limits=_ro(mj.torque),
+        q_home=_ro(mj.q_home),
+        base_position=_ro(position),
+        base_rotation=_ro(rotation),
+        tool_length=float(tool_length),
+        tool_radius=float(tool_radius),
+        armature=_ro(arm),
+        mjcf_xml=xml,
+        pin_model=model,
+    )
+
+
+def _check_placement(
+    name: str, base_position: Sequence[float], base_rpy_deg: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Check the robot's name and base pose; return the base position and rotation."""
     robots = available_robots()
     if name not in robots:
         raise RobotError(f"unknown robot {name!r}; available robots: {', '.join(robots)}")
     position = _vector("base_position", base_position, 3)
     rpy = np.deg2rad(_vector("base_rpy_deg", base_rpy_deg, 3))
+    return position, pin.rpy.rpyToMatrix(*rpy)
+
+
+def _check_tool(tool_length: float, tool_radius: float) -> None:
+    """RobotError unless the tool's length and radius are positive finite numbers."""
     for key, value in (("tool_length", tool_length), ("tool_radius", tool_radius)):
         number = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
         if not (number and np.isfinite(value) and value > 0):
             raise RobotError(f"{key} must be a positive number of metres, got {value!r}")
-    rotation = pin.rpy.rpyToMatrix(*rpy)
 
-    root = ET.parse(_ROOT / name / f"{name}.xml").getroot()
-    joints = [j for j in root.iter("joint") if j.get("name")]
-    n = len(joints)
+
+def _armature(armature: float | Sequence[float], n: int) -> np.ndarray:
+    """``armature`` as n non-negative finite numbers (a scalar is repeated), else RobotError."""
     try:
         arm = np.array(armature, dtype=float)
     except (TypeError, ValueError):
@@ -118,27 +156,64 @@ def load_robot(
             f"armature must be a non-negative scalar or a sequence of {n} non-negative "
             f"numbers (kg m^2), got {armature!r}"
         )
+    return arm
 
-    # Edit the robot's MJCF: base pose, armature, tool shaft and tip site on the flange's body.
-    base = root.find("worldbody/body")
+
+def _edit_mjcf(
+    root: ET.Element,
+    joints: Sequence[ET.Element],
+    arm: np.ndarray,
+    position: np.ndarray,
+    rotation: np.ndarray,
+    tool_length: float,
+    tool_radius: float,
+) -> str:
+    """Edit the robot's MJCF (in place): base pose, armature, tool shaft and tip site on the
+    flange's body; return it as text."""
+    base = _find(root, "worldbody/body", "base body (first body under worldbody)")
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, rotation.ravel())
     base.set("pos", _fmt(position))
     base.set("quat", _fmt(quat))
     for joint, a in zip(joints, arm, strict=True):
         joint.set("armature", repr(float(a)))
-    flange = root.find(f".//site[@name='{_FLANGE_SITE}']/..")
-    site = flange.find(f"site[@name='{_FLANGE_SITE}']")  # parallel to its body (no quat)
-    flange_pos = np.array([float(x) for x in site.get("pos", "0 0 0").split()])
+    flange = _find(root, f".//site[@name='{_FLANGE_SITE}']/..", f"site named {_FLANGE_SITE!r}")
+    site = _find(flange, f"site[@name='{_FLANGE_SITE}']", f"site named {_FLANGE_SITE!r}")
+    flange_pos = np.array([float(x) for x in site.get("pos", "0 0 0").split()])  # no quat
     tip = flange_pos + np.array([0.0, 0.0, tool_length])
     shaft = {"name": "tool_shaft", "type": "capsule", "fromto": _fmt([*flange_pos, *tip])}
     shaft |= {"size": repr(float(tool_radius)), "contype": "0", "conaffinity": "0", "group": "1"}
     ET.SubElement(flange, "geom", shaft)  # massless: every link has an explicit <inertial>
     ET.SubElement(flange, "site", name="tool_tip", pos=_fmt(tip))
-    xml = ET.tostring(root, encoding="unicode")
+    return ET.tostring(root, encoding="unicode")
 
+
+def _find(element: ET.Element, path: str, what: str) -> ET.Element:
+    """The first element at ``path`` below ``element``, or RobotError naming ``what``."""
+    found = element.find(path)
+    if found is None:
+        raise RobotError(f"the robot's MJCF has no {what}")
+    return found
+
+
+@dataclass(frozen=True, eq=False)
+class _MujocoRobot:
+    """What the loader reads from the compiled MuJoCo model (arrays in the order of q)."""
+
+    q_lower: np.ndarray  # (n,) rad
+    q_upper: np.ndarray  # (n,) rad
+    velocity: np.ndarray  # (n,) rad/s, the numeric "velocity_limits"
+    torque: np.ndarray  # (n,) N m, upper end of the symmetric actuator ctrlranges
+    q_home: np.ndarray  # (n,) rad, the "home" keyframe
+    link_names: tuple[str, ...]  # bodies but the world, base first
+    gravity: np.ndarray  # (3,) m/s^2
+
+
+def _read_mujoco(name: str, xml: str, joint_names: Sequence[str]) -> _MujocoRobot:
+    """Compile ``xml`` with MuJoCo and read the joint limits, home pose and links from it."""
+    n = len(joint_names)
     mj = mujoco.MjModel.from_xml_string(xml)
-    ids = {t: [_id(mj, t, j.get("name")) for j in joints] for t in ("joint", "actuator")}
+    ids = {t: [_id(mj, t, j) for j in joint_names] for t in ("joint", "actuator")}
     vel = _id(mj, "numeric", "velocity_limits")
     key = _id(mj, "key", "home")
     if mj.nq != n or any(mj.jnt_type[i] != mujoco.mjtJoint.mjJNT_HINGE for i in ids["joint"]):
@@ -148,37 +223,40 @@ def load_robot(
     velocity = mj.numeric(vel).data.copy()
     if np.any(ctrl[:, 0] != -ctrl[:, 1]) or velocity.shape != (n,):
         raise RobotError(f"{name}: needs symmetric ctrlranges and {n} velocity_limits")
-    link_names = tuple(mj.body(i).name for i in range(1, mj.nbody))
+    return _MujocoRobot(
+        q_lower=q_lower,
+        q_upper=q_upper,
+        velocity=velocity,
+        torque=ctrl[:, 1].copy(),
+        q_home=mj.key_qpos[key].copy(),
+        link_names=tuple(mj.body(i).name for i in range(1, mj.nbody)),
+        gravity=mj.opt.gravity.copy(),
+    )
 
-    model = _pinocchio_model(xml, pin.SE3(rotation, position), link_names[0])
-    model.lowerPositionLimit, model.upperPositionLimit = q_lower, q_upper
-    model.velocityLimit, model.effortLimit = velocity, ctrl[:, 1].copy()
+
+def _build_pinocchio(
+    name: str,
+    xml: str,
+    base: pin.SE3,
+    mj: _MujocoRobot,
+    arm: np.ndarray,
+    joint_names: tuple[str, ...],
+) -> pin.Model:
+    """The Pinocchio model of ``xml`` with MuJoCo's limits, gravity and ``arm``, checked
+    against the MJCF (same joints, every link, flange and tool-tip frame)."""
+    model = _pinocchio_model(xml, base, mj.link_names[0])
+    model.lowerPositionLimit, model.upperPositionLimit = mj.q_lower, mj.q_upper
+    model.velocityLimit, model.effortLimit = mj.velocity, mj.torque.copy()
     model.armature = arm.copy()
-    model.gravity = pin.Motion(np.array([*mj.opt.gravity, 0.0, 0.0, 0.0]))
+    model.gravity = pin.Motion(np.array([*mj.gravity, 0.0, 0.0, 0.0]))
     names = tuple(model.names[1:])
-    if names != tuple(j.get("name") for j in joints) or model.nq != n or model.nv != n:
+    n = len(joint_names)
+    if names != joint_names or model.nq != n or model.nv != n:
         raise RobotError(f"{name}: Pinocchio joints {names} differ from the MJCF's")
-    for frame in (*link_names, _FLANGE_SITE, "tool_tip"):
+    for frame in (*mj.link_names, _FLANGE_SITE, "tool_tip"):
         if not model.existFrame(frame):
             raise RobotError(f"{name}: Pinocchio model has no frame {frame!r}")
-
-    return RobotDescription(
-        name=name,
-        joint_names=names,
-        link_names=link_names,
-        q_lower=_ro(q_lower),
-        q_upper=_ro(q_upper),
-        velocity_limits=_ro(velocity),
-        torque_limits=_ro(ctrl[:, 1]),
-        q_home=_ro(mj.key_qpos[key]),
-        base_position=_ro(position),
-        base_rotation=_ro(rotation),
-        tool_length=float(tool_length),
-        tool_radius=float(tool_radius),
-        armature=_ro(arm),
-        mjcf_xml=xml,
-        pin_model=model,
-    )
+    return model
 
 
 def _pinocchio_model(xml: str, base: pin.SE3, base_body: str) -> pin.Model:

@@ -1,31 +1,58 @@
 """What every task shares: the term it hands the solvers, its base class and its config base.
 
 A task of the stack maps the robot state to an impedance term ``(J, F)``: the task Jacobian
-``J = ∂t/∂q`` (m × n) and the task-space force ``F = K (t_d − t) + D (ṫ_d − ṫ)`` (m). The solvers
-turn ``Jᵀ F`` into a torque that respects the hierarchy (eqs. 3–5).
+``J = ∂t/∂q`` (m × n) and the task-space force
+
+    F = K (t_d − t) + D (ṫ_d − ṫ),    ṫ = J q̇                       (eqs. 6–8)
+
+(m). The solvers turn ``Jᵀ F`` into a torque that respects the hierarchy (eqs. 3–5).
+
+The base class owns that law and the bookkeeping: a subclass supplies its value and Jacobian
+(``kinematics``), its reference (``target``), its gains K and D, and overrides only what
+differs (the joint task's damping D = d_j M, the distance RCM's zero term at D = 0). It also
+owns its YAML schema (``Config``) and its checks against the robot (``check``), so a new task
+type is one module plus one line in ``tasks.TASK_TYPES``.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+
+from hqp.schema import Strict
 
 if TYPE_CHECKING:
     from hqp.state import RobotState
+    from robots import RobotDescription
+
+#: (key path inside the task's entry, message) of one problem found by ``Task.check``
+Problem = tuple[str, str]
+
+
+class Target(NamedTuple):
+    """A task's reference at one instant: t_d, ṫ_d and ẗ_d (None where not defined)."""
+
+    value: np.ndarray
+    velocity: np.ndarray | None = None
+    acceleration: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
 class TaskTerm:
-    """One level's contribution.
+    """One level's contribution, and what a log needs of it.
+
+    Arrays may be views of the ``RobotState``, valid until its next ``update``: copy what you
+    keep across ticks.
 
     Attributes:
         J: (m, n) task Jacobian.
         F: (m,) task force.
-        error: t_d − t, the task's error.
+        error: (m,) t_d − t, the task's error.
+        reference: (m,) t_d.
+        value: (m,) t, the task's value at this state (in the controller's model).
         acceleration: (m,) optional feed-forward task acceleration ẍ_d − J̇q̇; the solvers add
             Λ_{i|N} a to F (``hqp.linalg.feedforward_force``).
     """
@@ -33,34 +60,52 @@ class TaskTerm:
     J: np.ndarray
     F: np.ndarray
     error: np.ndarray
+    reference: np.ndarray
+    value: np.ndarray
     acceleration: np.ndarray | None = None
 
 
-class TaskConfig(BaseModel):
+class TaskConfig(Strict):
     """Base of every task's YAML schema: unknown keys are errors, values are not coerced."""
-
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
     name: str
 
 
+Gain = float | np.ndarray  # a scalar gain (times the identity) or an (m, m) matrix
+
+
 class Task(ABC):
-    """A task of the stack. Subclasses set ``Config`` and implement ``compute``.
+    """A task of the stack; see the module docstring for what a subclass supplies.
 
     Args:
         config: the task's validated configuration.
         initial: the state at the scenario's q0 (for references that start where the robot is).
+
+    Attributes:
+        K: stiffness, a scalar or (m, m) [force per task unit].
+        D: damping, a scalar or (m, m) [force per task unit per second].
+        quantity: what t is, for logs and summaries ("<frame>.position", "q", "rcm"): a run
+            compares the tool tip's reference with the plant by it, not by the task's type.
     """
 
     Config: ClassVar[type[TaskConfig]]
+    #: whether the task needs the tool shaft against the trocar
+    needs_trocar: ClassVar[bool] = False
     #: operational frames whose placement and Jacobian the task reads
     frames: tuple[str, ...] = ()
-    #: whether the task needs the tool shaft against the trocar
-    needs_trocar: bool = False
+    K: Gain
+    D: Gain
+    quantity: str = ""
 
     def __init__(self, config: TaskConfig, initial: RobotState) -> None:
         self.config = config
         self.name = config.name
+
+    @classmethod
+    def check(cls, config: Any, robot: RobotDescription) -> list[Problem]:
+        """What is wrong with ``config`` for ``robot`` (frames, sizes), as problems with key
+        paths inside the entry; [] when it fits. Runs before the task is built."""
+        return []
 
     @property
     @abstractmethod
@@ -68,8 +113,35 @@ class Task(ABC):
         """m, the task's dimension."""
 
     @abstractmethod
+    def kinematics(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        """(t, J): the task's value (m,) and Jacobian (m, n) at the updated state."""
+
+    @abstractmethod
+    def target(self, state: RobotState, t: float) -> Target:
+        """The reference at time t [s]."""
+
+    def damping_force(self, state: RobotState, J: np.ndarray, target: Target) -> np.ndarray:
+        """D (ṫ_d − J q̇); ṫ_d = 0 where the target has no velocity."""
+        velocity = J @ state.v
+        error = -velocity if target.velocity is None else target.velocity - velocity
+        return _times(self.D, error)
+
+    def feedforward(self, state: RobotState, target: Target) -> np.ndarray | None:
+        """The feed-forward task acceleration ẗ_d − J̇q̇, or None (the default: none)."""
+        return None
+
     def compute(self, state: RobotState, t: float) -> TaskTerm:
-        """The task's (J, F) at time t [s] from the updated state."""
+        """The task's term at time t [s] from the updated state."""
+        value, J = self.kinematics(state)
+        target = self.target(state, t)
+        error = target.value - value
+        F = _times(self.K, error) + self.damping_force(state, J, target)
+        return TaskTerm(J, F, error, target.value, value, self.feedforward(state, target))
 
     def reset(self) -> None:  # noqa: B027 (a hook: most tasks hold no state)
         """Forget any latched reference (a new run starts)."""
+
+
+def _times(gain: Gain, x: np.ndarray) -> np.ndarray:
+    """gain · x for a scalar gain, gain @ x for a matrix."""
+    return gain * x if isinstance(gain, float) else gain @ x

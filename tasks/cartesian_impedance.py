@@ -4,21 +4,26 @@
     F = K_C (x_d − x) + D_C (ẋ_d − ẋ),   ẋ = J q̇.
 
 With ``feedforward: true`` the task also asks for the reference's acceleration ẍ_d − J̇q̇, which
-the controller turns into the force Λ_{i|N} (ẍ_d − J̇q̇) (not in the paper: without it the
-tip lags by K_C⁻¹ Λ ẍ_d, and Λ in the null space of the RCM is large).
+the solvers turn into the force Λ_{i|N} (ẍ_d − J̇q̇) (not in the paper: without it the tip lags
+by K_C⁻¹ Λ ẍ_d, and Λ in the null space of the RCM is large).
 
 K_C [N/m] and D_C [N s/m] are symmetric positive semi-definite (3 × 3).
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
 
 from hqp.state import TOOL_TIP, RobotState
 
-from .base import Task, TaskConfig, TaskTerm
-from .gains import GainSpec, gain_matrix
+from .base import Problem, Target, Task, TaskConfig
+from .gains import GainSpec, gain_matrix, gain_size_problem
 from .references import PointReference, ReferenceConfig
+
+if TYPE_CHECKING:
+    from robots import RobotDescription
 
 
 class CartesianImpedanceConfig(TaskConfig):
@@ -35,23 +40,37 @@ class CartesianImpedance(Task):
 
     def __init__(self, config: CartesianImpedanceConfig, initial: RobotState) -> None:
         super().__init__(config, initial)
+        self.feedforward_enabled = config.feedforward
         self.frame = config.frame
         self.frames = (config.frame,)
+        self.quantity = f"{config.frame}.position"
         self.K = gain_matrix(config.stiffness, 3, "stiffness")
         self.D = gain_matrix(config.damping, 3, "damping")
         self.reference = PointReference(config.reference, initial.frame_position(config.frame))
+
+    @classmethod
+    def check(cls, config: CartesianImpedanceConfig, robot: RobotDescription) -> list[Problem]:
+        problems = []
+        frames = sorted({frame.name for frame in robot.pin_model.frames})
+        if config.frame not in frames:
+            problems.append(
+                ("frame", f"unknown frame {config.frame!r}; available: {', '.join(frames)}")
+            )
+        for key in ("stiffness", "damping"):
+            problems += gain_size_problem(key, getattr(config, key), 3)
+        return problems
 
     @property
     def dim(self) -> int:
         return 3
 
-    def compute(self, state: RobotState, t: float) -> TaskTerm:
-        J = state.frame_jacobian(self.frame)[:3]
-        x = state.frame_position(self.frame)
-        x_d, xd_d, xdd_d = self.reference(t)
-        error = x_d - x
-        F = self.K @ error + self.D @ (xd_d - J @ state.v)
-        if not self.config.feedforward:
-            return TaskTerm(J, F, error)
-        a = xdd_d - state.frame_bias_acceleration(self.frame)
-        return TaskTerm(J, F, error, a)
+    def kinematics(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        return state.frame_position(self.frame), state.frame_jacobian(self.frame)[:3]
+
+    def target(self, state: RobotState, t: float) -> Target:
+        return self.reference(t)
+
+    def feedforward(self, state: RobotState, target: Target) -> np.ndarray | None:
+        if not self.feedforward_enabled or target.acceleration is None:
+            return None
+        return target.acceleration - state.frame_bias_acceleration(self.frame)

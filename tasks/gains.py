@@ -8,6 +8,8 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import PlainValidator, WithJsonSchema
 
+from hqp.errors import TaskError
+
 _EXPECTED = (
     "expected a number >= 0 (times the identity), a list of diagonal values >= 0, "
     "or a symmetric positive semi-definite matrix (list of rows)"
@@ -46,14 +48,27 @@ GainSpec = Annotated[Any, PlainValidator(_parse_gain), WithJsonSchema({"descript
 
 
 def gain_matrix(value: float | list, m: int, what: str) -> np.ndarray:
-    """The (m, m) matrix of a validated gain; raises ValueError if its size is not m."""
+    """The (m, m) matrix of a validated ``GainSpec`` (a scalar times the identity, a diagonal,
+    or the matrix); raises ``TaskError`` if its size is not m (``gain_size_problem`` reports
+    that as a configuration problem before a task is built)."""
     if isinstance(value, (int, float)):
         return float(value) * np.eye(m)
+    problems = gain_size_problem(what, value, m)
+    if problems:
+        raise TaskError(f"{problems[0][0]}: {problems[0][1]}")
     arr = np.asarray(value, dtype=float)
-    if arr.ndim == 1:
-        if arr.shape != (m,):
-            raise ValueError(f"{what}: expected {m} diagonal values, got {arr.shape[0]}")
-        return np.diag(arr)
-    if arr.shape != (m, m):
-        raise ValueError(f"{what}: expected a {m}x{m} matrix, got {arr.shape[0]}x{arr.shape[1]}")
-    return arr
+    return np.diag(arr) if arr.ndim == 1 else arr
+
+
+def gain_size_problem(key: str, value: float | list, m: int) -> list[tuple[str, str]]:
+    """[(key, message)] if a validated gain is not a scalar, m diagonal values or m x m."""
+    if isinstance(value, (int, float)):
+        return []
+    arr = np.asarray(value, dtype=float)
+    if arr.shape in ((m,), (m, m)):
+        return []
+    return [(key, f"expected a scalar, {m} diagonal values or a {m}x{m} matrix, got {_shape(arr)}")]
+
+
+def _shape(arr: np.ndarray) -> str:
+    return f"{arr.shape[0]} entries" if arr.ndim == 1 else f"a {arr.shape[0]}x{arr.shape[1]} matrix"

@@ -12,39 +12,40 @@ the arm has settled on the trajectory and a spring about that posture afterwards
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from hqp.errors import TaskError
+from hqp.schema import Finite, NonNegative, Strict
 from hqp.state import RobotState
 
-from .base import Task, TaskConfig, TaskTerm
-from .gains import GainSpec, gain_matrix
+from .base import Problem, Target, Task, TaskConfig
+from .gains import GainSpec, gain_matrix, gain_size_problem
+
+if TYPE_CHECKING:
+    from robots import RobotDescription
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
-
-
-class FixedPosture(_Strict):
+class FixedPosture(Strict):
     type: Literal["fixed"]
-    q_deg: list[Annotated[float, Field(allow_inf_nan=False)]]
+    q_deg: list[Finite]
 
 
-class InitialPosture(_Strict):
+class InitialPosture(Strict):
     type: Literal["initial"]
 
 
-class LatchedPosture(_Strict):
+class LatchedPosture(Strict):
     type: Literal["latch"]
-    t_latch: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+    t_latch: NonNegative
 
 
 class JointComplianceConfig(TaskConfig):
     type: Literal["joint_compliance"]
     stiffness: GainSpec
-    damping_ratio: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+    damping_ratio: NonNegative
     reference: Annotated[
         FixedPosture | InitialPosture | LatchedPosture, Field(discriminator="type")
     ]
@@ -52,6 +53,7 @@ class JointComplianceConfig(TaskConfig):
 
 class JointCompliance(Task):
     Config = JointComplianceConfig
+    quantity = "q"
 
     def __init__(self, config: JointComplianceConfig, initial: RobotState) -> None:
         super().__init__(config, initial)
@@ -60,21 +62,27 @@ class JointCompliance(Task):
         self.d = config.damping_ratio
         self._n = n
         ref = config.reference
+        self._q_fixed: np.ndarray | None = None
         if isinstance(ref, FixedPosture):
             if len(ref.q_deg) != n:
-                raise ValueError(
-                    f"reference.q_deg: expected {n} joint angles, got {len(ref.q_deg)}"
-                )
+                raise TaskError(f"reference.q_deg: expected {n} joint angles, got {len(ref.q_deg)}")
             self._q_fixed = np.deg2rad(ref.q_deg)
         elif isinstance(ref, InitialPosture):
             self._q_fixed = initial.q.copy()
-        else:
-            self._q_fixed = None
         self.t_latch = ref.t_latch if isinstance(ref, LatchedPosture) else None
         self._latched: np.ndarray | None = None
         # J = I every tick: one read-only array instead of np.eye(n) per tick
         self._J = np.eye(n)
         self._J.flags.writeable = False
+
+    @classmethod
+    def check(cls, config: JointComplianceConfig, robot: RobotDescription) -> list[Problem]:
+        n = robot.nq
+        problems = gain_size_problem("stiffness", config.stiffness, n)
+        ref = config.reference
+        if isinstance(ref, FixedPosture) and len(ref.q_deg) != n:
+            problems.append(("reference.q_deg", f"expected {n} joint angles, got {len(ref.q_deg)}"))
+        return problems
 
     @property
     def dim(self) -> int:
@@ -89,13 +97,17 @@ class JointCompliance(Task):
             return self._q_fixed
         if self._latched is not None:
             return self._latched
-        if t >= self.t_latch:
+        if self.t_latch is not None and t >= self.t_latch:
             self._latched = state.q.copy()
             return self._latched
         return state.q
 
-    def compute(self, state: RobotState, t: float) -> TaskTerm:
-        q_d = self.desired(state, t)
-        error = q_d - state.q
-        F = self.K @ error - self.d * (state.M @ state.v)
-        return TaskTerm(self._J, F, error)
+    def kinematics(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        return state.q, self._J
+
+    def target(self, state: RobotState, t: float) -> Target:
+        return Target(self.desired(state, t))
+
+    def damping_force(self, state: RobotState, J: np.ndarray, target: Target) -> np.ndarray:
+        """−D_j q̇ with D_j = d_j M(q) (the reference posture does not move)."""
+        return -(self.d * (state.M @ state.v))

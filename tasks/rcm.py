@@ -30,14 +30,14 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from hqp.state import RobotState
+from hqp.errors import TaskError
+from hqp.schema import NonNegative
+from hqp.state import RobotState, ShaftGeometry
 
-from .base import Task, TaskConfig, TaskTerm
-
-NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+from .base import Target, Task, TaskConfig, TaskTerm
 
 # u × r row by row with np.cross's own formula (a₁b₂ − a₂b₁, ...: the same values), without
-# its ~20 us of shape handling per call
+# its shape handling per call
 _NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
@@ -52,6 +52,7 @@ class RcmConfig(TaskConfig):
 class Rcm(Task):
     Config = RcmConfig
     needs_trocar = True
+    quantity = "rcm"
 
     def __init__(self, config: RcmConfig, initial: RobotState) -> None:
         super().__init__(config, initial)
@@ -60,28 +61,37 @@ class Rcm(Task):
         self.D = config.damping
         self.eps = config.singular_distance
         self._n = initial.n
+        self._goal = Target(np.zeros(self.dim))
+        self._goal.value.flags.writeable = False
 
     @property
     def dim(self) -> int:
         return 1 if self.formulation == "distance" else 2
 
-    def compute(self, state: RobotState, t: float) -> TaskTerm:
-        shaft = state.shaft
-        if shaft is None:
-            raise ValueError("the RCM task needs a trocar in the scene")
+    def _shaft(self, state: RobotState) -> ShaftGeometry:
+        if state.shaft is None:
+            raise TaskError(f"task {self.name!r}: the RCM task needs a trocar in the scene")
+        return state.shaft
+
+    def kinematics(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        shaft = self._shaft(state)
         r = shaft.trocar - shaft.nearest_point
         if self.formulation == "distance":
-            D = shaft.distance
-            if D < self.eps:
-                return TaskTerm(np.zeros((1, self._n)), np.zeros(1), np.array([-D]))
-            n = r / D
-            J = -(n @ shaft.J_point)[None, :]
-            error = np.array([-D])
-        else:
-            U = shaft.normal_axes  # (2, 3)
-            e = U @ r
-            cross = U.take(_NEXT, axis=1) * r.take(_PREV) - U.take(_PREV, axis=1) * r.take(_NEXT)
-            J = cross @ shaft.J_angular - U @ shaft.J_point
-            error = -e
-        F = self.K * error - self.D * (J @ state.v)
-        return TaskTerm(J, F, error)
+            n = r / shaft.distance
+            return np.array([shaft.distance]), -(n @ shaft.J_point)[None, :]
+        U = shaft.normal_axes  # (2, 3)
+        cross = U.take(_NEXT, axis=1) * r.take(_PREV) - U.take(_PREV, axis=1) * r.take(_NEXT)
+        return U @ r, cross @ shaft.J_angular - U @ shaft.J_point
+
+    def target(self, state: RobotState, t: float) -> Target:
+        return self._goal
+
+    def compute(self, state: RobotState, t: float) -> TaskTerm:
+        """The base's law, except that the distance form is at its goal (J = 0, F = 0) below
+        ``singular_distance``, where n is undefined."""
+        distance = self._shaft(state).distance
+        if self.formulation == "distance" and distance < self.eps:
+            value = np.array([distance])
+            zero = np.zeros(1)
+            return TaskTerm(np.zeros((1, self._n)), zero, -value, zero, value)
+        return super().compute(state, t)

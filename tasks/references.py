@@ -1,4 +1,7 @@
-"""Reference trajectories for Cartesian tasks: a constant point, or a minimum-jerk line."""
+"""Reference trajectories for Cartesian tasks: a constant point, or a minimum-jerk line.
+
+A reference is called with the time t [s] and returns a ``Target`` (x_d, ẋ_d, ẍ_d) [m, m/s, m/s²].
+"""
 
 from __future__ import annotations
 
@@ -6,7 +9,11 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PlainValidator, model_validator
+from pydantic import Field, PlainValidator, model_validator
+
+from hqp.schema import Strict
+
+from .base import Target
 
 Point = Annotated[
     list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=3, max_length=3)
@@ -33,18 +40,14 @@ def _parse_point(value: Any) -> list[float] | str:
 PointOrInitial = Annotated[Any, PlainValidator(_parse_point)]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
-
-
-class ConstantPoint(_Strict):
+class ConstantPoint(Strict):
     """Hold a point [m] in W. ``point: initial`` holds where the frame is at q0."""
 
     type: Literal["constant"]
     point: PointOrInitial
 
 
-class MinimumJerkLine(_Strict):
+class MinimumJerkLine(Strict):
     """A straight line from ``start`` to ``goal`` [m] with the minimum-jerk time law
     s(τ) = 10τ³ − 15τ⁴ + 6τ⁵, τ = (t − t_start)/(t_end − t_start), held at ``start`` before
     ``t_start`` and at ``goal`` after ``t_end``. ``start: initial`` starts where the frame is at q0.
@@ -87,22 +90,23 @@ class PointReference:
         self._delta = self.goal - self.start
         self._held = {tau: _read_only(self._at(tau)) for tau in (0.0, 1.0)}
 
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def __call__(self, t: float) -> Target:
         tau = min(max((t - self.t_start) / (self.t_end - self.t_start), 0.0), 1.0)
         held = self._held.get(tau)
         return held if held is not None else self._at(tau)
 
-    def _at(self, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _at(self, tau: float) -> Target:
         """The reference at normalised time tau ∈ [0, 1]."""
         T = self.t_end - self.t_start
         s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
         ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
         dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau**2) / T**2
         delta = self._delta
-        return self.start + s * delta, ds * delta, dds * delta
+        return Target(self.start + s * delta, ds * delta, dds * delta)
 
 
-def _read_only(arrays: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-    for a in arrays:
-        a.flags.writeable = False
-    return arrays
+def _read_only(target: Target) -> Target:
+    for a in target:
+        if a is not None:
+            a.flags.writeable = False
+    return target

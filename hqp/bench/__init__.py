@@ -30,6 +30,7 @@ import numpy as np
 
 from ..build import build_controller
 from ..config import load_scenario
+from ..solver import solver_class
 from .levelqp import capture_level_qps
 from .report import _git_commit, format_report, machine, versions, write_outputs
 from .scaling import scaling
@@ -96,7 +97,7 @@ def run_benchmark(options: BenchOptions) -> dict:
     interleave([job for timing in timings.values() for job in timing.jobs])
     for solver, timing in timings.items():
         stages, iterations, failures = timing.result()
-        key = "projector" if solver == "projector" else "cascade"
+        key = solver_class(solver).short_name  # "projector", "cascade": bench.json's keys
         entry = {name: _stats(values) for name, values in stages.items()}
         entry["solver_failures"] = failures
         if iterations.size and iterations.any():

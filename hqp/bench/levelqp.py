@@ -1,15 +1,16 @@
-"""The cascade's level QPs, rebuilt, and the reference each is checked against.
+"""The cascade's level QPs, as the cascade built and solved them, and the reference each is
+checked against.
 
-In a replay of the cascade, every level's QP is rebuilt from the same inputs with the
-formulation of ``hqp.cascade``'s docstring::
+In a replay of the cascade, ``CascadeQPSolver.recorder`` hands over every level's QP as the
+cascade built it (``hqp.cascade.level_problem``: nothing is rebuilt here)::
 
     min ½ δᵀ H δ − (H g_i)ᵀ δ    s.t.  A δ = 0,  lb ≤ δ ≤ ub
     H = M⁻¹,  g_i = J_iᵀ F_i,  A = rows B M⁻¹ / σ (``hqp.linalg.row_basis``),
-    lb, ub = τ_min − ĥ − τ_{i−1}, τ_max − ĥ − τ_{i−1}   (bounds within PIN_TOL of 0 pinned)
+    lb, ub = τ_min − ĥ − τ_{i−1}, τ_max − ĥ − τ_{i−1}   (the cascade's pinning included)
 
-and checked against the cascade's own δ_i. The reference is the closed form N_i g_i when it lies
-in the box (it is then the QP's unique optimum), else the KKT point of the active set found by
-the QP solvers (``hqp.bench.shootout``), polished by a direct solve and verified (primal
+with the cascade's own δ_i. The reference is the closed form N_i g_i when it lies in the box
+(it is then the QP's unique optimum), else the KKT point of the active set found by the QP
+solvers (``hqp.bench.shootout``), polished by a direct solve and verified (primal
 feasibility, multiplier signs).
 """
 
@@ -19,9 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..controller import Controller
-from ..linalg import feedforward_force, row_basis
-from ..solver import TorqueLimits
+from ..cascade import CascadeQPSolver, LevelProblem
+from ..controller import Controller, ControlOutput
+from .settings import BenchError
 from .ticks import Recording, replay
 
 
@@ -44,60 +45,44 @@ class LevelQP:
     reference_kind: str = ""
 
 
-def capture_level_qps(controller: Controller, rec: Recording, warmup: int, ticks: int):
-    """Replay the cascade and rebuild every level QP of the timed ticks from the tick's inputs
-    (terms, the state's M⁻¹ and Cholesky factor, ĥ, the cascade's τ_{i−1}); see the module
-    docstring. Ticks where the cascade reported a level not solved are skipped (their δ is a
-    fallback, not a QP solution); returns (QPs, skipped ticks)."""
-    from .. import cascade
-
-    pin_tol = getattr(cascade, "PIN_TOL", 1e-6)
+def capture_level_qps(
+    controller: Controller, rec: Recording, warmup: int, ticks: int
+) -> tuple[list[LevelQP], int]:
+    """Replay the cascade and keep every level QP of the timed ticks as the cascade solved it.
+    Ticks where a level was not solved are skipped (their δ is a fallback, not a QP solution);
+    returns (QPs, skipped ticks)."""
     solver = controller.solver
-    limits: TorqueLimits | None = getattr(solver, "limits", None)
-    rank_tol = solver.rank_tol
+    if not isinstance(solver, CascadeQPSolver):
+        raise BenchError(f"capturing level QPs needs the cascade, got {solver.name}")
     qps: list[LevelQP] = []
+    pending: list[tuple[int, LevelProblem, np.ndarray]] = []
     skipped = 0
 
-    def rebuild(k: int, out) -> None:
-        nonlocal skipped
-        if k < warmup:
-            return
-        if not out.solution.ok and "not solved" in out.solution.message:
-            skipped += 1
-            return
-        st = controller.state
-        H = 0.5 * (st.M_inv + st.M_inv.T)
-        n = H.shape[0]
-        if limits is not None:
-            lo, hi = limits.lower - out.h, limits.upper - out.h
-        tau = np.zeros(n)
-        rows: list[np.ndarray] = []
-        for i, (term, delta) in enumerate(zip(out.terms, out.solution.levels, strict=True)):
-            above = np.vstack(rows) if rows else None
-            F = feedforward_force(term, above, st.M_chol, rank_tol)
-            g = term.J.T @ F
-            A, free = np.zeros((0, n)), g
-            if above is not None:
-                basis = row_basis(above, st.M_chol, rank_tol)
-                if basis.rank:
-                    A = (basis.B @ H) / basis.sigma[:, None]
-                    free = g - basis.B.T @ ((basis.B @ (H @ g)) / basis.sigma**2)
-            lb = ub = None
-            if limits is not None:
-                lb, ub = lo - tau, hi - tau
-                pin_lb, pin_ub = np.abs(lb) < pin_tol, np.abs(ub) < pin_tol
-                if i == 0:
-                    pin_lb, pin_ub = pin_lb & (lb < 0.0), pin_ub & (ub > 0.0)
-                lb, ub = np.where(pin_lb, 0.0, lb), np.where(pin_ub, 0.0, ub)
-            n_eq = min(sum(r.shape[0] for r in rows), n)
-            qps.append(
-                LevelQP(k, i, H, -H @ g, A, n_eq, lb, ub, free, np.array(delta, dtype=float))
-            )
-            tau = tau + delta
-            rows.append(term.J)
+    def record(level: int, problem: LevelProblem, delta: np.ndarray) -> None:
+        pending.append((level, problem, np.array(delta, dtype=float)))
 
-    replay(controller, rec, warmup + ticks, rebuild)
+    def close_tick(k: int, out: ControlOutput) -> None:
+        nonlocal skipped
+        if k >= warmup and not out.solution.solved:
+            skipped += 1
+        elif k >= warmup:
+            qps.extend(_level_qp(k, level, p, delta) for level, p, delta in pending)
+        pending.clear()
+
+    solver.recorder = record
+    try:
+        replay(controller, rec, warmup + ticks, close_tick)
+    finally:
+        solver.recorder = None
     return qps, skipped
+
+
+def _level_qp(tick: int, level: int, p: LevelProblem, delta: np.ndarray) -> LevelQP:
+    H = p.H.copy()
+    A = p.A[: p.rank].copy()
+    lb = None if p.lb is None else p.lb.copy()
+    ub = None if p.ub is None else p.ub.copy()
+    return LevelQP(tick, level, H, -H @ p.g, A, p.A.shape[0], lb, ub, p.free.copy(), delta)
 
 
 def _kkt_point(qp: LevelQP, lower: np.ndarray, upper: np.ndarray):

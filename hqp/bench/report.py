@@ -10,8 +10,10 @@ import math
 import os
 import platform
 import subprocess
+from collections.abc import Iterator
 from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -19,9 +21,27 @@ import pinocchio as pin
 from ..run import cpu_model, machine_description
 from .settings import PACKAGES, QP_TOLERANCE, SOLVERS
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+_CSV_COLUMNS = [
+    "section",
+    "name",
+    "x",
+    "stage",
+    "median_us",
+    "p95_us",
+    "max_us",
+    "max_abs_error_nm",
+    "failed",
+    "correct",
+]
+_STAGES = ("total", "update", "tasks", "solve", "other")
+
 
 def versions() -> dict[str, str | None]:
-    found = {}
+    found: dict[str, str | None] = {}
     for package in PACKAGES:
         try:
             found[package] = metadata.version(package)
@@ -61,7 +81,7 @@ def _git_commit() -> str | None:
     return (commit + ("+dirty" if dirty else "")) or None
 
 
-def _json_safe(value):
+def _json_safe(value: Any) -> Any:
     if isinstance(value, dict):
         return {str(k): _json_safe(v) for k, v in value.items() if not str(k).startswith("_")}
     if isinstance(value, (list, tuple)):
@@ -80,110 +100,142 @@ def write_outputs(record: dict, out: Path, plots: bool = True) -> list[Path]:
     files[0].write_text(json.dumps(_json_safe(record), indent=2) + "\n")
     with files[1].open("w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(
-            [
-                "section",
-                "name",
-                "x",
-                "stage",
-                "median_us",
-                "p95_us",
-                "max_us",
-                "max_abs_error_nm",
-                "failed",
-                "correct",
-            ]
-        )
-        for solver, entry in record["tick_stages"].items():
-            for stage in ("total", "update", "tasks", "solve", "other"):
-                s = entry[stage]
-                writer.writerow(
-                    [
-                        "tick",
-                        solver,
-                        "",
-                        stage,
-                        s["median"],
-                        s["p95"],
-                        s["max"],
-                        "",
-                        entry["solver_failures"],
-                        "",
-                    ]
-                )
-        for name, entry in record["qp"]["backends"].items():
-            writer.writerow(
-                [
-                    "qp",
-                    name,
-                    "",
-                    "solve",
-                    entry.get("qp_solve_us_median", ""),
-                    entry.get("qp_solve_us_p95", ""),
-                    entry.get("qp_solve_us_max", ""),
-                    entry["qp_max_abs_error"],
-                    entry["failed"],
-                    entry["correct"],
-                ]
-            )
-        for axis in ("levels", "joints"):
-            for x, entry in record["scaling"][axis].items():
-                for solver in SOLVERS:
-                    for stage in ("total", "update", "tasks", "solve", "other"):
-                        writer.writerow(
-                            [
-                                f"scaling_{axis}",
-                                solver,
-                                x,
-                                stage,
-                                entry[solver][stage],
-                                "",
-                                "",
-                                "",
-                                "",
-                                "",
-                            ]
-                        )
+        writer.writerow(_CSV_COLUMNS)
+        writer.writerows(_tick_rows(record))
+        writer.writerows(_qp_rows(record))
+        writer.writerows(_scaling_rows(record))
     if plots:
         files += plot(record, out)
     return files
 
 
+def _tick_rows(record: dict) -> Iterator[list]:
+    """bench.csv rows of the per-tick stage times (section ``tick``)."""
+    for solver, entry in record["tick_stages"].items():
+        for stage in _STAGES:
+            s = entry[stage]
+            yield [
+                "tick",
+                solver,
+                "",
+                stage,
+                s["median"],
+                s["p95"],
+                s["max"],
+                "",
+                entry["solver_failures"],
+                "",
+            ]
+
+
+def _qp_rows(record: dict) -> Iterator[list]:
+    """bench.csv rows of the QP shootout (section ``qp``)."""
+    for name, entry in record["qp"]["backends"].items():
+        yield [
+            "qp",
+            name,
+            "",
+            "solve",
+            entry.get("qp_solve_us_median", ""),
+            entry.get("qp_solve_us_p95", ""),
+            entry.get("qp_solve_us_max", ""),
+            entry["qp_max_abs_error"],
+            entry["failed"],
+            entry["correct"],
+        ]
+
+
+def _scaling_rows(record: dict) -> Iterator[list]:
+    """bench.csv rows of the scaling medians (sections ``scaling_levels``, ``scaling_joints``)."""
+    for axis in ("levels", "joints"):
+        for x, entry in record["scaling"][axis].items():
+            for solver in SOLVERS:
+                for stage in _STAGES:
+                    yield [
+                        f"scaling_{axis}",
+                        solver,
+                        x,
+                        stage,
+                        entry[solver][stage],
+                        "",
+                        "",
+                        "",
+                        "",
+                        "",
+                    ]
+
+
 def plot(record: dict, out: Path) -> list[Path]:
+    """bench_ticks.png, bench_qp.png and bench_scaling.png in ``out``; returns their paths."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib import ticker
 
-    files = []
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    _tick_histogram(ax1, record)
+    _stage_breakdown(ax2, record)
+    files = [_save(fig, out / "bench_ticks.png")]
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    _qp_solve_times(ax, record)
+    files.append(_save(fig, out / "bench_qp.png"))
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, axis, label in zip(
+        axes, ("levels", "joints"), ("levels (tasks)", "joints n"), strict=True
+    ):
+        _scaling_panel(ax, record, axis, label)
+    axes[0].set_title(f"{record['scenario']}: levels")
+    axes[1].set_title("synthetic serial arms: tip > RCM > posture")
+    files.append(_save(fig, out / "bench_scaling.png"))
+    return files
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    """Lay out ``fig``, write it to ``path`` and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _tick_histogram(ax: Axes, record: dict) -> None:
+    """Histogram of the tick times of each solver (log bins)."""
     for solver, ns in record["_tick_ns"].items():
         us = np.asarray(ns) / 1e3
         lo = max(float(us.min()), 1.0)
         hi = max(float(us.max()), 1.01 * lo)
-        ax1.hist(us, bins=np.geomspace(lo, hi, 80), histtype="step", label=solver)
-    ax1.set(
+        bins = np.geomspace(lo, hi, 80)
+        # matplotlib's stub types bins as int | Sequence[float] | str, but hist takes any
+        # array-like (an ndarray is no Sequence to mypy)
+        ax.hist(us, bins=bins, histtype="step", label=solver)  # type: ignore[arg-type]
+    ax.set(
         xscale="log",
         xlabel="tick [us]",
         ylabel="ticks",
         title=f"Controller.compute, {record['scenario']}",
     )
-    ax1.legend()
+    ax.legend()
+
+
+def _stage_breakdown(ax: Axes, record: dict) -> None:
+    """Stacked bars of each solver's stage medians."""
     bottom = np.zeros(2)
     names = list(record["tick_stages"])
     for stage in ("update", "tasks", "solve", "other"):
         values = np.array([record["tick_stages"][s][stage]["median"] for s in names])
-        ax2.bar(names, values, bottom=bottom, label=stage)
+        ax.bar(names, values, bottom=bottom, label=stage)
         bottom += values
-    ax2.set(ylabel="median [us]", title="breakdown (medians, instrumented replay)")
-    ax2.legend()
-    fig.tight_layout()
-    files.append(out / "bench_ticks.png")
-    fig.savefig(files[-1], dpi=120)
-    plt.close(fig)
+    ax.set(ylabel="median [us]", title="breakdown (medians, instrumented replay)")
+    ax.legend()
 
-    fig, ax = plt.subplots(figsize=(8, 4))
+
+def _qp_solve_times(ax: Axes, record: dict) -> None:
+    """Horizontal bars of the median level-QP solve time per solver, fastest first, green when
+    correct, with the max error (and failures) written beside each."""
     entries = [(n, e) for n, e in record["qp"]["backends"].items() if "qp_solve_us_median" in e]
     entries.sort(key=lambda item: item[1]["qp_solve_us_median"])
     labels = [n for n, _ in entries]
@@ -206,36 +258,27 @@ def plot(record: dict, out: Path) -> list[Path]:
         f"green: max error < {QP_TOLERANCE:g} N m",
     )
     ax.invert_yaxis()
-    fig.tight_layout()
-    files.append(out / "bench_qp.png")
-    fig.savefig(files[-1], dpi=120)
-    plt.close(fig)
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+
+def _scaling_panel(ax: Axes, record: dict, axis: str, label: str) -> None:
+    """Tick medians of each solver against ``axis`` ("levels" or "joints"), log-log, with the
+    fitted exponent in the legend."""
+    from matplotlib import ticker
+
     fits = record["scaling"]["exponents"]
-    for ax, axis, label in zip(
-        axes, ("levels", "joints"), ("levels (tasks)", "joints n"), strict=True
-    ):
-        xs = sorted(record["scaling"][axis], key=float)
-        for solver in SOLVERS:
-            ys = [record["scaling"][axis][x][solver]["total"] for x in xs]
-            slope = fits.get(f"{solver}_total_vs_{axis}")
-            text = f"{solver} (∝ {axis}^{slope:.2f})" if slope is not None else solver
-            ax.plot([float(x) for x in xs], ys, "o-", label=text)
-        ax.set(xscale="log", yscale="log", xlabel=label, ylabel="tick median [us]")
-        ax.xaxis.set_major_locator(ticker.FixedLocator([float(x) for x in xs]))
-        ax.xaxis.set_major_formatter(ticker.ScalarFormatter())
-        ax.xaxis.set_minor_locator(ticker.NullLocator())
-        ax.yaxis.set_major_formatter(ticker.ScalarFormatter())
-        ax.yaxis.set_minor_formatter(ticker.ScalarFormatter())
-        ax.legend()
-    axes[0].set_title(f"{record['scenario']}: levels")
-    axes[1].set_title("synthetic serial arms: tip > RCM > posture")
-    fig.tight_layout()
-    files.append(out / "bench_scaling.png")
-    fig.savefig(files[-1], dpi=120)
-    plt.close(fig)
-    return files
+    xs = sorted(record["scaling"][axis], key=float)
+    for solver in SOLVERS:
+        ys = [record["scaling"][axis][x][solver]["total"] for x in xs]
+        slope = fits.get(f"{solver}_total_vs_{axis}")
+        text = f"{solver} (∝ {axis}^{slope:.2f})" if slope is not None else solver
+        ax.plot([float(x) for x in xs], ys, "o-", label=text)
+    ax.set(xscale="log", yscale="log", xlabel=label, ylabel="tick median [us]")
+    ax.xaxis.set_major_locator(ticker.FixedLocator([float(x) for x in xs]))
+    ax.xaxis.set_major_formatter(ticker.ScalarFormatter())
+    ax.xaxis.set_minor_locator(ticker.NullLocator())
+    ax.yaxis.set_major_formatter(ticker.ScalarFormatter())
+    ax.yaxis.set_minor_formatter(ticker.ScalarFormatter())
+    ax.legend()
 
 
 def format_report(record: dict) -> str:

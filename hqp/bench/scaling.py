@@ -8,18 +8,21 @@ compliance). Each with the exponent of a log-log fit.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from tasks import CartesianImpedance, JointCompliance, Rcm
+from tasks import CartesianImpedance, JointCompliance, Rcm, Task
+from tasks.joint_compliance import InitialPosture
+from tasks.rcm import RcmConfig
+from tasks.references import ConstantPoint
 
 from ..build import build_controller
-from ..config import Scenario, parse_scenario
-from ..controller import Controller, solver_class
+from ..config import ControllerConfig, Scenario, parse_scenario
+from ..controller import Controller
 from ..errors import ConfigError
-from ..solver import TorqueLimits
+from ..solver import TorqueLimits, build_solver
 from ..state import FLANGE, TOOL_TIP, RobotState
 from .settings import (
     EXTRA_FRAMES,
@@ -99,26 +102,17 @@ def serial_arm(n: int, seed: int = 0, tool_length: float = 0.15) -> pin.Model:
     return model
 
 
-def synthetic_run(n: int, ticks: int, seed: int, scenario: Scenario):
+def synthetic_run(
+    n: int, ticks: int, seed: int, scenario: Scenario
+) -> tuple[Recording, Callable[[str], Controller]]:
     """A smooth random joint trajectory for the n-joint arm (q0 bent ±0.6 rad, each joint
     oscillating by ±0.1 rad at 0.2–0.5 Hz), and a factory of its controllers for a solver:
     tool tip 5 mm from its initial position, RCM with the trocar on the shaft 1 mm off its axis,
     joint compliance about q0 (the scenario's gains where it has them)."""
     tool_length = 0.15
     model = serial_arm(n, seed, tool_length)
-    rng = np.random.default_rng(seed * 1000 + n + 1)
-    q0 = rng.uniform(-0.6, 0.6, n)
-    amplitude, freq, phase = (
-        rng.uniform(0.05, 0.1, n),
-        rng.uniform(0.2, 0.5, n),
-        rng.uniform(0, 6, n),
-    )
-    period = scenario.simulation.control_period
-    t = np.arange(ticks) * period
-    arg = 2 * np.pi * freq[None, :] * t[:, None] + phase[None, :]
-    q = q0 + amplitude * (np.sin(arg) - np.sin(phase))
-    qdot = amplitude * 2 * np.pi * freq * np.cos(arg)
-    rec = Recording(t, q, qdot, np.zeros_like(q), "synthetic")
+    rec = _synthetic_trajectory(n, ticks, seed, scenario.simulation.control_period)
+    q, qdot = rec.q, rec.qdot
 
     probe = RobotState(model, (TOOL_TIP, FLANGE)).update(q[0], np.zeros(n))
     tip, R = probe.frame_position(TOOL_TIP).copy(), probe.frame_rotation(TOOL_TIP).copy()
@@ -131,47 +125,80 @@ def synthetic_run(n: int, ticks: int, seed: int, scenario: Scenario):
     def make(solver: str) -> Controller:
         state = RobotState(model, (TOOL_TIP, FLANGE), tool_length=tool_length, trocar=trocar)
         state.update(q[0], qdot[0])
-        tasks = [
-            CartesianImpedance(
-                CartesianImpedance.Config(
-                    name="tool_tip",
-                    type="cartesian_impedance",
-                    stiffness=gains[0],
-                    damping=gains[1],
-                    reference={"type": "constant", "point": (tip + 0.005).tolist()},
-                ),
-                state,
-            ),
-            Rcm(
-                Rcm.Config(
-                    name="rcm",
-                    type="rcm",
-                    formulation=rcm.formulation if rcm else "distance",
-                    stiffness=rcm.stiffness if rcm else 500.0,
-                    damping=rcm.damping if rcm else 50.0,
-                ),
-                state,
-            ),
-            JointCompliance(
-                JointCompliance.Config(
-                    name="posture",
-                    type="joint_compliance",
-                    stiffness=100.0,
-                    damping_ratio=30.0,
-                    reference={"type": "initial"},
-                ),
-                state,
-            ),
-        ]
-        limit = np.full(n, SYNTHETIC_TORQUE_LIMIT)
-        limits = TorqueLimits(-limit, limit)
-        options = {"rank_tol": cc.rank_tolerance}
-        if solver == "cascade_qp":
-            options.update(max_iter=cc.qp.max_iter, eps_abs=cc.qp.eps_abs)
-        solver_obj = solver_class(solver)([task.dim for task in tasks], limits, **options)
-        return Controller(state, tasks, solver_obj, limits, rank_tol=cc.rank_tolerance)
+        tasks = _synthetic_tasks(state, tip, gains, rcm)
+        return _synthetic_controller(solver, state, tasks, cc)
 
     return rec, make
+
+
+def _synthetic_trajectory(n: int, ticks: int, seed: int, period: float) -> Recording:
+    """The random joint trajectory of :func:`synthetic_run`, ``ticks`` ticks of ``period`` s
+    (no external torque)."""
+    rng = np.random.default_rng(seed * 1000 + n + 1)
+    q0 = rng.uniform(-0.6, 0.6, n)
+    amplitude, freq, phase = (
+        rng.uniform(0.05, 0.1, n),
+        rng.uniform(0.2, 0.5, n),
+        rng.uniform(0, 6, n),
+    )
+    t = np.arange(ticks) * period
+    arg = 2 * np.pi * freq[None, :] * t[:, None] + phase[None, :]
+    q = q0 + amplitude * (np.sin(arg) - np.sin(phase))
+    qdot = amplitude * 2 * np.pi * freq * np.cos(arg)
+    return Recording(t, q, qdot, np.zeros_like(q), "synthetic")
+
+
+def _synthetic_tasks(
+    state: RobotState,
+    tip: np.ndarray,
+    gains: tuple[float | list, float | list],
+    rcm: RcmConfig | None,
+) -> list[Task]:
+    """The synthetic arm's stack: tool tip held 5 mm from ``tip`` (stiffness and damping
+    ``gains``), RCM (``rcm``'s formulation and gains, else distance, 500, 50), posture at q0."""
+    return [
+        CartesianImpedance(
+            CartesianImpedance.Config(
+                name="tool_tip",
+                type="cartesian_impedance",
+                stiffness=gains[0],
+                damping=gains[1],
+                reference=ConstantPoint(type="constant", point=(tip + 0.005).tolist()),
+            ),
+            state,
+        ),
+        Rcm(
+            Rcm.Config(
+                name="rcm",
+                type="rcm",
+                formulation=rcm.formulation if rcm else "distance",
+                stiffness=rcm.stiffness if rcm else 500.0,
+                damping=rcm.damping if rcm else 50.0,
+            ),
+            state,
+        ),
+        JointCompliance(
+            JointCompliance.Config(
+                name="posture",
+                type="joint_compliance",
+                stiffness=100.0,
+                damping_ratio=30.0,
+                reference=InitialPosture(type="initial"),
+            ),
+            state,
+        ),
+    ]
+
+
+def _synthetic_controller(
+    solver: str, state: RobotState, tasks: list[Task], cc: ControllerConfig
+) -> Controller:
+    """A controller of ``tasks`` with ``solver``, symmetric torque limits of
+    ``SYNTHETIC_TORQUE_LIMIT`` and the scenario's rank tolerance (and QP settings)."""
+    limit = np.full(state.n, SYNTHETIC_TORQUE_LIMIT)
+    limits = TorqueLimits(-limit, limit)
+    solver_obj = build_solver(solver, [task.dim for task in tasks], limits, cc)
+    return Controller(state, tasks, solver_obj, limits)
 
 
 def _exponent(x: Sequence[float], y: Sequence[float]) -> float | None:

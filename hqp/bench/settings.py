@@ -8,8 +8,10 @@ import sys
 from dataclasses import dataclass
 
 from ..errors import HqpError
+from ..solver import SOLVERS as _REGISTRY
 
-SOLVERS = ("projector", "cascade_qp")
+#: every registered solver is timed
+SOLVERS = tuple(_REGISTRY)
 #: [N m] a QP solution is correct when no entry of δ differs from the reference by more
 QP_TOLERANCE = 1e-6
 #: the qpsolvers backends of the shootout, with the settings used: tolerances asked near 1e-9,

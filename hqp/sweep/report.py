@@ -1,0 +1,175 @@
+"""A sweep's table, its summary and its plot: ``sweep.csv``, ``sweep_summary.json``, ``sweep.png``.
+
+The summary's shares are of the runs asked for, its statistics (median, p95, max) of the stable
+runs only: an unstable run's numbers stop where it stopped.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # (the runner imports this module)
+    from .runner import SweepResult
+
+#: default bound on the RCM distance D [m] whose share the summary reports
+RCM_THRESHOLD = 1e-3
+
+#: summary.json entries copied into the table, and their column names
+_METRICS = {
+    "rcm_distance_max_m": "rcm_distance_max_m",
+    "rcm_distance_max_collision_m": "rcm_distance_max_collision_m",
+    "tooltip_error_max_m": "tooltip_error_max_m",
+    "tooltip_error_rms_m": "tooltip_error_rms_m",
+    "posture_deflection_max_deg": "posture_deflection_max_deg",
+    "posture_recovery_error_deg": "posture_recovery_error_deg",
+    "collision_external_torque_peak_nm": "collision_external_torque_peak_nm",
+    "torque_saturation_fraction": "torque_saturation_fraction",
+    "solver_failures": "solver_failures",
+    "tau_c_peak_nm": "tau_c_peak_nm",
+    "simulated_s": "simulated_s",
+    "wall_time_s": "wall_time_s",
+}
+
+
+def _stats(values: Iterable) -> dict | None:
+    """Median, p95, max and count of the finite values (None and NaN left out); None if none."""
+    x = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if not x.size:
+        return None
+    return {
+        "median": float(np.median(x)),
+        "p95": float(np.percentile(x, 95)),
+        "max": float(np.max(x)),
+        "count": int(x.size),
+    }
+
+
+def summarize_sweep(rows: Sequence[dict], runs: int, threshold_m: float = RCM_THRESHOLD) -> dict:
+    """Shares and statistics over the runs. Shares are of the ``runs`` asked for; statistics
+    (median, p95, max) are over the stable runs (an unstable run's numbers stop at its end)."""
+    stable = [r for r in rows if r["stable"]]
+    within = [
+        r
+        for r in stable
+        if r["rcm_distance_max_m"] is not None and r["rcm_distance_max_m"] <= threshold_m
+    ]
+    return {
+        "runs": runs,
+        "finished": len(rows),
+        "stable": len(stable),
+        "unstable": len(rows) - len(stable),
+        "errors": sum(bool(r.get("error")) for r in rows),
+        "rcm_threshold_m": threshold_m,
+        "within_threshold_and_stable": len(within),
+        "share_within_threshold_and_stable": len(within) / runs if runs else None,
+        "share_stable": len(stable) / runs if runs else None,
+        "rcm_distance_max_m": _stats(r["rcm_distance_max_m"] for r in stable),
+        "rcm_distance_max_collision_m": _stats(r["rcm_distance_max_collision_m"] for r in stable),
+        "tooltip_error_max_m": _stats(r["tooltip_error_max_m"] for r in stable),
+        "tooltip_error_rms_m": _stats(r["tooltip_error_rms_m"] for r in stable),
+        "posture_recovery_error_deg": _stats(r["posture_recovery_error_deg"] for r in stable),
+        "solver_failures": int(sum(r["solver_failures"] or 0 for r in rows)),
+        "unstable_runs": [
+            {"run": r["run"], "stop_reason": r["stop_reason"]} for r in rows if not r["stable"]
+        ],
+    }
+
+
+def format_sweep_summary(summary: dict) -> str:
+    """The printed summary: counts, the share within the RCM bound, statistics in mm."""
+    runs = summary["runs"]
+    thr_mm = 1e3 * summary["rcm_threshold_m"]
+    lines = [
+        f"sweep of {summary.get('scenario', '?')} [{summary.get('solver', '?')}]: "
+        f"{summary['finished']} of {runs} runs finished"
+        + (" (interrupted)" if summary.get("interrupted") else ""),
+        f"  stable: {summary['stable']} of {runs} ({100 * summary['share_stable']:.1f} %)",
+        f"  D <= {thr_mm:g} mm and stable: {summary['within_threshold_and_stable']} of {runs} "
+        f"({100 * summary['share_within_threshold_and_stable']:.1f} %)",
+    ]
+    for key, label, scale, unit in (
+        ("rcm_distance_max_m", "D max", 1e3, "mm"),
+        ("rcm_distance_max_collision_m", "D max in collision", 1e3, "mm"),
+        ("tooltip_error_max_m", "tool-tip error max", 1e3, "mm"),
+        ("tooltip_error_rms_m", "tool-tip error rms", 1e3, "mm"),
+        ("posture_recovery_error_deg", "posture recovery error", 1.0, "deg"),
+    ):
+        s = summary.get(key)
+        if s:
+            lines.append(
+                f"  {label:<24} median {scale * s['median']:.3g}, p95 {scale * s['p95']:.3g}, "
+                f"max {scale * s['max']:.3g} {unit} (stable runs)"
+            )
+    lines.append(f"  solver failures (ticks): {summary['solver_failures']}")
+    if summary["errors"]:
+        lines.append(f"  runs that raised an error: {summary['errors']}")
+    for r in summary["unstable_runs"][:10]:
+        lines.append(f"  run {r['run']}: {r['stop_reason']}")
+    if len(summary["unstable_runs"]) > 10:
+        lines.append(f"  ... and {len(summary['unstable_runs']) - 10} more unstable runs")
+    return "\n".join(lines)
+
+
+def write_sweep(result: SweepResult, out: Path, plot: bool = True) -> list[Path]:
+    """sweep.csv, sweep_summary.json and (``plot``) sweep.png in ``out``; the paths written."""
+    out.mkdir(parents=True, exist_ok=True)
+    columns = ["run", "stable", "stop_reason", *_METRICS.values(), "error", *result.parameters]
+    paths = [out / "sweep.csv", out / "sweep_summary.json"]
+    with paths[0].open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        for row in result.rows:
+            writer.writerow({k: "" if row.get(k) is None else row.get(k) for k in columns})
+    paths[1].write_text(json.dumps(result.summary, indent=2) + "\n")
+    if plot:
+        paths.append(out / "sweep.png")
+        plot_sweep(result, paths[-1])
+    return paths
+
+
+def plot_sweep(result: SweepResult, path: Path) -> None:
+    """D max and the tool-tip error over the runs, unstable runs marked, and stability."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows, summary = result.rows, result.summary
+    run = np.array([r["run"] for r in rows], dtype=int)
+    stable = np.array([bool(r["stable"]) for r in rows], dtype=bool)
+
+    def column(key: str, scale: float) -> np.ndarray:
+        return np.array([np.nan if r[key] is None else scale * r[key] for r in rows], dtype=float)
+
+    D, tip = column("rcm_distance_max_m", 1e3), column("tooltip_error_max_m", 1e3)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True, height_ratios=[3, 3, 1])
+    for ax, y, label in ((axes[0], D, "D max [mm]"), (axes[1], tip, "tool-tip error max [mm]")):
+        ax.plot(run[stable], y[stable], "o", ms=3, color="tab:blue", label="stable")
+        if np.any(~stable):
+            ax.plot(run[~stable], y[~stable], "x", ms=5, color="tab:red", label="unstable")
+        ax.set_ylabel(label)
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+    thr = 1e3 * summary["rcm_threshold_m"]
+    axes[0].axhline(thr, color="tab:red", lw=0.8, ls=":", label=f"{thr:g} mm")
+    axes[0].legend(fontsize=8, loc="upper right")
+    axes[2].bar(run, np.ones_like(run), color=np.where(stable, "tab:green", "tab:red"), width=1.0)
+    axes[2].set_yticks([])
+    axes[2].set_ylabel("stable")
+    axes[2].set_xlabel("run")
+    share = summary["share_within_threshold_and_stable"]
+    axes[0].set_title(
+        f"{summary.get('scenario', '')}: {summary['runs']} runs, "
+        f"{100 * summary['share_stable']:.0f} % stable, "
+        f"{100 * share:.0f} % with D <= {thr:g} mm and stable"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,292 @@
+"""The variants of a sweep: the ranges (``Perturbations``) and the draws of one run.
+
+Every draw comes from the run's own generator, in a fixed order: the events in file order (each
+its window length, start, stiffness, depth and link), the model error (mass, then inertia
+scale), the noise seed, then trocar offsets until one is reachable. Run i of a seed is the same
+variant whatever else changes; reordering the draws changes every sweep's table.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..build import build_robot
+from ..config import (
+    CollisionEvent,
+    ModelErrorConfig,
+    NoiseConfig,
+    RobotConfig,
+    Scenario,
+    SceneConfig,
+    parse_scenario,
+)
+from ..errors import HqpError
+from ..state import TOOL_TIP
+
+#: [rad] a re-solved q0 stays this far inside the joint limits
+IK_MARGIN = math.radians(2.0)
+#: how many trocar offsets to draw for one run before giving up on a reachable one
+IK_ATTEMPTS = 50
+
+
+class SweepError(HqpError):
+    """A sweep that cannot run: bad arguments, no reachable trocar, no Dask cluster."""
+
+
+@dataclass(frozen=True)
+class Perturbations:
+    """The ranges of a sweep's random variations (see the ``hqp.sweep`` docstring).
+
+    Attributes:
+        timing_s: [s] each event's start moves by U(−timing_s, +timing_s) (not below 0).
+        length_scale: each event's window length (t_end − t_start) is scaled by U(lo, hi);
+            the ramp shrinks to half the window if it has to.
+        stiffness_scale: each event's stiffness k_e is scaled log-uniformly in [lo, hi].
+        depth_scale: each event's depth is scaled by U(lo, hi).
+        links: the links a collision may hit (uniformly); empty: keep each event's link.
+            Links 1 to 6 (link 0 is the fixed base, link 7 carries the tool).
+        mass_error, inertia_error: the controller's mass_scale and inertia_scale are
+            1 + U(−error, +error).
+        q_std_deg [deg], qdot_std_deg_s [deg/s]: the measurement noise of every run (each run
+            with its own seed); 0 and 0: no noise.
+        trocar_offset_m: [m] the trocar moves uniformly within a ball of this radius
+            (0: it stays).
+    """
+
+    timing_s: float = 0.5
+    length_scale: tuple[float, float] = (0.5, 1.5)
+    stiffness_scale: tuple[float, float] = (0.5, 2.0)
+    depth_scale: tuple[float, float] = (0.5, 1.5)
+    links: tuple[str, ...] = ("link_1", "link_2", "link_3", "link_4", "link_5", "link_6")
+    mass_error: float = 0.10
+    inertia_error: float = 0.10
+    q_std_deg: float = 0.01
+    qdot_std_deg_s: float = 0.5
+    trocar_offset_m: float = 0.03
+
+    def __post_init__(self) -> None:
+        for name in ("length_scale", "stiffness_scale", "depth_scale"):
+            lo, hi = getattr(self, name)
+            if not 0.0 < lo <= hi or not math.isfinite(hi):
+                raise SweepError(f"{name} must be (lo, hi) with 0 < lo <= hi, got {(lo, hi)}")
+        for name in ("timing_s", "q_std_deg", "qdot_std_deg_s", "trocar_offset_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise SweepError(f"{name} must be a finite number >= 0, got {value}")
+        for name in ("mass_error", "inertia_error"):
+            value = getattr(self, name)
+            if not 0.0 <= value < 1.0:
+                raise SweepError(f"{name} must be in [0, 1), got {value}")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One run of a sweep: its scenario and the parameters drawn for it."""
+
+    index: int
+    scenario: Scenario
+    parameters: dict
+
+
+# -- the trocar's move ----------------------------------------------------------------------
+def shifted_start(robot, q0: np.ndarray, offset: np.ndarray) -> np.ndarray | None:
+    """q near q0 [rad] with the tool tip moved by ``offset`` [m] (W) and the tool's orientation
+    kept, within the joint limits less ``IK_MARGIN``; None if there is none nearby.
+
+    Damped least squares on the tip's 6-D pose error (Pinocchio's ``log6``), from q0.
+    """
+    model = robot.pin_model
+    data = model.createData()
+    fid = model.getFrameId(TOOL_TIP)
+    pin.framesForwardKinematics(model, data, q0)
+    start = data.oMf[fid]
+    target = pin.SE3(start.rotation.copy(), start.translation + np.asarray(offset, dtype=float))
+    lower, upper = robot.q_lower + IK_MARGIN, robot.q_upper - IK_MARGIN
+    q = np.clip(np.asarray(q0, dtype=float).copy(), lower, upper)
+    for _ in range(200):
+        pin.framesForwardKinematics(model, data, q)
+        error = data.oMf[fid].actInv(target)
+        e = pin.log6(error).vector  # [v; ω] in the tip frame
+        if np.linalg.norm(e[:3]) < 1e-9 and np.linalg.norm(e[3:]) < 1e-8:
+            return q
+        J = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL)
+        J = pin.Jlog6(error.inverse()) @ J
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), e)
+        q = np.clip(q + dq, lower, upper)
+    return None
+
+
+def _shift_reference(reference, offset: np.ndarray):
+    """A Cartesian reference moved by ``offset`` [m] ('initial' points move with q0)."""
+    update = {}
+    for key in ("point", "start", "goal"):
+        value = getattr(reference, key, None)
+        if isinstance(value, list):
+            update[key] = [float(x) for x in np.asarray(value) + offset]
+    return reference.model_copy(update=update)
+
+
+def _ball(rng: np.random.Generator, radius: float) -> np.ndarray:
+    """A point uniform in the ball of ``radius`` about 0 (three normals, then one uniform)."""
+    direction = rng.normal(size=3)
+    direction /= np.linalg.norm(direction)
+    return radius * rng.uniform() ** (1.0 / 3.0) * direction
+
+
+# -- the draws of one run, in the order they are drawn --------------------------------------
+def _draw_events(
+    scenario: Scenario, rng: np.random.Generator, p: Perturbations
+) -> tuple[list[CollisionEvent], dict]:
+    """The collisions moved in time, their magnitude and link redrawn; their parameters."""
+    events, params = [], {}
+    for i, event in enumerate(scenario.events):
+        length = (event.t_end - event.t_start) * rng.uniform(*p.length_scale)
+        t_start = max(0.0, event.t_start + rng.uniform(-p.timing_s, p.timing_s))
+        if t_start >= scenario.simulation.duration:  # it has to start within the run
+            t_start = event.t_start
+        lo, hi = np.log(p.stiffness_scale)
+        update = {  # (drawn in this order: stiffness, depth, link)
+            "t_start": float(t_start),
+            "t_end": float(t_start + length),
+            "ramp": float(min(event.ramp, 0.5 * length)),
+            "stiffness": float(event.stiffness * np.exp(rng.uniform(lo, hi))),
+            "depth": float(event.depth * rng.uniform(*p.depth_scale)),
+            "link": str(rng.choice(p.links)) if p.links else event.link,
+        }
+        events.append(event.model_copy(update=update))
+        params.update({f"event{i}_{key}": value for key, value in update.items() if key != "ramp"})
+    return events, params
+
+
+def _draw_model_error(
+    scenario: Scenario, rng: np.random.Generator, p: Perturbations
+) -> tuple[ModelErrorConfig, dict]:
+    """The controller's model error (mass scale, then inertia scale); its parameters."""
+    error = scenario.controller.model_error.model_copy(
+        update={
+            "mass_scale": float(1.0 + rng.uniform(-p.mass_error, p.mass_error)),
+            "inertia_scale": float(1.0 + rng.uniform(-p.inertia_error, p.inertia_error)),
+        }
+    )
+    return error, {"mass_scale": error.mass_scale, "inertia_scale": error.inertia_scale}
+
+
+def _draw_noise(rng: np.random.Generator, p: Perturbations) -> tuple[NoiseConfig | None, dict]:
+    """The run's measurement noise with its own seed (None, nothing drawn, without noise)."""
+    if not (p.q_std_deg > 0.0 or p.qdot_std_deg_s > 0.0):
+        return None, {}
+    noise = NoiseConfig(
+        q_std_deg=p.q_std_deg,
+        qdot_std_deg_s=p.qdot_std_deg_s,
+        seed=int(rng.integers(0, 2**31 - 1)),
+    )
+    return noise, {
+        "q_std_deg": p.q_std_deg,
+        "qdot_std_deg_s": p.qdot_std_deg_s,
+        "noise_seed": noise.seed,
+    }
+
+
+def _draw_offset(
+    scenario: Scenario, index: int, rng: np.random.Generator, p: Perturbations, robot
+) -> tuple[np.ndarray, np.ndarray]:
+    """A reachable trocar offset [m] and the q0 [rad] that reaches it (``IK_ATTEMPTS`` draws)."""
+    q0 = np.deg2rad(scenario.robot.q0_deg)
+    for _ in range(IK_ATTEMPTS):
+        offset = _ball(rng, p.trocar_offset_m)
+        q = shifted_start(robot, q0, offset)
+        if q is not None:
+            return offset, q
+    raise SweepError(
+        f"run {index}: no reachable trocar within {p.trocar_offset_m} m "
+        f"in {IK_ATTEMPTS} draws (q0 stays {math.degrees(IK_MARGIN):g} deg inside "
+        "the joint limits)"
+    )
+
+
+def _draw_trocar(
+    scenario: Scenario, index: int, rng: np.random.Generator, p: Perturbations, robot
+) -> tuple[RobotConfig, SceneConfig, list, dict]:
+    """The trocar, the Cartesian references and q0 moved together (unchanged, nothing drawn,
+    without a trocar or with ``trocar_offset_m`` 0); the offset's parameters [mm]."""
+    robot_config, scene, stack = scenario.robot, scenario.scene, scenario.controller.stack
+    if scene.trocar is None or not p.trocar_offset_m > 0.0:
+        return robot_config, scene, stack, {}
+    offset, q = _draw_offset(scenario, index, rng, p, robot)
+    scene = scene.model_copy(
+        update={"trocar": [float(x) for x in np.asarray(scene.trocar) + offset]}
+    )
+    robot_config = robot_config.model_copy(update={"q0_deg": [float(x) for x in np.rad2deg(q)]})
+    stack = [
+        task.model_copy(update={"reference": _shift_reference(task.reference, offset)})
+        if task.type == "cartesian_impedance"
+        else task
+        for task in stack
+    ]
+    params = {
+        f"trocar_offset_{axis}_mm": float(1e3 * d) for axis, d in zip("xyz", offset, strict=True)
+    }
+    return robot_config, scene, stack, params
+
+
+# -- the variants ---------------------------------------------------------------------------
+def make_variant(
+    scenario: Scenario,
+    index: int,
+    rng: np.random.Generator,
+    perturbations: Perturbations,
+    robot,
+    source: str = "<sweep>",
+) -> Variant:
+    """Draw run ``index``'s variant of ``scenario`` from ``rng``; validated like a file."""
+    p = perturbations
+    events, params = _draw_events(scenario, rng, p)
+    error, error_params = _draw_model_error(scenario, rng, p)
+    noise, noise_params = _draw_noise(rng, p)
+    robot_config, scene, stack, trocar_params = _draw_trocar(scenario, index, rng, p, robot)
+    params.update({**error_params, **noise_params, **trocar_params})
+    controller = scenario.controller.model_copy(update={"model_error": error, "stack": stack})
+    simulation = scenario.simulation.model_copy(update={"noise": noise})
+    variant = scenario.model_copy(
+        update={
+            "name": f"{scenario.name}_run{index}",
+            "robot": robot_config,
+            "scene": scene,
+            "controller": controller,
+            "simulation": simulation,
+            "events": events,
+        }
+    )
+    # model_copy does not validate: check the variant as if it were a file
+    variant = parse_scenario(variant.model_dump(), f"{source} (sweep run {index})")
+    return Variant(index, variant, params)
+
+
+def make_variants(
+    scenario: Scenario,
+    runs: int,
+    seed: int = 0,
+    perturbations: Perturbations | None = None,
+    source: str = "<sweep>",
+) -> list[Variant]:
+    """The ``runs`` variants of a sweep; run i draws from ``SeedSequence(seed).spawn(runs)[i]``."""
+    if runs < 1:
+        raise SweepError(f"--runs must be at least 1, got {runs}")
+    if seed < 0:
+        raise SweepError(f"--seed must be >= 0, got {seed}")
+    perturbations = perturbations or Perturbations()
+    robot = build_robot(scenario.robot)
+    unknown = [link for link in perturbations.links if link not in robot.link_names]
+    if unknown:
+        raise SweepError(
+            f"unknown links {unknown} in the sweep's links; available: {robot.link_names}"
+        )
+    children = np.random.SeedSequence(seed).spawn(runs)
+    return [
+        make_variant(scenario, i, np.random.default_rng(child), perturbations, robot, source)
+        for i, child in enumerate(children)
+    ]
