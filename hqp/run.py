@@ -129,6 +129,7 @@ def _loop(
             points = (plant.data.site_xpos[flange], plant.tool_tip())
             log.record(k, t, (q, v, tau_ext), points, out)
             plant.step(out.tau_c, substeps, t)
+            log.done = k + 1
             bar.update(1)
         return _reset_divergence(plant, ticks * period) or "completed"
     except HqpError as error:

@@ -73,6 +73,7 @@ class RunLog:
             for column, quantity in QUANTITY_COLUMNS.items()
         }
         self.first_failure: str | None = None  # when and why the solver first reported not ok
+        #: ticks completed: recorded, and the plant stepped with their torque (set by the loop)
         self.done = 0
 
     def record(
@@ -106,7 +107,6 @@ class RunLog:
         if not solution.ok and self.first_failure is None:
             self.first_failure = f"t = {t:.3f} s: {solution.message or 'not ok'}"
         c["iterations"][k] = solution.iterations
-        self.done = k + 1
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The columns up to the last recorded tick."""

@@ -6,8 +6,8 @@ import numpy as np
 
 import hqp
 from hqp.disturbance import ExternalTorqueCompensation
+from hqp.linalg import AugmentedJacobians
 from hqp.sim import Plant
-from hqp.solver import Dynamics
 from hqp.state import RobotState
 
 
@@ -44,7 +44,8 @@ def test_compensation_keeps_the_estimate_out_of_the_top_levels(paper_scenario):
     for _ in range(200):
         comp.observe(tau_ext)
     np.testing.assert_allclose(comp.estimate, tau_ext, rtol=1e-12)  # 200 steps of 1 - e^-0.2
-    tau_comp = comp.torque(out.terms, Dynamics(st.M, st.M_chol, st.M_inv, st.h))
+    rows = AugmentedJacobians([term.J for term in out.terms], st.M_chol)
+    tau_comp = comp.torque(rows, st.M_inv)
     J_A = np.vstack([out.terms[0].J, out.terms[1].J])
     assert np.linalg.norm(J_A @ st.M_inv @ (tau_ext + tau_comp)) < 1e-9 * np.linalg.norm(tau_ext)
     # the posture still feels the rest: the compensation is not the whole torque

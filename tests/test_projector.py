@@ -87,8 +87,8 @@ def test_one_level_is_the_transpose_jacobian_law():
     J = rng.normal(size=(3, 7))
     F = rng.normal(size=3)
 
-    class Term:
-        pass
+    class Term:  # the least a solver reads (``hqp.solver.Term``)
+        acceleration = None
 
     term = Term()
     term.J, term.F = J, F
@@ -98,7 +98,7 @@ def test_one_level_is_the_transpose_jacobian_law():
 
 class _T:
     def __init__(self, J, F):
-        self.J, self.F = J, F
+        self.J, self.F, self.acceleration = J, F, None
 
 
 @pytest.mark.parametrize(

@@ -17,6 +17,7 @@ from conftest import CONFIGS, ROOT
 import hqp
 import hqp.run
 import hqp.sweep
+import hqp.sweep.runner
 from hqp.cli import main as cli_main
 from hqp.config import NoiseConfig
 from hqp.run import simulate
@@ -220,7 +221,7 @@ def test_process_pool_and_dask_give_the_same_rows_as_one_process(improved, seria
 
 
 def test_an_unreachable_dask_scheduler_is_a_clear_error(improved, monkeypatch, capsys):
-    monkeypatch.setattr(hqp.sweep, "DASK_CONNECT_TIMEOUT", "1s")
+    monkeypatch.setattr(hqp.sweep.runner, "DASK_CONNECT_TIMEOUT", "1s")
     status = cli_main(
         ["sweep", str(IMPROVED_PATH), "--runs", "1", "--dask", "tcp://127.0.0.1:9", "--quiet"]
     )
@@ -317,7 +318,7 @@ def test_an_interrupted_sweep_keeps_the_runs_that_finished(improved, monkeypatch
             row["stop_reason"] = "interrupted at t = 0.010 s"  # what simulate() reports
         return row
 
-    monkeypatch.setattr(hqp.sweep, "run_variant", interrupted_at_run_2)
+    monkeypatch.setattr(hqp.sweep.runner, "run_variant", interrupted_at_run_2)
     status = cli_main(
         [
             "sweep",

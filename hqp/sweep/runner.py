@@ -13,7 +13,6 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
-from typing import Any
 
 from tqdm import tqdm
 
@@ -21,8 +20,7 @@ from ..config import Scenario
 from .report import _METRICS, RCM_THRESHOLD, summarize_sweep
 from .variants import Perturbations, SweepError, Variant, make_variants
 
-#: how long to try to reach a Dask scheduler before giving up (read as ``hqp.sweep.``
-#: ``DASK_CONNECT_TIMEOUT``: set it there)
+#: how long to try to reach a Dask scheduler before giving up
 DASK_CONNECT_TIMEOUT = "10s"
 
 Collect = Callable[[dict], None]
@@ -36,16 +34,6 @@ class SweepResult:
     summary: dict
     interrupted: bool = False
     parameters: list[str] = field(default_factory=list)  # the columns that are inputs
-
-
-def _patchable(name: str) -> Any:
-    """``hqp.sweep.<name>``, read when it is used rather than bound at import: ``run_variant``
-    and ``DASK_CONNECT_TIMEOUT`` are looked up on the package so that setting them there (as
-    tests/test_sweep.py does with ``monkeypatch.setattr(hqp.sweep, ...)``) takes effect, as it
-    did when the sweep was one module."""
-    from .. import sweep
-
-    return getattr(sweep, name)
 
 
 # -- one run --------------------------------------------------------------------------------
@@ -175,7 +163,6 @@ def _run_serial(
     variants: Sequence[Variant], duration: float | None, solver: str | None, collect: Collect
 ) -> bool:
     """One run after the other in this process; whether interrupted (the rest not run)."""
-    run_variant = _patchable("run_variant")
     try:
         for variant in variants:
             row = run_variant(variant, duration, solver)
@@ -198,7 +185,6 @@ def _run_processes(
     # spawn: a fresh interpreter per worker, no state (threads, MuJoCo, locks) forked from ours
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
-    run_variant = _patchable("run_variant")
     futures = {pool.submit(run_variant, v, duration, solver): v for v in variants}
     seen = set()
 
@@ -242,10 +228,9 @@ def _run_dask(
         client = dask
     else:
         try:
-            client = Client(dask, timeout=_patchable("DASK_CONNECT_TIMEOUT"))
+            client = Client(dask, timeout=DASK_CONNECT_TIMEOUT)
         except (OSError, TimeoutError, ValueError) as error:
             raise SweepError(f"cannot connect to the Dask scheduler at {dask!r}: {error}") from None
-    run_variant = _patchable("run_variant")
     futures = client.map(run_variant, variants, duration=duration, solver=solver, pure=False)
     by_key = {f.key: v for f, v in zip(futures, variants, strict=True)}
     try:
