@@ -295,7 +295,7 @@ class CascadeQPSolver:
         little between ticks, but can stall where it jumps; box duals cannot be passed as a
         warm start (ProxSuite takes n_in = 0 of them)."""
         qp, H, lb, ub = self._qps[i], problem.H, problem.lb, problem.ub
-        args = (H, -H @ problem.g, problem.A, np.zeros(problem.A.shape[0]), None, None, None)
+        args: tuple = (H, -H @ problem.g, problem.A, np.zeros(problem.A.shape[0]), None, None, None)
         args += (lb, ub) if lb is not None else ()
         qp.settings.eps_abs = eps
         its, status = 0, ""

@@ -205,9 +205,9 @@ class RobotState:
         normal_axes = R[:, :2].T  # like axis, a view valid until the next update
         shaft = self.shaft
         if shaft is None:
-            self.shaft = ShaftGeometry(
-                distance, c, self.trocar, axis, normal_axes, J_point, J_angular
-            )
+            trocar = self.trocar
+            assert trocar is not None  # (the shaft is only updated with a trocar)
+            self.shaft = ShaftGeometry(distance, c, trocar, axis, normal_axes, J_point, J_angular)
             return
         shaft.distance, shaft.nearest_point, shaft.axis = distance, c, axis
         shaft.normal_axes, shaft.J_point, shaft.J_angular = normal_axes, J_point, J_angular

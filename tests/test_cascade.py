@@ -14,7 +14,7 @@ import hqp
 from hqp.cascade import PIN_FACTOR, CascadeQPSolver
 from hqp.linalg import row_basis
 from hqp.projector import ProjectorSolver
-from hqp.solver import Dynamics, TorqueLimits
+from hqp.solver import Dynamics, LevelStatus, TorqueLimits
 
 N = 7
 #: the paper's stack (tip, RCM, joint) and others
@@ -87,9 +87,7 @@ def level_constraints(terms, dyn, i):
 
 def unsolved_from(sol) -> int:
     """Index of the first level the cascade did not solve (len(levels) if none)."""
-    if "not solved" not in sol.message:
-        return len(sol.levels)
-    return int(sol.message.split(" not solved")[0].split("level ")[-1]) - 1
+    return next((i for i, s in enumerate(sol.status) if s.failed), len(sol.levels))
 
 
 def scale_of(g, lb=None, ub=None) -> float:
@@ -343,6 +341,7 @@ def test_limits_below_the_gravity_torque_give_the_nearest_feasible_torque_and_sa
         assert np.all(np.isfinite(sol.tau))
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
         assert not sol.ok and sol.message.startswith("level 1 saturated")
+        assert sol.status[0] is LevelStatus.SATURATED and sol.solved
         assert "ĥ alone is outside the limits at joints [2, 4]" in sol.message
         assert "not solved" not in sol.message
         # level 1: the box point nearest g_1 in the M⁻¹ metric
@@ -362,6 +361,7 @@ def test_saturated_lower_levels_are_reported_but_ok():
     limits = wide_limits(ProjectorSolver([3, 1]).solve(terms[:2], dyn).levels, dyn.h)
     sol = CascadeQPSolver([3, 1, 7], limits).solve(terms, dyn)
     assert sol.ok and sol.message.startswith("level 3 saturated"), sol.message
+    assert sol.status == [LevelStatus.SOLVED, LevelStatus.SOLVED, LevelStatus.SATURATED]
 
 
 @pytest.mark.parametrize("limited", [True, False])
@@ -394,6 +394,9 @@ def test_non_finite_input_falls_back_safely(what, level):
         bad[0] = np.inf if what == "J" else np.nan
         sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
         assert not sol.ok and f"level {level + 1} not solved: non-finite" in sol.message
+        assert sol.status[level] is LevelStatus.INVALID_INPUT and not sol.solved
+        assert all(s is LevelStatus.SKIPPED for s in sol.status[level + 1 :])
+        assert all(not s.failed for s in sol.status[:level])
         assert np.all(np.isfinite(sol.tau)) and len(sol.rank_dropped) == len(dims)
         for a, b in zip(sol.levels[:level], good.levels[:level], strict=True):
             np.testing.assert_array_equal(a, b)  # the levels above are kept
@@ -412,6 +415,7 @@ def test_non_finite_dynamics_give_zero_torque_and_say_so():
     M_inv[2, 2] = np.nan
     sol = CascadeQPSolver([3, 1, 7], None).solve(terms, Dynamics(dyn.M, dyn.M_chol, M_inv, dyn.h))
     assert not sol.ok and "non-finite dynamics" in sol.message
+    assert sol.status == [LevelStatus.INVALID_INPUT, LevelStatus.SKIPPED, LevelStatus.SKIPPED]
     np.testing.assert_array_equal(sol.tau, 0.0)
 
 
@@ -422,11 +426,15 @@ def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within
         assert np.all(np.isfinite(sol.tau))
         tau_c = sol.tau + dyn.h
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
-        if "not solved" not in sol.message:
+        if sol.solved:
+            assert "not solved" not in sol.message
             continue
         failures += 1
         assert not sol.ok and "ProxSuite PROXQP_MAX_ITER_REACHED" in sol.message
         first = unsolved_from(sol)
+        assert sol.status[first] is LevelStatus.NOT_CONVERGED
+        assert sol.iterations[first] > 0 and sol.primal_residuals[first] > 0.0
+        assert all(s is LevelStatus.SKIPPED for s in sol.status[first + 1 :])
         lb0 = limits.lower - dyn.h
         fallback = np.clip(0.0, lb0, limits.upper - dyn.h) if first == 0 else np.zeros(N)
         np.testing.assert_allclose(sol.levels[first], fallback, atol=1e-9)
@@ -521,7 +529,7 @@ def test_fast_varying_binding_sequences_rarely_leave_a_level_unsolved():
                 tau_c = sol.tau + dyn.h
                 assert np.all(tau_c <= limits.upper + 1e-9)
                 assert np.all(tau_c >= limits.lower - 1e-9)
-                unsolved += "not solved" in sol.message
+                unsolved += not sol.solved
                 total += 1
     print(f"fast sequences: {unsolved} of {total} ticks with a level not solved")
     assert unsolved <= 0.003 * total
@@ -542,7 +550,7 @@ def test_warm_start_recovers_from_a_jump():
         fresh = CascadeQPSolver(dims, limits).solve(terms, dyn)
         tau_c = sol.tau + dyn.h
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
-        if "not solved" not in sol.message + fresh.message:
+        if sol.solved and fresh.solved:
             assert np.linalg.norm(sol.tau - fresh.tau) <= 1e-6 * max(np.linalg.norm(fresh.tau), 1)
             agreed += 1
     assert agreed >= 18

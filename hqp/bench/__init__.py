@@ -98,7 +98,7 @@ def run_benchmark(options: BenchOptions) -> dict:
     for solver, timing in timings.items():
         stages, iterations, failures = timing.result()
         key = solver_class(solver).short_name  # "projector", "cascade": bench.json's keys
-        entry = {name: _stats(values) for name, values in stages.items()}
+        entry: dict = {name: _stats(values) for name, values in stages.items()}
         entry["solver_failures"] = failures
         if iterations.size and iterations.any():
             entry["iterations_median_per_level"] = np.median(iterations, axis=0).tolist()

@@ -88,6 +88,7 @@ def _level_qp(tick: int, level: int, p: LevelProblem, delta: np.ndarray) -> Leve
 def _kkt_point(qp: LevelQP, lower: np.ndarray, upper: np.ndarray):
     """The minimiser with the bounds ``lower``/``upper`` (boolean masks) active, by one direct
     KKT solve, and its multipliers r = Hx + q + Aᵀλ on the fixed entries."""
+    assert qp.lb is not None and qp.ub is not None  # (only QPs with a box get here)
     n = qp.H.shape[0]
     fixed = lower | upper
     x = np.zeros(n)
@@ -110,6 +111,7 @@ def _kkt_point(qp: LevelQP, lower: np.ndarray, upper: np.ndarray):
 def _certified(qp: LevelQP, x: np.ndarray, tol: float = 1e-9) -> np.ndarray | None:
     """Polish a candidate solution on its active set and return it if it meets the KKT
     conditions of the (strictly convex, hence uniquely solved) QP; else None."""
+    assert qp.lb is not None and qp.ub is not None  # (only QPs with a box get here)
     scale = max(1.0, float(np.abs(qp.lb).max()), float(np.abs(qp.ub).max()))
     lower = np.abs(x - qp.lb) <= 1e-7 * scale
     upper = (np.abs(x - qp.ub) <= 1e-7 * scale) & ~lower

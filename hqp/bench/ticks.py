@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..config import Scenario
-from ..controller import Controller
+from ..controller import Controller, ControlOutput
 from ..run import simulate
 from ..state import TOOL_TIP
 from .settings import CHUNK, BenchError
@@ -63,7 +63,7 @@ class Replay:
         controller: Controller,
         rec: Recording,
         ticks: int,
-        after: Callable[[int, object], None] | None = None,
+        after: Callable[[int, ControlOutput], None] | None = None,
     ) -> None:
         self.controller, self.rec, self.after = controller, rec, after
         self.times = np.empty(ticks)
@@ -115,7 +115,7 @@ def replay(
     controller: Controller,
     rec: Recording,
     ticks: int,
-    after: Callable[[int, object], None] | None = None,
+    after: Callable[[int, ControlOutput], None] | None = None,
 ) -> np.ndarray:
     """All ``ticks`` of a ``Replay`` at once; returns the per-tick times [ns]."""
     job = Replay(controller, rec, ticks, after)
@@ -177,7 +177,8 @@ class Timing:
         self, make: Callable[[], Controller], rec: Recording, warmup: int, ticks: int
     ) -> None:
         n_ticks = warmup + ticks
-        self.warmup, self.iterations, self.failures = warmup, [], 0
+        self.warmup, self.failures = warmup, 0
+        self.iterations: list[list[int]] = []
         self.clean = Replay(make(), rec, n_ticks, self._note)
         instrumented = make()
         self.stages, close_tick = _instrument(instrumented, n_ticks)
@@ -212,9 +213,10 @@ def library_times(controller: Controller, rec: Recording, warmup: int, ticks: in
     lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
     perf = time.perf_counter_ns
     pinocchio_ns, coal_ns = np.zeros(ticks), np.zeros(ticks)
-    have_coal = st.trocar is not None and st.tool_length
+    tool_length = st.tool_length or 0.0
+    have_coal = st.trocar is not None and tool_length > 0.0
     if have_coal:
-        shaft, point = coal.Capsule(0.0, st.tool_length), coal.Sphere(0.0)
+        shaft, point = coal.Capsule(0.0, tool_length), coal.Sphere(0.0)
         distance = coal.ComputeDistance(shaft, point)
         request, result = coal.DistanceRequest(), coal.DistanceResult()
         trocar_tf, shaft_tf = coal.Transform3s(np.eye(3), st.trocar), coal.Transform3s()
@@ -228,7 +230,7 @@ def library_times(controller: Controller, rec: Recording, warmup: int, ticks: in
         pinocchio_ns[k] = perf() - start
         if have_coal:
             tip = data.oMf[model.getFrameId(TOOL_TIP)]
-            R, centre = tip.rotation, tip.translation - 0.5 * st.tool_length * tip.rotation[:, 2]
+            R, centre = tip.rotation, tip.translation - 0.5 * tool_length * tip.rotation[:, 2]
             start = perf()
             shaft_tf.setRotation(R)
             shaft_tf.setTranslation(centre)

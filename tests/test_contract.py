@@ -1,0 +1,294 @@
+"""The tick's contract: what imports what, one computation of each quantity per tick, the
+task base class's law, the solvers' per-level status, and the project's exceptions."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import CONFIGS, ROOT, random_configuration
+
+import hqp
+import hqp.linalg
+import hqp.state
+from hqp.cascade import CascadeQPSolver
+from hqp.errors import ControllerError, HqpError, SolverError, StateError
+from hqp.run import simulate
+from hqp.solver import SOLVERS, LevelStatus, TorqueLimits, build_solver
+from tasks import TASK_TYPES, JointCompliance
+from tasks.base import Target, Task, TaskConfig
+
+PACKAGES = ("hqp", "tasks", "robots")
+#: what a solver module must not load: the simulator, plotting, the tasks, the robot loader,
+#: the configuration
+HEAVY = ("mujoco", "matplotlib", "tasks", "robots", "hqp.config", "hqp.build")
+
+
+@pytest.mark.parametrize(
+    "module", ["tasks", "hqp.projector", "hqp.cascade", "hqp.linalg", "hqp.solver"]
+)
+def test_each_module_imports_on_its_own(module):
+    code = f"import sys, {module}\nprint(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    if module != "tasks":  # a solver module loads none of them
+        assert done.stdout.strip() == "", f"{module} loads {done.stdout.strip()}"
+    else:  # the tasks need the state, not the simulator or the configuration
+        assert set(done.stdout.strip().split(",")) <= {"tasks", ""}
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path: Path, modules: set[str]) -> set[str]:
+    """The project modules ``path`` imports when it is imported: module-level imports, not
+    those under ``if TYPE_CHECKING`` or inside functions, with the packages that importing them
+    initialises first (``import hqp.state`` runs ``hqp/__init__.py``), except its own."""
+    name = _module_name(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = set()
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Import):
+            targets = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                base = f"{anchor}.{base}" if base else anchor
+            targets = [
+                f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names
+            ]
+        else:
+            continue
+        found |= {t for t in targets if t in modules}
+    own = {name.rsplit(".", k)[0] for k in range(name.count(".") + 1)}  # itself, its packages
+    parents = {t.rsplit(".", k)[0] for t in found for k in range(1, t.count(".") + 1)}
+    return (found | parents) - own
+
+
+def test_the_package_has_no_import_cycles():
+    files = [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")]
+    modules = {_module_name(p) for p in files}
+    graph = {_module_name(p): _imports(p, modules) for p in files}
+    assert graph["hqp.solver"] <= {"hqp.errors", "hqp.linalg"}  # the contract is a leaf
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for child in sorted(graph[node]):
+            if state.get(child) == 1:
+                cycle = [*path[path.index(child) :], child] if child in path else [node, child]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if child not in state:
+                visit(child, [*path, child])
+        state[node] = 2
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, [module])
+
+
+def _count_calls(monkeypatch, owner, name: str) -> dict:
+    calls = {"n": 0}
+    inner = getattr(owner, name)
+
+    def counted(*args, **kwargs):
+        calls["n"] += 1
+        return inner(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, counted)
+    return calls
+
+
+@pytest.mark.parametrize("solver", list(SOLVERS))
+def test_each_quantity_is_computed_once_per_tick(monkeypatch, solver):
+    """paper_improved: 3 levels and the external compensation of the top 2. Per tick: one
+    Pinocchio pass, one measurement check, one row basis per level below the top (the
+    compensation shares the solver's), one Dynamics."""
+    scenario = hqp.load_scenario(CONFIGS / "paper_improved.yaml")
+    controller = hqp.build_controller(scenario, solver)
+    q0, v0 = hqp.initial_state(scenario)
+    counts = {
+        "pinocchio": _count_calls(monkeypatch, pin, "computeAllTerms"),
+        "row_basis": _count_calls(monkeypatch, hqp.linalg, "row_basis"),
+        "check": _count_calls(monkeypatch, type(controller.ranges), "check"),
+        "validated": _count_calls(monkeypatch, hqp.state.RobotState, "_validated"),
+        "dynamics": _count_calls(monkeypatch, sys.modules["hqp.controller"], "Dynamics"),
+    }
+    ticks = 5
+    for k in range(ticks):
+        controller.compute(0.001 * k, q0 + 1e-4 * k, v0 + 1e-3)
+    per_tick = {name: c["n"] / ticks for name, c in counts.items()}
+    assert per_tick == {"pinocchio": 1, "row_basis": 2, "check": 1, "validated": 0, "dynamics": 1}
+
+
+class _ElbowHeightConfig(TaskConfig):
+    type: Literal["elbow_height"]
+    height: float
+    stiffness: float
+    damping: float
+
+
+class _ElbowHeight(Task):
+    """A task written as a user would: the height of link_4's origin held at a value. Only its
+    kinematics and target; the base class owns F = K (t_d − t) + D (ṫ_d − J q̇)."""
+
+    Config = _ElbowHeightConfig
+    quantity = "elbow.height"
+
+    def __init__(self, config, initial):
+        super().__init__(config, initial)
+        self.K, self.D = config.stiffness, config.damping
+        self._target = Target(np.array([config.height]), np.zeros(1))
+
+    @property
+    def dim(self) -> int:
+        return 1
+
+    def kinematics(self, state):
+        model, data = state.model, state.data
+        frame = model.getFrameId("link_4")
+        J = pin.getFrameJacobian(model, data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return np.array([data.oMf[frame].translation[2]]), J[2:3]
+
+    def target(self, state, t):
+        return self._target
+
+
+def test_a_task_is_its_kinematics_and_target_the_base_owns_the_law(paper_robot):
+    rng = np.random.default_rng(7)
+    model = paper_robot.pin_model
+    state = hqp.state.RobotState(model, ("tool_tip", "link_4"), paper_robot.tool_length)
+    config = _ElbowHeightConfig(
+        name="elbow", type="elbow_height", height=0.4, stiffness=300.0, damping=20.0
+    )
+    posture_config = JointCompliance.Config(
+        name="posture",
+        type="joint_compliance",
+        stiffness=50.0,
+        damping_ratio=5.0,
+        reference={"type": "initial"},
+    )
+    for _ in range(5):
+        q = random_configuration(paper_robot, rng)
+        v = rng.normal(size=7)
+        state.update(q, v)
+        task = _ElbowHeight(config, state)
+        term = task.compute(state, 0.0)
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        z = data.oMf[model.getFrameId("link_4")].translation[2]
+        J = pin.computeFrameJacobian(
+            model, data, q, model.getFrameId("link_4"), pin.LOCAL_WORLD_ALIGNED
+        )[2]
+        np.testing.assert_allclose(term.value, [z], atol=1e-12)
+        np.testing.assert_allclose(term.error, [0.4 - z], atol=1e-12)
+        np.testing.assert_allclose(term.F, 300.0 * (0.4 - z) - 20.0 * (J @ v), rtol=1e-12)
+        # and it runs in a hierarchy with both solvers, which agree
+        posture = JointCompliance(posture_config, state)
+        terms = [term, posture.compute(state, 0.0)]
+        dyn = hqp.solver.Dynamics(state.M, state.M_chol, state.M_inv, state.h)
+        limits = TorqueLimits(-1e4 * np.ones(7), 1e4 * np.ones(7))
+        taus = [SolverCls([1, 7], limits).solve(terms, dyn).tau for SolverCls in _solver_classes()]
+        np.testing.assert_allclose(taus[0], taus[1], rtol=1e-8, atol=1e-9)
+
+
+def _solver_classes():
+    from hqp.solver import solver_class
+
+    return [solver_class(name) for name in SOLVERS]
+
+
+def test_every_registered_task_declares_its_schema_and_checks():
+    for name, cls in TASK_TYPES.items():
+        assert cls.Config.model_fields["type"].annotation == Literal[name]  # type: ignore[comparison-overlap]
+        assert issubclass(cls, Task) and callable(cls.check)
+
+
+def test_solver_registry_and_factory(paper_scenario):
+    cc = paper_scenario.controller
+    limits = TorqueLimits(-np.ones(7), np.ones(7))
+    for name in SOLVERS:
+        solver = build_solver(name, [3, 1, 7], limits, cc)
+        assert solver.name == name and solver.rank_tol == cc.rank_tolerance
+    with pytest.raises(SolverError, match="unknown solver 'qp'; available: projector, cascade_qp"):
+        build_solver("qp", [3], limits, cc)
+
+
+def test_projector_reports_every_level_solved(paper_scenario):
+    controller = hqp.build_controller(paper_scenario)
+    out = controller.compute(0.0, *hqp.initial_state(paper_scenario))
+    assert out.solution.status == [LevelStatus.SOLVED] * 3 and out.solution.ok
+    assert out.solution.iterations == [0, 0, 0]
+
+
+def test_the_run_log_reads_each_tasks_reference_value_and_error(paper_scenario):
+    result = simulate(paper_scenario, duration=0.05)
+    log = result.log
+    for name in result.task_names:
+        np.testing.assert_allclose(
+            log[f"error_{name}"], log[f"reference_{name}"] - log[f"value_{name}"], atol=1e-15
+        )
+    np.testing.assert_array_equal(log["tooltip_ref"], log["reference_tool_tip"])
+    np.testing.assert_array_equal(log["q_d"], log["reference_posture"])
+
+
+def test_errors_inside_a_tick_are_the_projects(paper_scenario, monkeypatch):
+    controller = hqp.build_controller(paper_scenario)
+    q0, v0 = hqp.initial_state(paper_scenario)
+    with pytest.raises(StateError, match="arrays of 7 numbers"):
+        controller.compute(0.0, ["a"] * 7, v0)
+    with pytest.raises(StateError, match="shape"):
+        controller.compute(0.0, q0[:6], v0)
+
+    def broken(state):
+        raise ValueError("the task's math went wrong")
+
+    monkeypatch.setattr(controller.tasks[1], "kinematics", broken)
+    with pytest.raises(ControllerError, match=r"failed at t = 0\.0000 s: ValueError: the task's"):
+        controller.compute(0.0, q0, v0)
+
+
+def test_a_non_finite_task_term_is_a_controller_error_for_both_solvers(paper_scenario, monkeypatch):
+    for name in SOLVERS:
+        controller = hqp.build_controller(paper_scenario, name)
+        q0, v0 = hqp.initial_state(paper_scenario)
+        task = controller.tasks[0]
+        inner = task.kinematics
+
+        def nan_jacobian(state, inner=inner):
+            value, J = inner(state)
+            return value, np.full_like(J, np.nan)
+
+        monkeypatch.setattr(task, "kinematics", nan_jacobian)
+        try:
+            out = controller.compute(0.0, q0, v0)
+        except HqpError as error:  # the projector's SVD refuses it
+            assert isinstance(error, ControllerError)
+        else:  # the cascade falls back and says so
+            assert name == "cascade_qp" and out.solution.status[0] is LevelStatus.INVALID_INPUT
+            assert np.all(np.isfinite(out.tau_c))
+
+
+def test_bad_limits_and_sizes_are_solver_errors():
+    with pytest.raises(SolverError, match="lower < upper"):
+        TorqueLimits(np.ones(7), np.ones(7))
+    with pytest.raises(SolverError, match="non-empty list"):
+        CascadeQPSolver([], None)
+
+
+def test_controller_reset_forgets_the_warm_starts(paper_scenario):
+    controller = hqp.build_controller(paper_scenario, "cascade_qp")
+    controller.solver._warm = [True] * 3
+    controller.reset()
+    assert controller.solver._warm == [False] * 3
