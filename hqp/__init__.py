@@ -41,7 +41,26 @@ _EXPORTS = {
     "TaskError": "hqp.errors",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "SOLVERS",
+    "ConfigError",
+    "ControlOutput",
+    "Controller",
+    "ControllerError",
+    "HqpError",
+    "LevelStatus",
+    "MeasurementError",
+    "Scenario",
+    "Solution",
+    "SolverError",
+    "StateError",
+    "TaskError",
+    "build_controller",
+    "build_robot",
+    "initial_state",
+    "load_scenario",
+    "parse_scenario",
+]
 
 if TYPE_CHECKING:
     from .build import build_controller, initial_state

@@ -57,8 +57,8 @@ if TYPE_CHECKING:
 PIN_FACTOR = 1e3
 #: Outer-iteration budget of the warm-started attempt before the cold retry (``_solve_level``).
 WARM_MAX_ITER = 20
-#: Inner (Newton) iterations per outer one: ProxSuite's default (1,500) lets one stalled warm
-#: start run for ~1e5 Newton steps with ``max_iter`` (outer) bounded.
+#: Inner (Newton) iterations per outer one: with ProxSuite's default (1,500) one stalled warm
+#: start can run for very many Newton steps although ``max_iter`` (outer) is bounded.
 MAX_ITER_IN = 20
 #: A level is "saturated" when the limits move δ_i from its unlimited value N_i g_i by more than
 #: this fraction of max(‖N_i g_i‖∞, 1 N m).

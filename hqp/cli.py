@@ -135,6 +135,25 @@ def _solver_name(name: str) -> str:
     return name
 
 
+def _add_bench(sub) -> None:
+    bench = sub.add_parser(
+        "bench", help="time each solver's tick, the cascade's QPs on every QP backend, scaling"
+    )
+    default = " (default: %(default)s)"
+    bench.add_argument("config", nargs="?", default="configs/paper.yaml", metavar="CONFIG")
+    bench.add_argument("--out", default="bench/results", metavar="DIR", help="folder" + default)
+    bench.add_argument("--ticks", type=int, default=5000, metavar="N", help="timed ticks" + default)
+    bench.add_argument("--warmup", type=int, default=500, metavar="N", help="untimed" + default)
+    bench.add_argument(
+        "--scaling-ticks", type=int, default=1000, metavar="N", help="per scaling point" + default
+    )
+    bench.add_argument("--levels", default="1,2,3,4,5,6", metavar="LIST", help="levels" + default)
+    bench.add_argument("--joints", default="7,14,28", metavar="LIST", help="arm sizes" + default)
+    bench.add_argument("--backends", metavar="LIST", help="qpsolvers backends (default: all)")
+    bench.add_argument("--no-plots", action="store_true", help="write bench.json and .csv only")
+    bench.set_defaults(func=_bench)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hqp", description="Strict task hierarchies for torque-controlled surgical robot arms."
@@ -180,22 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_sweep)
 
-    bench = sub.add_parser(
-        "bench", help="time each solver's tick, the cascade's QPs on every QP backend, scaling"
-    )
-    default = " (default: %(default)s)"
-    bench.add_argument("config", nargs="?", default="configs/paper.yaml", metavar="CONFIG")
-    bench.add_argument("--out", default="bench/results", metavar="DIR", help="folder" + default)
-    bench.add_argument("--ticks", type=int, default=5000, metavar="N", help="timed ticks" + default)
-    bench.add_argument("--warmup", type=int, default=500, metavar="N", help="untimed" + default)
-    bench.add_argument(
-        "--scaling-ticks", type=int, default=1000, metavar="N", help="per scaling point" + default
-    )
-    bench.add_argument("--levels", default="1,2,3,4,5,6", metavar="LIST", help="levels" + default)
-    bench.add_argument("--joints", default="7,14,28", metavar="LIST", help="arm sizes" + default)
-    bench.add_argument("--backends", metavar="LIST", help="qpsolvers backends (default: all)")
-    bench.add_argument("--no-plots", action="store_true", help="write bench.json and .csv only")
-    bench.set_defaults(func=_bench)
+    _add_bench(sub)
     return parser
 
 

@@ -94,20 +94,29 @@ def summarize(
     }
     summary["collision_windows_s"] = [[e.t_start, e.t_end] for e in scenario.events]
     if scenario.events:
-        t0 = min(e.t_start for e in scenario.events)
-        t1 = max(e.t_end for e in scenario.events)
-        before = t < t0
-        during = (t >= t0) & (t <= t1 + COLLISION_TAIL)
-        contact = (t >= t0) & (t <= t1)
-        summary["rcm_distance_max_before_collision_m"] = _max(D[before])
-        summary["rcm_distance_max_collision_m"] = _max(D[during])
-        summary["collision_external_torque_peak_nm"] = _max(np.abs(log["tau_ext"][contact]).ravel())
-        deviation = np.rad2deg(np.abs(log["q"] - log["q_d"])).max(axis=1) if t.size else np.zeros(0)
-        summary["posture_deflection_max_deg"] = _max(deviation[contact])
-        # the last tick of a run that ends exactly RECOVERY_DELAY after the contact counts
-        after = t >= t1 + RECOVERY_DELAY - 1.5 * scenario.simulation.control_period
-        summary["posture_recovery_error_deg"] = _max(deviation[after])
+        summary.update(_collision_numbers(scenario, log))
     return summary
+
+
+def _collision_numbers(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
+    """D before and during the collisions, the contact's torque peak, the posture's deflection
+    during the contact and its error RECOVERY_DELAY after it."""
+    t, D = log["t"], log["rcm_distance"]
+    t0 = min(e.t_start for e in scenario.events)
+    t1 = max(e.t_end for e in scenario.events)
+    before = t < t0
+    during = (t >= t0) & (t <= t1 + COLLISION_TAIL)
+    contact = (t >= t0) & (t <= t1)
+    deviation = np.rad2deg(np.abs(log["q"] - log["q_d"])).max(axis=1) if t.size else np.zeros(0)
+    # the last tick of a run that ends exactly RECOVERY_DELAY after the contact counts
+    after = t >= t1 + RECOVERY_DELAY - 1.5 * scenario.simulation.control_period
+    return {
+        "rcm_distance_max_before_collision_m": _max(D[before]),
+        "rcm_distance_max_collision_m": _max(D[during]),
+        "collision_external_torque_peak_nm": _max(np.abs(log["tau_ext"][contact]).ravel()),
+        "posture_deflection_max_deg": _max(deviation[contact]),
+        "posture_recovery_error_deg": _max(deviation[after]),
+    }
 
 
 def torque_limit_numbers(log: dict[str, np.ndarray], limits: TorqueLimits) -> dict:

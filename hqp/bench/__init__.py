@@ -83,6 +83,29 @@ def run_benchmark(options: BenchOptions) -> dict:
         "versions": versions(),
         "stack": [f"{t.name} ({t.type})" for t in scenario.controller.stack],
     }
+    record["tick_stages"] = _time_ticks(record, scenario, rec, options)
+    lib = library_times(build_controller(scenario, "projector"), rec, options.warmup, options.ticks)
+    record["update_pinocchio_us_median"] = _stats(lib["pinocchio"])["median"]
+    record["update_coal_us_median"] = (
+        _stats(lib["coal"])["median"] if lib["coal"] is not None else None
+    )
+
+    _progress(f"capturing the cascade's level QPs of {options.ticks} ticks")
+    qps, skipped = capture_level_qps(
+        build_controller(scenario, "cascade_qp"), rec, options.warmup, options.ticks
+    )
+    _progress(f"QP shootout: {len(qps)} QPs, ProxSuite API + {', '.join(backends)}")
+    shootout = qp_shootout(qps, backends)
+    shootout["skipped_ticks"] = skipped
+    record["qp"] = shootout
+    record["fastest_correct_backend"] = shootout["fastest_correct"]
+    record["scaling"] = scaling(scenario, rec, options)
+    return record
+
+
+def _time_ticks(record: dict, scenario, rec, options: BenchOptions) -> dict:
+    """Every solver's tick, whole and by stage, interleaved; its medians into ``record``
+    (``<short name>_tick_us_median``, ...); returns the per-solver stage statistics."""
     ticks: dict = {}
     _progress(f"timing {', '.join(SOLVERS)}, interleaved: {options.warmup} + {options.ticks} ticks")
     timings = {
@@ -111,24 +134,7 @@ def run_benchmark(options: BenchOptions) -> dict:
             record[f"{key}_{stage}_us_median"] = entry[stage]["median"]
             record[f"{key}_{stage}_us_p95"] = entry[stage]["p95"]
         record.setdefault("_tick_ns", {})[solver] = stages["total"]  # plot only, not in the JSON
-    lib = library_times(build_controller(scenario, "projector"), rec, options.warmup, options.ticks)
-    record["update_pinocchio_us_median"] = _stats(lib["pinocchio"])["median"]
-    record["update_coal_us_median"] = (
-        _stats(lib["coal"])["median"] if lib["coal"] is not None else None
-    )
-    record["tick_stages"] = ticks
-
-    _progress(f"capturing the cascade's level QPs of {options.ticks} ticks")
-    qps, skipped = capture_level_qps(
-        build_controller(scenario, "cascade_qp"), rec, options.warmup, options.ticks
-    )
-    _progress(f"QP shootout: {len(qps)} QPs, ProxSuite API + {', '.join(backends)}")
-    shootout = qp_shootout(qps, backends)
-    shootout["skipped_ticks"] = skipped
-    record["qp"] = shootout
-    record["fastest_correct_backend"] = shootout["fastest_correct"]
-    record["scaling"] = scaling(scenario, rec, options)
-    return record
+    return ticks
 
 
 def main(options: BenchOptions) -> int:
