@@ -13,6 +13,7 @@ from .config import ModelErrorConfig, RobotConfig, Scenario, build_robot
 from .controller import Controller, JointRanges
 from .disturbance import ExternalTorqueCompensation
 from .errors import ConfigError, TaskError
+from .joint_limits import JointLimits
 from .solver import TorqueLimits, build_solver
 from .state import FLANGE, TOOL_TIP, RobotState
 
@@ -21,6 +22,7 @@ __all__ = [
     "build_robot",
     "controller_model",
     "initial_state",
+    "joint_limits",
     "torque_limits",
 ]
 
@@ -51,6 +53,22 @@ def initial_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     q0 = np.deg2rad(scenario.robot.q0_deg)
     v0 = np.deg2rad(scenario.robot.qdot0_deg_s) if scenario.robot.qdot0_deg_s else np.zeros_like(q0)
     return q0, v0
+
+
+def joint_limits(scenario: Scenario, robot: RobotDescription) -> JointLimits | None:
+    """The ranges the hierarchy keeps (``controller.joint_limits``, margins applied), or None."""
+    jc = scenario.controller.joint_limits
+    if jc is None:
+        return None
+    margin = np.deg2rad(jc.position_margin_deg)
+    n = robot.nq
+    return JointLimits(
+        robot.q_lower + margin,
+        robot.q_upper - margin,
+        (1.0 - jc.velocity_margin) * robot.velocity_limits,
+        np.full(n, np.deg2rad(jc.deceleration_deg_s2)),
+        scenario.simulation.control_period,
+    )
 
 
 def build_tasks(scenario: Scenario, state: RobotState) -> list[Task]:
@@ -101,4 +119,5 @@ def build_controller(
         external,
         ranges,
         friction.copy() if np.any(friction > 0) else None,
+        joint_limits(scenario, robot),
     )

@@ -11,6 +11,19 @@ Level i (highest priority first) adds the torque δ_i [N m] that solves
 projector's ``hqp.linalg.feedforward_force``.) ``level_problem`` builds this QP; the cascade
 and ``hqp bench`` (through ``CascadeQPSolver.recorder``) see the same object.
 
+With joint limits (``Dynamics.acceleration_bounds``: q̈ = M⁻¹ τ + drift within [q̈_min, q̈_max],
+``hqp.joint_limits``) every level also keeps
+
+                q̈_min − drift − M⁻¹ τ_{i−1} ≤ M⁻¹ δ ≤ q̈_max − drift − M⁻¹ τ_{i−1}
+
+as n inequality rows of its QP. Which gives way when they cannot all hold, in this order: the
+torque box is physical and always holds; then the joint limits; then the tasks, level by level.
+At level 1 the joint rows are widened to contain the acceleration of the box point nearest 0
+when the QP with them does not converge (the box and the joint rows are then incompatible;
+the message says so); at each lower level they are widened to contain the acceleration the
+levels above already command (δ = 0), so that a lower level never pays for a higher one's
+saturation and stays feasible.
+
 M⁻¹(δ − g_i) is the joint acceleration [rad/s²] by which δ misses the level's own torque. With
 no limit active the solution is the projector's N_i g_i (Lagrange), so both solvers agree; with
 limits active no level accelerates a higher task and τ_c = τ + ĥ stays within the limits.
@@ -35,6 +48,7 @@ NaN. How the settings below were chosen, with the measurements, is in ``bench/RE
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -44,7 +58,7 @@ from proxsuite import proxqp
 
 from .errors import SolverError
 from .linalg import DEFAULT_RANK_TOL, AugmentedJacobians, RowBasis, feedforward_force
-from .solver import Dynamics, LevelStatus, Solution, Term, TorqueLimits
+from .solver import AccelerationBounds, Dynamics, LevelStatus, Solution, Term, TorqueLimits
 
 if TYPE_CHECKING:
     from .config import ControllerConfig
@@ -83,6 +97,8 @@ class LevelProblem:
         dropped: rows of the augmented Jacobian above found dependent.
         lb, ub: (n,) the box on δ [N m], or None without torque limits.
         scale: the level's torque scale [N m] (``_torque_scale``), which its tolerance scales.
+        l, u: (n,) bounds on the rows H δ (the joint acceleration δ adds) [rad/s²], or None
+            without joint limits.
     """
 
     H: np.ndarray
@@ -94,11 +110,26 @@ class LevelProblem:
     lb: np.ndarray | None
     ub: np.ndarray | None
     scale: float
+    l: np.ndarray | None = None
+    u: np.ndarray | None = None
+
+    def feasible(self, delta: np.ndarray) -> bool:
+        """Whether δ meets the box and the joint rows (the equalities are not checked)."""
+        if self.lb is not None and self.ub is not None:
+            if not np.all((delta >= self.lb) & (delta <= self.ub)):
+                return False
+        if self.l is not None and self.u is not None:
+            a = self.H @ delta
+            return bool(np.all((a >= self.l) & (a <= self.u)))
+        return True
 
     def free_is_feasible(self) -> bool:
-        """Whether N_i g_i meets the box: it is then the QP's exact solution."""
-        lb, ub = self.lb, self.ub
-        return lb is None or ub is None or bool(np.all((self.free >= lb) & (self.free <= ub)))
+        """Whether N_i g_i meets the box and the joint rows: it is then the QP's exact
+        solution."""
+        return self.feasible(self.free)
+
+    def with_rows(self, l: np.ndarray, u: np.ndarray) -> LevelProblem:
+        return dataclasses.replace(self, l=l, u=u)
 
 
 def level_problem(
@@ -108,9 +139,11 @@ def level_problem(
     M_chol: np.ndarray,
     n_eq: int,
     box: tuple[np.ndarray, np.ndarray] | None,
+    rows: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> LevelProblem | None:
     """Level QP of ``term`` below the levels whose row basis is ``basis`` (None at the top),
-    with the box ``box`` = (lb, ub) on δ [N m]; None if J, F or the acceleration is not finite."""
+    with the box ``box`` = (lb, ub) on δ [N m] and the joint rows ``rows`` = (l, u) on H δ
+    [rad/s²]; None if J, F or the acceleration is not finite."""
     a = term.acceleration
     # one reduction instead of one per array: a NaN or inf anywhere makes the sum non-finite
     # (the rows above were checked at their own level)
@@ -126,7 +159,8 @@ def level_problem(
             A[:rank] = (basis.B @ H) / basis.sigma[:, None]
             free = g - basis.B.T @ ((basis.B @ (H @ g)) / basis.sigma**2)
     lb, ub = box if box is not None else (None, None)
-    return LevelProblem(H, g, A, rank, free, dropped, lb, ub, _torque_scale(g, lb, ub))
+    l, u = rows if rows is not None else (None, None)
+    return LevelProblem(H, g, A, rank, free, dropped, lb, ub, _torque_scale(g, lb, ub), l, u)
 
 
 @dataclass
@@ -165,6 +199,7 @@ class CascadeQPSolver:
 
     name = "cascade_qp"
     short_name = "cascade"
+    holds_inequalities = True
 
     def __init__(
         self,
@@ -182,6 +217,7 @@ class CascadeQPSolver:
         self.limits, self.rank_tol = limits, rank_tol
         self.max_iter, self.eps_abs = int(max_iter), float(eps_abs)
         self.n: int | None = None
+        self._n_in = 0  # inequality rows per level QP: n with joint limits, else 0
         self.recorder: Callable[[int, LevelProblem, np.ndarray], None] | None = None
         self._qps: list[proxqp.dense.QP] = []
         self._warm: list[bool] = []  # level i's last result converged: warm-start from it
@@ -200,10 +236,11 @@ class CascadeQPSolver:
             eps_abs=config.qp.eps_abs,
         )
 
-    def _allocate(self, n: int) -> None:
-        self.n = n
+    def _allocate(self, n: int, n_in: int = 0) -> None:
+        self.n, self._n_in = n, n_in
+        self._qps, self._warm = [], []
         for above in np.cumsum([0, *self.dims[:-1]]):
-            qp = proxqp.dense.QP(n, int(min(above, n)), 0, self.limits is not None)
+            qp = proxqp.dense.QP(n, int(min(above, n)), n_in, self.limits is not None)
             s = qp.settings
             s.eps_rel, s.max_iter_in, s.verbose = 0.0, MAX_ITER_IN, False
             # Each level QP is feasible and strictly convex (module docstring), so a certificate
@@ -222,8 +259,10 @@ class CascadeQPSolver:
     ) -> Solution:
         """The hierarchy's τ within the box; ``rows``: the tick's augmented Jacobians."""
         n = dynamics.M.shape[0]
-        if self.n is None:
-            self._allocate(n)
+        bounds = dynamics.acceleration_bounds
+        n_in = 0 if bounds is None else n
+        if self.n is None or (n == self.n and n_in != self._n_in):
+            self._allocate(n, n_in)  # (once: a controller either has joint limits or not)
         if n != self.n or len(terms) != len(self.dims):
             raise SolverError(
                 f"expected {len(self.dims)} terms for n = {self.n}, got {len(terms)} for n = {n}"
@@ -252,7 +291,11 @@ class CascadeQPSolver:
             if failed:
                 result = _LevelResult(None, LevelStatus.SKIPPED)
             else:
-                problem = level_problem(term, rows.basis(i), H, dynamics.M_chol, qp.model.n_eq, box)
+                joint_rows = None if bounds is None else _joint_rows(bounds, H, tau, i)
+                basis = rows.basis(i)
+                problem = level_problem(
+                    term, basis, H, dynamics.M_chol, qp.model.n_eq, box, joint_rows
+                )
                 result = self._solve(i, problem, lo, hi)
             if problem is not None:
                 tol_above = max(tol_above, self.eps_abs * problem.scale)
@@ -278,6 +321,24 @@ class CascadeQPSolver:
             self._warm[i] = False
             return _LevelResult(problem.free, LevelStatus.SOLVED)
         result = self._solve_level(i, problem, self.eps_abs * problem.scale)
+        if result.delta is None and i == 0 and problem.l is not None and problem.u is not None:
+            # the torque box and the joint rows may be incompatible: the box holds, the joint
+            # rows widen to the acceleration of the box point nearest 0 (module docstring)
+            near = np.zeros_like(problem.g)
+            if problem.lb is not None and problem.ub is not None:
+                near = np.clip(near, problem.lb, problem.ub)
+            a = problem.H @ near
+            widened = problem.with_rows(np.minimum(problem.l, a), np.maximum(problem.u, a))
+            retry = self._solve_level(i, widened, self.eps_abs * problem.scale)
+            if retry.delta is not None:
+                excess = max(float(np.max(problem.l - a)), float(np.max(a - problem.u)), 0.0)
+                retry.iterations += result.iterations
+                retry.note = (
+                    f"level 1: the torque limits and the joint limits are incompatible: the "
+                    f"joint-acceleration bounds widened by up to {excess:.3g} rad/s²"
+                )
+                retry.status = LevelStatus.SATURATED
+                return retry
         if result.delta is not None:
             change = result.delta - problem.free
             if np.abs(change).max() > SATURATION_TOL * max(np.abs(problem.free).max(), 1.0):
@@ -295,7 +356,9 @@ class CascadeQPSolver:
         little between ticks, but can stall where it jumps; box duals cannot be passed as a
         warm start (ProxSuite takes n_in = 0 of them)."""
         qp, H, lb, ub = self._qps[i], problem.H, problem.lb, problem.ub
-        args: tuple = (H, -H @ problem.g, problem.A, np.zeros(problem.A.shape[0]), None, None, None)
+        C = None if problem.l is None else H  # the joint rows: the acceleration δ adds
+        args: tuple = (H, -H @ problem.g, problem.A, np.zeros(problem.A.shape[0]))
+        args += (C, problem.l, problem.u)
         args += (lb, ub) if lb is not None else ()
         qp.settings.eps_abs = eps
         its, status = 0, ""
@@ -346,6 +409,19 @@ def _invalid_dynamics(n: int, levels: int) -> Solution:
         np.zeros(n), [np.zeros(n) for _ in range(levels)], status, zeros,
         [0.0] * levels, [0.0] * levels, zeros, message,
     )  # fmt: skip
+
+
+def _joint_rows(
+    bounds: AccelerationBounds, H: np.ndarray, tau: np.ndarray, i: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Level i's bounds (l, u) on H δ [rad/s²]: the joint-acceleration box less what the levels
+    above and the drift already accelerate; below level 1 widened to contain 0 (δ = 0, which
+    the levels above leave feasible, up to their tolerance)."""
+    commanded = bounds.drift + H @ tau  # (n,) q̈ of τ_{i−1} [rad/s²]
+    l, u = bounds.lower - commanded, bounds.upper - commanded
+    if i > 0:
+        l, u = np.minimum(l, 0.0), np.maximum(u, 0.0)
+    return l, u
 
 
 def _level_box(

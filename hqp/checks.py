@@ -93,6 +93,21 @@ def _robot_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem
         ("robot.torque_limits.per_joint", rc.torque_limits.per_joint,
          f"expected {n} limits [N m], got"),
     ]  # fmt: skip
+    joint_limits = scenario.controller.joint_limits
+    if joint_limits is not None:
+        margin = np.deg2rad(joint_limits.position_margin_deg)
+        narrow = [
+            name
+            for name, lo, hi in zip(robot.joint_names, robot.q_lower, robot.q_upper, strict=True)
+            if hi - lo <= 2.0 * margin
+        ]
+        if narrow:
+            problems.append(
+                (
+                    "controller.joint_limits.position_margin_deg",
+                    f"leaves no range for joints {', '.join(narrow)}",
+                )
+            )
     for path, value, expected in per_joint:
         if isinstance(value, list) and len(value) != n:
             problems.append((path, f"{expected} {len(value)}"))

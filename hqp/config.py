@@ -18,6 +18,7 @@ import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
 from tasks import TASK_TYPES
+from tasks.references import REFERENCE_TYPES
 
 from .checks import build_robot, check_against_robot
 from .errors import ConfigError
@@ -142,6 +143,17 @@ class ExternalTorqueConfig(Strict):
     estimator: Literal["observer", "sensor"] = "observer"
 
 
+class JointLimitsConfig(Strict):
+    """The joints' position and velocity limits kept by the cascade as bounds on each step's
+    acceleration (``hqp.joint_limits``); the projector needs a ``joint_limit_avoidance`` task
+    in the stack instead."""
+
+    position_margin_deg: NonNegative = 2.0  # [deg] inside each end of the range
+    velocity_margin: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.1  # keep |q̇| ≤ (1 − m) v_max
+    # [deg/s²] the deceleration a joint is assumed to have when it must stop before its limit
+    deceleration_deg_s2: Positive = 500.0
+
+
 class QPConfig(Strict):
     max_iter: Annotated[int, Field(gt=0)] = 200
     eps_abs: Positive = 1e-10  # relative to each level's torque scale (see hqp.cascade)
@@ -154,6 +166,7 @@ class ControllerConfig(Strict):
     model_error: ModelErrorConfig = ModelErrorConfig()
     qp: QPConfig = QPConfig()
     external_torque: ExternalTorqueConfig | None = None
+    joint_limits: JointLimitsConfig | None = None  # None: the hierarchy knows no joint limits
     stack: Annotated[list[_stack_entry()], Field(min_length=1)]  # type: ignore[valid-type]
 
     @field_validator("solver")
@@ -220,7 +233,7 @@ class Scenario(Strict):
 
 # -- loading ----------------------------------------------------------------------------------
 #: tags of the discriminated unions; pydantic puts them in an error's location, the file does not
-_UNION_TAGS = {*TASK_TYPES, "constant", "min_jerk_line", "fixed", "initial", "latch", "collision"}
+_UNION_TAGS = {*TASK_TYPES, *REFERENCE_TYPES, "fixed", "initial", "latch", "collision"}
 
 
 def _key_path(loc: tuple) -> str:

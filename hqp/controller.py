@@ -18,9 +18,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .disturbance import ExternalTorqueCompensation
-from .errors import ControllerError, HqpError, MeasurementError, StateError
+from .errors import ControllerError, HqpError, MeasurementError, StateError, TaskError
+from .joint_limits import JointLimits
 from .linalg import AugmentedJacobians
-from .solver import Dynamics, Solution, Solver, TorqueLimits
+from .solver import AccelerationBounds, Dynamics, Solution, Solver, TorqueLimits
 from .state import RobotState
 
 if TYPE_CHECKING:
@@ -160,6 +161,9 @@ class Controller:
             instead of acted on. None: only a wrong shape or a non-finite value is refused.
         friction: (n,) viscous joint friction [N m s/rad] the controller knows and compensates
             (ĥ += b q̇), or None.
+        joint_limits: the ranges the hierarchy keeps (``hqp.joint_limits``), or None. A solver
+            that ``holds_inequalities`` (the cascade) keeps them as bounds on the acceleration of
+            every level; the projector cannot, and they are not computed for it.
     """
 
     def __init__(
@@ -173,6 +177,7 @@ class Controller:
         external: ExternalTorqueCompensation | None = None,
         ranges: JointRanges | None = None,
         friction: np.ndarray | None = None,
+        joint_limits: JointLimits | None = None,
     ) -> None:
         self.state = state
         self.tasks = list(tasks)
@@ -183,6 +188,7 @@ class Controller:
         self.external = external
         self.ranges = ranges
         self.friction = friction
+        self.joint_limits = joint_limits
         self.last: ControlOutput | None = None
 
     @property
@@ -198,6 +204,21 @@ class Controller:
             self.external.reset()
         self.solver.reset()
         self.last = None
+
+    def set_reference(
+        self,
+        task: str,
+        value: np.ndarray,
+        velocity: np.ndarray | None = None,
+        acceleration: np.ndarray | None = None,
+    ) -> None:
+        """Set task ``task``'s reference online (e.g. the tool tip's position [m] from a
+        teleoperation device); it holds until the next call or ``reset``."""
+        for candidate in self.tasks:
+            if candidate.name == task:
+                candidate.set_reference(value, velocity, acceleration)
+                return
+        raise TaskError(f"no task named {task!r}; the stack has {', '.join(self.task_names)}")
 
     def compensation(self) -> np.ndarray:
         """ĥ of eq. (2) from the updated state, plus the known joint friction b q̇ if any."""
@@ -240,7 +261,8 @@ class Controller:
         rows = AugmentedJacobians([term.J for term in terms], st.M_chol, self.solver.rank_tol)
         if self.external is not None:
             h = h + self._external_compensation(rows, h, tau_ext)
-        solution = self.solver.solve(terms, Dynamics(st.M, st.M_chol, st.M_inv, h), rows)
+        bounds = self._acceleration_bounds(h) if self.solver.holds_inequalities else None
+        solution = self.solver.solve(terms, Dynamics(st.M, st.M_chol, st.M_inv, h, bounds), rows)
         tau_raw = solution.tau + h
         if not np.all(np.isfinite(tau_raw)):
             raise ControllerError(
@@ -250,6 +272,20 @@ class Controller:
         clipped = bool(np.any(np.abs(tau_c - tau_raw) > 1e-9))
         self.last = ControlOutput(tau_c, solution.tau, h, terms, solution, clipped)
         return self.last
+
+    def _acceleration_bounds(self, h: np.ndarray) -> AccelerationBounds | None:
+        """The joint limits as a box on q̈ = M⁻¹ τ + drift, the drift being what ĥ and the
+        estimated external torque accelerate beyond the model's Ĉq̇ + ĝ + b q̇."""
+        if self.joint_limits is None:
+            return None
+        st = self.state
+        lower, upper = self.joint_limits.acceleration_bounds(st.q, st.v)
+        unbalanced = h - st.h  # ĥ − Ĉq̇ − ĝ
+        if self.friction is not None:
+            unbalanced = unbalanced - self.friction * st.v
+        if self.external is not None and self.external.estimate is not None:
+            unbalanced = unbalanced + self.external.estimate
+        return AccelerationBounds(lower, upper, st.M_inv @ unbalanced)
 
     def _external_compensation(
         self, rows: AugmentedJacobians, h: np.ndarray, tau_ext: np.ndarray | None

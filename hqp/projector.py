@@ -40,6 +40,7 @@ class ProjectorSolver:
 
     name = "projector"
     short_name = "projector"
+    holds_inequalities = False  # it cannot: Dynamics.acceleration_bounds is not read
 
     def __init__(
         self,

@@ -27,6 +27,7 @@ from .sim import Plant
 from .summary import (
     cpu_model,
     format_summary,
+    joint_limit_numbers,
     machine_description,
     summarize,
     torque_limit_numbers,
@@ -167,6 +168,8 @@ def simulate(
     summary = summarize(scenario, name, arrays, duration, wall, steps, stop_reason)
     summary["solver_first_failure"] = log.first_failure
     summary.update(torque_limit_numbers(arrays, controller.limits))
+    summary.update(joint_limit_numbers(arrays, robot))
+    summary["fixture_penetration_max_m"] = None  # (no inequality task type yet)
     summary["collisions"] = plant.collision_record()
     return RunResult(scenario.name, name, arrays, summary, stop_reason, controller.task_names)
 

@@ -55,6 +55,22 @@ class Term(Protocol):
 
 
 @dataclass(frozen=True)
+class AccelerationBounds:
+    """A box on the joint acceleration the hierarchy commands, q̈ = M⁻¹ τ + drift [rad/s²]:
+    lower ≤ q̈ ≤ upper (the joint limits over the next step, ``hqp.joint_limits``).
+
+    Attributes:
+        lower, upper: (n,) [rad/s²], lower ≤ upper.
+        drift: (n,) q̈ at τ = 0 in the controller's model, M⁻¹(ĥ − Ĉq̇ − ĝ − b q̇ + τ̂_ext):
+            what the compensation and the estimated external torque alone accelerate.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    drift: np.ndarray
+
+
+@dataclass(frozen=True)
 class Dynamics:
     """The controller model's dynamics at this tick.
 
@@ -65,12 +81,16 @@ class Dynamics:
         h: (n,) ĥ [N m], the torque the controller adds to the hierarchy's τ: Ĉ(q, q̇) q̇ + ĝ(q)
             (eq. 2, each part only when compensated), the known joint friction b q̇, and the
             external-torque compensation τ_comp (``hqp.disturbance``).
+        acceleration_bounds: the joint-acceleration box every level keeps, or None. Only a
+            solver with ``holds_inequalities`` reads it (the projector cannot: it gets a
+            joint-limit avoidance task in the stack instead).
     """
 
     M: np.ndarray
     M_chol: np.ndarray
     M_inv: np.ndarray
     h: np.ndarray
+    acceleration_bounds: AccelerationBounds | None = None
 
 
 @dataclass(frozen=True)
@@ -147,6 +167,7 @@ class Solver(Protocol):
     name: str
     short_name: str
     rank_tol: float
+    holds_inequalities: bool
 
     def solve(
         self, terms: Sequence[Term], dynamics: Dynamics, rows: AugmentedJacobians | None = None

@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from robots import RobotDescription
+
     from .config import Scenario
     from .solver import TorqueLimits
 
@@ -116,6 +118,25 @@ def _collision_numbers(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
         "collision_external_torque_peak_nm": _max(np.abs(log["tau_ext"][contact]).ravel()),
         "posture_deflection_max_deg": _max(deviation[contact]),
         "posture_recovery_error_deg": _max(deviation[after]),
+    }
+
+
+def joint_limit_numbers(log: dict[str, np.ndarray], robot: RobotDescription) -> dict:
+    """How close the plant's joints came to their ranges and velocity limits (the data sheet's,
+    not the controller's margins): the largest excess beyond a range [deg] (0 if none), the
+    smallest distance to a limit [deg] (negative beyond it), the largest |q̇| over its limit."""
+    q, qdot = log["q"], log["qdot"]
+    if not q.size:
+        return {
+            "joint_limit_excess_max_deg": None,
+            "joint_limit_margin_min_deg": None,
+            "joint_velocity_ratio_max": None,
+        }
+    margin = np.minimum(q - robot.q_lower, robot.q_upper - q)  # (ticks, n) [rad]
+    return {
+        "joint_limit_excess_max_deg": float(np.rad2deg(max(-margin.min(), 0.0))),
+        "joint_limit_margin_min_deg": float(np.rad2deg(margin.min())),
+        "joint_velocity_ratio_max": float((np.abs(qdot) / robot.velocity_limits).max()),
     }
 
 

@@ -3,6 +3,7 @@
 from .base import Task, TaskConfig, TaskTerm
 from .cartesian_impedance import CartesianImpedance
 from .joint_compliance import JointCompliance
+from .joint_limit_avoidance import JointLimitAvoidance
 from .rcm import Rcm
 
 #: YAML ``type:`` name → task class (its ``Config`` is the schema of that entry).
@@ -10,12 +11,14 @@ TASK_TYPES: dict[str, type[Task]] = {
     "cartesian_impedance": CartesianImpedance,
     "rcm": Rcm,
     "joint_compliance": JointCompliance,
+    "joint_limit_avoidance": JointLimitAvoidance,
 }
 
 __all__ = [
     "TASK_TYPES",
     "CartesianImpedance",
     "JointCompliance",
+    "JointLimitAvoidance",
     "Rcm",
     "Task",
     "TaskConfig",

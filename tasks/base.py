@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from hqp.errors import TaskError
 from hqp.schema import Strict
 
 if TYPE_CHECKING:
@@ -138,8 +139,19 @@ class Task(ABC):
         F = _times(self.K, error) + self.damping_force(state, J, target)
         return TaskTerm(J, F, error, target.value, value, self.feedforward(state, target))
 
+    def set_reference(
+        self,
+        value: np.ndarray,
+        velocity: np.ndarray | None = None,
+        acceleration: np.ndarray | None = None,
+    ) -> None:
+        """Replace the configured reference by t_d = ``value`` (with ṫ_d, ẗ_d; None: 0) from now
+        on, as a teleoperation device or a planner would set it each tick; ``reset`` goes back
+        to the configured one. Not every task has a reference that can be set."""
+        raise TaskError(f"task {self.name!r} ({type(self).__name__}) has no settable reference")
+
     def reset(self) -> None:  # noqa: B027 (a hook: most tasks hold no state)
-        """Forget any latched reference (a new run starts)."""
+        """Forget any latched or online reference (a new run starts)."""
 
 
 def _times(gain: Gain, x: np.ndarray) -> np.ndarray:

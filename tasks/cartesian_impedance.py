@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from hqp.errors import TaskError
 from hqp.state import TOOL_TIP, RobotState
 
 from .base import Problem, Target, Task, TaskConfig
@@ -47,6 +48,7 @@ class CartesianImpedance(Task):
         self.K = gain_matrix(config.stiffness, 3, "stiffness")
         self.D = gain_matrix(config.damping, 3, "damping")
         self.reference = PointReference(config.reference, initial.frame_position(config.frame))
+        self._online: Target | None = None  # set_reference's, in place of ``reference``
 
     @classmethod
     def check(cls, config: CartesianImpedanceConfig, robot: RobotDescription) -> list[Problem]:
@@ -68,7 +70,31 @@ class CartesianImpedance(Task):
         return state.frame_position(self.frame), state.frame_jacobian(self.frame)[:3]
 
     def target(self, state: RobotState, t: float) -> Target:
-        return self.reference(t)
+        return self.reference(t) if self._online is None else self._online
+
+    def set_reference(
+        self,
+        value: np.ndarray,
+        velocity: np.ndarray | None = None,
+        acceleration: np.ndarray | None = None,
+    ) -> None:
+        """x_d [m], ẋ_d [m/s], ẍ_d [m/s²] in W from now on (None: 0); see ``Task``."""
+        parts = []
+        for what, x in (
+            ("position", value),
+            ("velocity", velocity),
+            ("acceleration", acceleration),
+        ):
+            a = np.zeros(3) if x is None else np.array(x, dtype=float)
+            if a.shape != (3,) or not np.all(np.isfinite(a)):
+                raise TaskError(
+                    f"task {self.name!r}: the {what} must be 3 finite numbers, got {x!r}"
+                )
+            parts.append(a)
+        self._online = Target(*parts)
+
+    def reset(self) -> None:
+        self._online = None
 
     def feedforward(self, state: RobotState, target: Target) -> np.ndarray | None:
         if not self.feedforward_enabled or target.acceleration is None:

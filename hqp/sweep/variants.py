@@ -122,11 +122,19 @@ def shifted_start(robot, q0: np.ndarray, offset: np.ndarray) -> np.ndarray | Non
 
 def _shift_reference(reference, offset: np.ndarray):
     """A Cartesian reference moved by ``offset`` [m] ('initial' points move with q0)."""
-    update = {}
-    for key in ("point", "start", "goal"):
+
+    def moved(point):
+        return point if point == "initial" else [float(x) for x in np.asarray(point) + offset]
+
+    update: dict = {}
+    for key in ("point", "start", "goal", "centre"):
         value = getattr(reference, key, None)
         if isinstance(value, list):
-            update[key] = [float(x) for x in np.asarray(value) + offset]
+            update[key] = moved(value)
+    if getattr(reference, "points", None) is not None:
+        update["points"] = [moved(p) for p in reference.points]
+    if getattr(reference, "segments", None) is not None:
+        update["segments"] = [_shift_reference(s, offset) for s in reference.segments]
     return reference.model_copy(update=update)
 
 

@@ -1,0 +1,67 @@
+"""Joint-limit avoidance: a spring that pushes a joint back once it enters a zone near either
+end of its range, the projector's stand-in for the cascade's hard joint limits.
+
+    t = q,   J = diag(w) (n × n),  w_j = 1 while joint j is active, else 0,
+    t_d = clip(q, q_lower + margin + zone, q_upper − margin − zone),
+    F = K (t_d − q) − D J q̇        (the base law with ṫ_d = 0)
+
+A joint becomes active when it enters the zone (within ``margin + zone`` of a limit) and
+inactive again once it is ``hysteresis`` back out of it: the rows of J (which decide what the
+lower levels may still do) then do not switch at every tick near the zone's edge. Inside the
+zone's edge the spring is at rest, so an active joint's force starts from 0 (plus its damping).
+An inactive joint's row is zero: the solvers drop it as a dependent row, so the task takes no
+freedom from lower levels until a joint needs it.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from hqp.schema import NonNegative, Positive
+from hqp.state import RobotState
+
+from .base import Target, Task, TaskConfig
+
+
+class JointLimitAvoidanceConfig(TaskConfig):
+    type: Literal["joint_limit_avoidance"]
+    margin_deg: NonNegative = 2.0  # [deg] the joint's range is shrunk by this at each end
+    zone_deg: Positive = 10.0  # [deg] the spring acts within this of the shrunk range's ends
+    hysteresis_deg: NonNegative = 1.0  # [deg] back out of the zone before it lets go
+    stiffness: NonNegative = 200.0  # K [N m/rad]
+    damping: NonNegative = 10.0  # D [N m s/rad]
+
+
+class JointLimitAvoidance(Task):
+    Config = JointLimitAvoidanceConfig
+    quantity = "q.limits"
+
+    def __init__(self, config: JointLimitAvoidanceConfig, initial: RobotState) -> None:
+        super().__init__(config, initial)
+        model = initial.model
+        margin, zone = np.deg2rad(config.margin_deg), np.deg2rad(config.zone_deg)
+        self.zone_lower = np.asarray(model.lowerPositionLimit) + margin + zone  # (n,) [rad]
+        self.zone_upper = np.asarray(model.upperPositionLimit) - margin - zone
+        self.hysteresis = np.deg2rad(config.hysteresis_deg)
+        self.K, self.D = config.stiffness, config.damping
+        self._n = initial.n
+        self.active = np.zeros(self._n, dtype=bool)
+
+    @property
+    def dim(self) -> int:
+        return self._n
+
+    def reset(self) -> None:
+        self.active[:] = False
+
+    def kinematics(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        q = state.q
+        inside = (q <= self.zone_lower) | (q >= self.zone_upper)
+        released = (q > self.zone_lower + self.hysteresis) & (q < self.zone_upper - self.hysteresis)
+        self.active = (self.active | inside) & ~released
+        return q, np.diag(self.active.astype(float))
+
+    def target(self, state: RobotState, t: float) -> Target:
+        return Target(np.clip(state.q, self.zone_lower, self.zone_upper))
