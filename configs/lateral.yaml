@@ -1,11 +1,15 @@
-# Beyond insertion: paper_improved's robot and stack, the tool inserted as in the paper (7 cm
-# along the shaft, 0-2 s), then the tool tip sweeps a circle of 2 cm radius at that depth, in
-# the plane normal to the shaft (two turns, 3 s each, from 2.5 s), while a collision pushes
-# link 3 (5-6 s). Pivoting the shaft about the trocar by 16 deg drives the wrist (A5, A6) far
-# from where the insertion leaves it: with the joint limits off, A5 runs into its stop.
+# Beyond insertion: paper_improved's stack, the tool inserted as in the paper (7 cm along the
+# shaft, 0-2 s), then the tool tip sweeps a circle of 2 cm radius at that depth, in the plane
+# normal to the shaft (one turn in 6 s, from 2.5 s), while a collision pushes link 3 (5-6 s).
 #
-# The joint limits are on: the cascade keeps them as bounds on each step's acceleration; the
-# projector cannot hold an inequality and has a joint-limit avoidance task at level 3.
+# The robot stands 10 cm further from the trocar than in the paper: in the paper's placement the
+# elbow (A4) starts 4 deg from its limit, and the circle needs it beyond: A4 is set by the
+# shoulder-wrist distance, which the tool's pose fixes, so no redundancy frees it (measured in
+# the README, "Joint limits"). Here every joint keeps 10 deg or more.
+#
+# The joint limits are on: the cascade keeps them as bounds on each step's acceleration (the
+# joint_limit_avoidance level is then left out); the projector cannot hold an inequality and
+# has the avoidance task at level 3 instead.
 name: lateral
 description: >
   paper_improved's stack with joint limits; insertion, then a 2 cm circle at depth with a
@@ -14,14 +18,15 @@ description: >
 robot:
   model: iiwa7
   base:
-    position: [0.0, 0.0, -0.34]
+    position: [0.0, -0.1, -0.34]   # 10 cm further from the trocar than the paper's (see above)
     rpy_deg: [0.0, 0.0, 180.0]
   tool:
     length: 0.1742
     radius: 0.004
   armature: 0.01              # the same robot as paper.yaml (see there)
   joint_damping: 0.5
-  q0_deg: [15.2, 31.9, 50.5, 115.9, -127.3, 49.0, 0.0]
+  # the paper's tool pose (tip at the trocar, the same shaft direction), solved for this base
+  q0_deg: [-7.6, 21.18, 80.422, 103.048, -135.719, 40.538, 9.083]
 
 scene:
   trocar: [0.0, 0.5, 0.1]
@@ -70,9 +75,9 @@ controller:
     - name: joint_limits
       type: joint_limit_avoidance
       margin_deg: 2.0
-      zone_deg: 10.0
-      stiffness: 200.0
-      damping: 10.0
+      zone_deg: 5.0
+      stiffness: 200.0        # [N m/rad]
+      damping_ratio: 20.0     # [1/s]: D_jj = 20 M_jj
     - name: posture
       type: joint_compliance
       stiffness: 100.0

@@ -15,6 +15,7 @@ tasks``) loads neither the configuration, the robot loader nor MuJoCo.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
@@ -81,6 +82,8 @@ if TYPE_CHECKING:
 def __getattr__(name: str) -> Any:
     module = _EXPORTS.get(name)
     if module is None:
+        if importlib.util.find_spec(f"hqp.{name}") is not None:  # a submodule: hqp.build, ...
+            return importlib.import_module(f"hqp.{name}")
         raise AttributeError(f"module 'hqp' has no attribute {name!r}")
     value = getattr(importlib.import_module(module), name)
     globals()[name] = value

@@ -14,7 +14,7 @@ from .controller import Controller, JointRanges
 from .disturbance import ExternalTorqueCompensation
 from .errors import ConfigError, TaskError
 from .joint_limits import JointLimits
-from .solver import TorqueLimits, build_solver
+from .solver import TorqueLimits, build_solver, solver_class
 from .state import FLANGE, TOOL_TIP, RobotState
 
 __all__ = [
@@ -71,10 +71,14 @@ def joint_limits(scenario: Scenario, robot: RobotDescription) -> JointLimits | N
     )
 
 
-def build_tasks(scenario: Scenario, state: RobotState) -> list[Task]:
-    """The stack's tasks, from the state at q0 (references that start where the robot is)."""
+def build_tasks(scenario: Scenario, state: RobotState, hard_limits: bool = False) -> list[Task]:
+    """The stack's tasks, from the state at q0 (references that start where the robot is).
+    ``hard_limits``: the solver keeps the joint limits itself; the tasks that only stand in for
+    them (``joint_limit_avoidance``) are left out."""
     tasks = []
     for i, config in enumerate(scenario.controller.stack):
+        if hard_limits and TASK_TYPES[config.type].stands_in_for_joint_limits:
+            continue
         try:
             tasks.append(TASK_TYPES[config.type](config, state))
         except TaskError as error:
@@ -93,9 +97,11 @@ def build_controller(
     trocar = None if scenario.scene.trocar is None else np.array(scenario.scene.trocar)
     state = RobotState(model, frames, tool_length=robot.tool_length, trocar=trocar)
     state.update(*initial_state(scenario))
-    tasks = build_tasks(scenario, state)
+    name = solver or cc.solver
+    hard_limits = cc.joint_limits is not None and solver_class(name).holds_inequalities
+    tasks = build_tasks(scenario, state, hard_limits)
     limits = torque_limits(scenario.robot, robot)
-    solver_obj = build_solver(solver or cc.solver, [t.dim for t in tasks], limits, cc)
+    solver_obj = build_solver(name, [t.dim for t in tasks], limits, cc)
     external = None
     if cc.external_torque is not None:
         external = ExternalTorqueCompensation(

@@ -57,7 +57,13 @@ import numpy as np
 from proxsuite import proxqp
 
 from .errors import SolverError
-from .linalg import DEFAULT_RANK_TOL, AugmentedJacobians, RowBasis, feedforward_force
+from .linalg import (
+    DEFAULT_RANK_TOL,
+    AugmentedJacobians,
+    RowBasis,
+    feedforward_force,
+    nullspace_task_inertia,
+)
 from .solver import AccelerationBounds, Dynamics, LevelStatus, Solution, Term, TorqueLimits
 
 if TYPE_CHECKING:
@@ -99,6 +105,9 @@ class LevelProblem:
         scale: the level's torque scale [N m] (``_torque_scale``), which its tolerance scales.
         l, u: (n,) bounds on the rows H δ (the joint acceleration δ adds) [rad/s²], or None
             without joint limits.
+        P, centre: the objective ½ (δ − centre)ᵀ P (δ − centre): P = H and centre = g for the
+            ``torque`` objective, P = (J M⁻¹)ᵀ Λ_{i|N} (J M⁻¹) + μ H and centre = N_i g for
+            ``task`` (``level_problem``); None: the torque objective.
     """
 
     H: np.ndarray
@@ -112,6 +121,15 @@ class LevelProblem:
     scale: float
     l: np.ndarray | None = None
     u: np.ndarray | None = None
+    P: np.ndarray | None = None
+    centre: np.ndarray | None = None
+
+    @property
+    def objective(self) -> tuple[np.ndarray, np.ndarray]:
+        """(P, c) of the objective ½ δᵀ P δ + cᵀ δ."""
+        if self.P is None or self.centre is None:
+            return self.H, -self.H @ self.g
+        return self.P, -self.P @ self.centre
 
     def feasible(self, delta: np.ndarray) -> bool:
         """Whether δ meets the box and the joint rows (the equalities are not checked)."""
@@ -140,10 +158,17 @@ def level_problem(
     n_eq: int,
     box: tuple[np.ndarray, np.ndarray] | None,
     rows: tuple[np.ndarray, np.ndarray] | None = None,
+    task_weight: float | None = None,
 ) -> LevelProblem | None:
     """Level QP of ``term`` below the levels whose row basis is ``basis`` (None at the top),
     with the box ``box`` = (lb, ub) on δ [N m] and the joint rows ``rows`` = (l, u) on H δ
-    [rad/s²]; None if J, F or the acceleration is not finite."""
+    [rad/s²]; None if J, F or the acceleration is not finite.
+
+    ``task_weight`` μ: None for the ``torque`` objective ½ (δ − g)ᵀ M⁻¹ (δ − g); a number for
+    the ``task`` objective ½ ‖J M⁻¹ (δ − N_i g)‖²_{Λ_{i|N}} + ½ μ (δ − N_i g)ᵀ M⁻¹ (δ − N_i g),
+    which misses the task's own acceleration as little as the limits allow and spends the
+    level's freedom in the task's null space (cost μ) to do so. Both have the same unlimited
+    optimum N_i g (the projector's), and the same units (those of ½ δᵀ M⁻¹ δ)."""
     a = term.acceleration
     # one reduction instead of one per array: a NaN or inf anywhere makes the sum non-finite
     # (the rows above were checked at their own level)
@@ -160,7 +185,13 @@ def level_problem(
             free = g - basis.B.T @ ((basis.B @ (H @ g)) / basis.sigma**2)
     lb, ub = box if box is not None else (None, None)
     l, u = rows if rows is not None else (None, None)
-    return LevelProblem(H, g, A, rank, free, dropped, lb, ub, _torque_scale(g, lb, ub), l, u)
+    problem = LevelProblem(H, g, A, rank, free, dropped, lb, ub, _torque_scale(g, lb, ub), l, u)
+    if task_weight is None or problem.free_is_feasible():
+        return problem  # (the closed form is the optimum of either objective then)
+    Lambda = nullspace_task_inertia(term.J, None, M_chol, basis=basis)  # (m, m) [task inertia]
+    K = term.J @ H  # (m, n): the task acceleration per unit of torque
+    P = K.T @ Lambda @ K + task_weight * H
+    return dataclasses.replace(problem, P=0.5 * (P + P.T), centre=free)
 
 
 @dataclass
@@ -208,6 +239,7 @@ class CascadeQPSolver:
         rank_tol: float = DEFAULT_RANK_TOL,
         max_iter: int = 100,
         eps_abs: float = 1e-10,
+        task_weight: float | None = None,
     ) -> None:
         self.dims = [int(m) for m in dims]
         if not self.dims or min(self.dims) < 1:
@@ -216,6 +248,9 @@ class CascadeQPSolver:
             raise SolverError(f"need max_iter >= 1 and eps_abs > 0, got {max_iter}, {eps_abs}")
         self.limits, self.rank_tol = limits, rank_tol
         self.max_iter, self.eps_abs = int(max_iter), float(eps_abs)
+        if task_weight is not None and not task_weight > 0.0:
+            raise SolverError(f"task_weight must be > 0 (or None), got {task_weight}")
+        self.task_weight = task_weight
         self.n: int | None = None
         self._n_in = 0  # inequality rows per level QP: n with joint limits, else 0
         self.recorder: Callable[[int, LevelProblem, np.ndarray], None] | None = None
@@ -234,6 +269,7 @@ class CascadeQPSolver:
             rank_tol=config.rank_tolerance,
             max_iter=config.qp.max_iter,
             eps_abs=config.qp.eps_abs,
+            task_weight=config.qp.task_weight if config.qp.objective == "task" else None,
         )
 
     def _allocate(self, n: int, n_in: int = 0) -> None:
@@ -294,8 +330,9 @@ class CascadeQPSolver:
                 joint_rows = None if bounds is None else _joint_rows(bounds, H, tau, i)
                 basis = rows.basis(i)
                 problem = level_problem(
-                    term, basis, H, dynamics.M_chol, qp.model.n_eq, box, joint_rows
-                )
+                    term, basis, H, dynamics.M_chol, qp.model.n_eq, box, joint_rows,
+                    self.task_weight,
+                )  # fmt: skip
                 result = self._solve(i, problem, lo, hi)
             if problem is not None:
                 tol_above = max(tol_above, self.eps_abs * problem.scale)
@@ -357,7 +394,8 @@ class CascadeQPSolver:
         warm start (ProxSuite takes n_in = 0 of them)."""
         qp, H, lb, ub = self._qps[i], problem.H, problem.lb, problem.ub
         C = None if problem.l is None else H  # the joint rows: the acceleration δ adds
-        args: tuple = (H, -H @ problem.g, problem.A, np.zeros(problem.A.shape[0]))
+        P, c = problem.objective
+        args: tuple = (P, c, problem.A, np.zeros(problem.A.shape[0]))
         args += (C, problem.l, problem.u)
         args += (lb, ub) if lb is not None else ()
         qp.settings.eps_abs = eps

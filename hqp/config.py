@@ -157,6 +157,10 @@ class JointLimitsConfig(Strict):
 class QPConfig(Strict):
     max_iter: Annotated[int, Field(gt=0)] = 200
     eps_abs: Positive = 1e-10  # relative to each level's torque scale (see hqp.cascade)
+    # what a level gives up when a limit binds (hqp.cascade.level_problem): ``torque``, the
+    # torque nearest its own in the M⁻¹ metric; ``task``, its task's acceleration last
+    objective: Literal["torque", "task"] = "torque"
+    task_weight: Positive = 1e-3  # μ of the task objective: the cost of null-space torque
 
 
 class ControllerConfig(Strict):

@@ -92,6 +92,9 @@ class Task(ABC):
     Config: ClassVar[type[TaskConfig]]
     #: whether the task needs the tool shaft against the trocar
     needs_trocar: ClassVar[bool] = False
+    #: whether the task stands in for the joint limits in a solver that cannot hold them (the
+    #: projector): a solver that keeps them as hard constraints runs the stack without it
+    stands_in_for_joint_limits: ClassVar[bool] = False
     #: operational frames whose placement and Jacobian the task reads
     frames: tuple[str, ...] = ()
     K: Gain

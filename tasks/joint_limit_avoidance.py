@@ -3,7 +3,11 @@ end of its range, the projector's stand-in for the cascade's hard joint limits.
 
     t = q,   J = diag(w) (n × n),  w_j = 1 while joint j is active, else 0,
     t_d = clip(q, q_lower + margin + zone, q_upper − margin − zone),
-    F = K (t_d − q) − D J q̇        (the base law with ṫ_d = 0)
+    F = K (t_d − q) − d_j diag(M) J q̇
+
+K [N m/rad] is the spring; the damping scales with each joint's own inertia M_jj (d_j [1/s]),
+so that it damps the wrist's light joints as much as the shoulder's, and stays well inside what
+a 1 kHz loop can damp (a constant D of 10 N m s/rad on A7, M_77 ≈ 0.01 kg m², is at the edge).
 
 A joint becomes active when it enters the zone (within ``margin + zone`` of a limit) and
 inactive again once it is ``hysteresis`` back out of it: the rows of J (which decide what the
@@ -31,12 +35,13 @@ class JointLimitAvoidanceConfig(TaskConfig):
     zone_deg: Positive = 10.0  # [deg] the spring acts within this of the shrunk range's ends
     hysteresis_deg: NonNegative = 1.0  # [deg] back out of the zone before it lets go
     stiffness: NonNegative = 200.0  # K [N m/rad]
-    damping: NonNegative = 10.0  # D [N m s/rad]
+    damping_ratio: NonNegative = 20.0  # d_j [1/s]: D_jj = d_j M_jj
 
 
 class JointLimitAvoidance(Task):
     Config = JointLimitAvoidanceConfig
     quantity = "q.limits"
+    stands_in_for_joint_limits = True
 
     def __init__(self, config: JointLimitAvoidanceConfig, initial: RobotState) -> None:
         super().__init__(config, initial)
@@ -45,7 +50,7 @@ class JointLimitAvoidance(Task):
         self.zone_lower = np.asarray(model.lowerPositionLimit) + margin + zone  # (n,) [rad]
         self.zone_upper = np.asarray(model.upperPositionLimit) - margin - zone
         self.hysteresis = np.deg2rad(config.hysteresis_deg)
-        self.K, self.D = config.stiffness, config.damping
+        self.K, self.d = config.stiffness, config.damping_ratio
         self._n = initial.n
         self.active = np.zeros(self._n, dtype=bool)
 
@@ -65,3 +70,7 @@ class JointLimitAvoidance(Task):
 
     def target(self, state: RobotState, t: float) -> Target:
         return Target(np.clip(state.q, self.zone_lower, self.zone_upper))
+
+    def damping_force(self, state: RobotState, J: np.ndarray, target: Target) -> np.ndarray:
+        """−d_j M_jj q̇_j on the active joints."""
+        return -(self.d * np.diag(state.M)) * (J @ state.v)
