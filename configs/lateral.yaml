@@ -25,8 +25,10 @@ robot:
     radius: 0.004
   armature: 0.01              # the same robot as paper.yaml (see there)
   joint_damping: 0.5
-  # the paper's tool pose (tip at the trocar, the same shaft direction), solved for this base
-  q0_deg: [-7.6, 21.18, 80.422, 103.048, -135.719, 40.538, 9.083]
+  initial_tool:               # q0 by inverse kinematics when the file loads (hqp.ik)
+    tip: [0.0, 0.5, 0.1]      # at the trocar
+    axis: [0.0, 0.7071, -0.7071]   # the paper's insertion direction
+    seed_deg: [15.2, 31.9, 50.5, 115.9, -127.3, 49.0, 0.0]   # the paper's q0
 
 scene:
   trocar: [0.0, 0.5, 0.1]

@@ -35,6 +35,7 @@ def variant(name: str) -> dict:
     if "paper_placement" in name:
         data["robot"]["base"]["position"] = [0.0, 0.0, -0.34]
         data["robot"]["q0_deg"] = PAPER_Q0
+        data["robot"]["initial_tool"] = None
     if "limits_off" in name:
         del data["controller"]["joint_limits"]
         data["controller"]["stack"] = [

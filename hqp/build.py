@@ -49,7 +49,10 @@ def controller_model(robot: RobotDescription, error: ModelErrorConfig) -> pin.Mo
 
 
 def initial_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """q(0) [rad] and q̇(0) [rad/s] of the scenario."""
+    """q(0) [rad] and q̇(0) [rad/s] of the scenario (``parse_scenario`` solves
+    ``robot.initial_tool`` into ``robot.q0_deg``)."""
+    if scenario.robot.q0_deg is None:
+        raise ConfigError("<scenario>", [("robot.q0_deg", "not set: load it with parse_scenario")])
     q0 = np.deg2rad(scenario.robot.q0_deg)
     v0 = np.deg2rad(scenario.robot.qdot0_deg_s) if scenario.robot.qdot0_deg_s else np.zeros_like(q0)
     return q0, v0

@@ -14,6 +14,7 @@ from robots import RobotDescription, RobotError, available_robots, load_robot
 from tasks import TASK_TYPES
 
 from .errors import ConfigError
+from .ik import shaft_offset, solve_tool_pose
 
 if TYPE_CHECKING:
     from .config import RobotConfig, Scenario
@@ -45,6 +46,48 @@ def reach_sphere(robot: RobotDescription) -> tuple[np.ndarray, float]:
     return shoulder, float(np.linalg.norm(tip - shoulder))
 
 
+#: [m] the largest distance of the shaft from the trocar at q0 a scenario may start with, unless
+#: ``scene.initial_offset_ok`` (the paper's start is 0.33 mm off)
+INITIAL_OFFSET_LIMIT_M = 1e-3
+
+
+def resolve_initial_tool(scenario: Scenario, source: str) -> Scenario:
+    """The scenario with ``robot.initial_tool`` solved into ``robot.q0_deg`` (``hqp.ik``)."""
+    rc = scenario.robot
+    tool = rc.initial_tool
+    if tool is None:
+        return scenario
+    where = "robot.initial_tool"
+    try:
+        robot = build_robot(rc)
+    except RobotError as error:
+        raise ConfigError(source, [("robot", str(error))]) from None
+    if len(tool.seed_deg) != robot.nq:
+        message = f"expected {robot.nq} joint angles [deg], got {len(tool.seed_deg)}"
+        raise ConfigError(source, [(f"{where}.seed_deg", message)])
+    tip = np.asarray(tool.tip, dtype=float)
+    axis = None if tool.axis is None else np.asarray(tool.axis, dtype=float)
+    if axis is None:
+        trocar = scenario.scene.trocar
+        if trocar is None or np.linalg.norm(tip - np.asarray(trocar)) < 1e-6:
+            message = "give the shaft's axis (there is no trocar, or the tip is at it)"
+            raise ConfigError(source, [(f"{where}.axis", message)])
+        axis = tip - np.asarray(trocar)
+    if np.linalg.norm(axis) < 1e-9:
+        raise ConfigError(source, [(f"{where}.axis", "must be a non-zero vector")])
+    q = solve_tool_pose(robot.pin_model, tip, axis, np.deg2rad(tool.seed_deg))
+    if q is None:
+        message = (
+            f"no posture within the joint limits (less 2 deg) puts the tool tip at {tool.tip} "
+            f"with the shaft along {[round(float(x), 4) for x in axis]} near seed_deg"
+        )
+        raise ConfigError(source, [(where, message)])
+    robot_config = rc.model_copy(
+        update={"q0_deg": [float(x) for x in np.rad2deg(q)], "initial_tool": None}
+    )
+    return scenario.model_copy(update={"robot": robot_config})
+
+
 def check_against_robot(scenario: Scenario, source: str) -> None:
     """The checks that need the robot: sizes of per-joint lists, q0 in range, each task's own
     checks (``Task.check``: frames, gain sizes), the trocar, the events; one ``ConfigError``
@@ -62,6 +105,8 @@ def check_against_robot(scenario: Scenario, source: str) -> None:
         *_stack_problems(scenario, robot),
         *_scene_problems(scenario, robot),
     ]
+    if not problems:  # (only where q0 and the trocar are fine: one message per cause)
+        problems = _initial_offset_problems(scenario, robot)
     if problems:
         raise ConfigError(source, problems)
 
@@ -69,7 +114,9 @@ def check_against_robot(scenario: Scenario, source: str) -> None:
 def _robot_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem]:
     rc, n = scenario.robot, robot.nq
     problems: list[Problem] = []
-    if len(rc.q0_deg) != n:
+    if rc.q0_deg is None:  # (parse_scenario has solved initial_tool into it)
+        problems.append(("robot.q0_deg", "required key is missing (or give robot.initial_tool)"))
+    elif len(rc.q0_deg) != n:
         problems.append(("robot.q0_deg", f"expected {n} joint angles [deg], got {len(rc.q0_deg)}"))
     else:
         q0 = np.deg2rad(rc.q0_deg)
@@ -132,6 +179,23 @@ def _stack_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem
             )
         )
     return problems
+
+
+def _initial_offset_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem]:
+    """A shaft that starts more than INITIAL_OFFSET_LIMIT_M from the trocar, with an RCM task."""
+    trocar, q0 = scenario.scene.trocar, scenario.robot.q0_deg
+    rcm = any(TASK_TYPES[t.type].needs_trocar for t in scenario.controller.stack)
+    if trocar is None or q0 is None or not rcm or scenario.scene.initial_offset_ok:
+        return []
+    offset = shaft_offset(robot.pin_model, np.deg2rad(q0), np.asarray(trocar, dtype=float))
+    if offset <= INITIAL_OFFSET_LIMIT_M:
+        return []
+    message = (
+        f"the shaft passes {1e3 * offset:.1f} mm from the trocar at q0 (more than "
+        f"{1e3 * INITIAL_OFFSET_LIMIT_M:g} mm): give q0 as robot.initial_tool, or set "
+        "scene.initial_offset_ok: true if the offset is intended"
+    )
+    return [("scene.trocar", message)]
 
 
 def _scene_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem]:

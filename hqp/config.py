@@ -20,7 +20,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from tasks import TASK_TYPES
 from tasks.references import REFERENCE_TYPES
 
-from .checks import build_robot, check_against_robot
+from .checks import build_robot, check_against_robot, resolve_initial_tool
 from .errors import ConfigError
 from .schema import Finite, NonNegative, Positive, Strict, Vec3
 from .solver import SOLVERS
@@ -55,6 +55,17 @@ class TorqueLimitsConfig(Strict):
     per_joint: list[Positive] | None = None
 
 
+class InitialTool(Strict):
+    """q0 given as a tool pose, solved by inverse kinematics when the scenario loads
+    (``hqp.ik``): the tool tip at ``tip`` [m], the shaft (flange → tip) along ``axis`` (default:
+    from the trocar to the tip, so that the shaft passes through it; required when the tip is at
+    the trocar), the roll about the shaft and the rest of the posture near ``seed_deg``."""
+
+    tip: Vec3
+    axis: Vec3 | None = None
+    seed_deg: list[Finite]
+
+
 class RobotConfig(Strict):
     model: str = "iiwa7"
     base: BasePlacement = BasePlacement()
@@ -64,13 +75,23 @@ class RobotConfig(Strict):
     # know it, as on a real robot)
     joint_damping: NonNegative | list[NonNegative] = 0.0
     torque_limits: TorqueLimitsConfig = TorqueLimitsConfig()
-    q0_deg: list[Finite]
+    q0_deg: list[Finite] | None = None  # [deg]; or ``initial_tool``
+    initial_tool: InitialTool | None = None
     qdot0_deg_s: list[Finite] | None = None
+
+    @model_validator(mode="after")
+    def _one_initial_posture(self):
+        if self.q0_deg is not None and self.initial_tool is not None:
+            raise ValueError("give the initial posture as q0_deg or as initial_tool, not both")
+        return self  # (neither: hqp.checks says q0_deg is missing)
 
 
 # -- scene and events -------------------------------------------------------------------------
 class SceneConfig(Strict):
     trocar: Vec3 | None = None  # [m] in W
+    # a shaft that starts more than INITIAL_OFFSET_LIMIT_M from the trocar is refused unless
+    # this says the offset is intended
+    initial_offset_ok: bool = False
 
 
 class CollisionEvent(Strict):
@@ -292,6 +313,7 @@ def parse_scenario(data: Any, source: str = "<string>") -> Scenario:
         scenario = Scenario.model_validate(data)
     except ValidationError as error:
         raise ConfigError(source, _schema_problems(error)) from None
+    scenario = resolve_initial_tool(scenario, source)
     check_against_robot(scenario, source)
     return scenario
 

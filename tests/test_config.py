@@ -6,6 +6,7 @@ import copy
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 from conftest import CONFIGS, ROOT
@@ -274,3 +275,55 @@ def test_a_yaml_exponent_read_as_text_gets_a_hint():
     with pytest.raises(hqp.ConfigError) as info:
         parse_scenario(mutate(f"{TIP}.stiffness", "7e2"), "bad.yaml")
     assert "YAML reads '7e2' as text" in str(info.value)
+
+
+def _lateral_data():
+    return yaml.safe_load((ROOT / "configs" / "lateral.yaml").read_text())
+
+
+def test_initial_tool_is_solved_into_q0_within_the_limits():
+    import pinocchio as pin
+
+    data = _lateral_data()
+    scenario = parse_scenario(data, "lateral.yaml")
+    assert scenario.robot.initial_tool is None and len(scenario.robot.q0_deg) == 7
+    robot = hqp.build_robot(scenario.robot)
+    q0 = np.deg2rad(scenario.robot.q0_deg)
+    assert np.all(q0 >= robot.q_lower + np.deg2rad(2.0) - 1e-12)
+    assert np.all(q0 <= robot.q_upper - np.deg2rad(2.0) + 1e-12)
+    model = robot.pin_model
+    d = model.createData()
+    pin.framesForwardKinematics(model, d, q0)
+    tip = d.oMf[model.getFrameId("tool_tip")]
+    np.testing.assert_allclose(tip.translation, [0.0, 0.5, 0.1], atol=1e-9)
+    axis = np.array([0.0, 0.7071, -0.7071]) / np.linalg.norm([0.0, 0.7071, -0.7071])
+    np.testing.assert_allclose(tip.rotation[:, 2], axis, atol=1e-9)
+    # the dumped scenario loads again, with q0 explicit
+    again = parse_scenario(scenario.model_dump(), "dumped")
+    assert again.robot.q0_deg == scenario.robot.q0_deg
+
+
+def test_initial_tool_errors():
+    data = _lateral_data()
+    data["robot"]["initial_tool"]["tip"] = [0.0, 1.6, 0.1]
+    with pytest.raises(hqp.ConfigError, match=r"robot.initial_tool: no posture within the joint"):
+        parse_scenario(data, "far.yaml")
+    data = _lateral_data()
+    data["robot"]["q0_deg"] = [0.0] * 7
+    with pytest.raises(hqp.ConfigError, match="q0_deg or as initial_tool, not both"):
+        parse_scenario(data, "both.yaml")
+    data = _lateral_data()
+    del data["robot"]["initial_tool"]["axis"]  # the tip is at the trocar: no direction
+    with pytest.raises(hqp.ConfigError, match="initial_tool.axis: give the shaft's axis"):
+        parse_scenario(data, "axis.yaml")
+
+
+def test_a_shaft_that_starts_off_the_trocar_is_refused_unless_intended():
+    data = copy.deepcopy(PAPER)
+    data["robot"]["q0_deg"][6] = 10.0  # rolls the tool only: still through the trocar
+    parse_scenario(data, "roll.yaml")
+    data["robot"]["base"]["position"] = [0.0, 0.0, -0.30]  # 4 cm up: the shaft misses it
+    with pytest.raises(hqp.ConfigError, match=r"scene.trocar: the shaft passes 40.2 mm"):
+        parse_scenario(data, "offset.yaml")
+    data["scene"]["initial_offset_ok"] = True
+    parse_scenario(data, "intended.yaml")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..build import build_robot
+from ..build import build_robot, initial_state
 from ..config import (
     CollisionEvent,
     ModelErrorConfig,
@@ -203,7 +203,7 @@ def _draw_offset(
     scenario: Scenario, index: int, rng: np.random.Generator, p: Perturbations, robot
 ) -> tuple[np.ndarray, np.ndarray]:
     """A reachable trocar offset [m] and the q0 [rad] that reaches it (``IK_ATTEMPTS`` draws)."""
-    q0 = np.deg2rad(scenario.robot.q0_deg)
+    q0, _ = initial_state(scenario)
     for _ in range(IK_ATTEMPTS):
         offset = _ball(rng, p.trocar_offset_m)
         q = shifted_start(robot, q0, offset)
