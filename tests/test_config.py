@@ -314,7 +314,7 @@ def test_initial_tool_errors():
         parse_scenario(data, "both.yaml")
     data = _lateral_data()
     del data["robot"]["initial_tool"]["axis"]  # the tip is at the trocar: no direction
-    with pytest.raises(hqp.ConfigError, match="initial_tool.axis: give the shaft's axis"):
+    with pytest.raises(hqp.ConfigError, match=r"initial_tool\.axis: give the shaft's axis"):
         parse_scenario(data, "axis.yaml")
 
 
