@@ -258,7 +258,7 @@ class Controller:
         st = self.state.update(q, qdot, validate=self.ranges is None)
         terms = [task.compute(st, t) for task in self.tasks]
         h = self.compensation()
-        rows = AugmentedJacobians([term.J for term in terms], st.M_chol, self.solver.rank_tol)
+        rows = self.solver.augmented_jacobians(terms, st.M_chol)
         if self.external is not None:
             h = h + self._external_compensation(rows, h, tau_ext)
         bounds = self._acceleration_bounds(h) if self.solver.holds_inequalities else None

@@ -60,13 +60,17 @@ class ProjectorSolver:
     def reset(self) -> None:
         """Nothing to forget: the projector keeps no state between ticks."""
 
+    def augmented_jacobians(self, terms: Sequence[Term], M_chol: np.ndarray) -> AugmentedJacobians:
+        """Every level's J, an inequality task's as its equality approximation."""
+        return AugmentedJacobians([term.J for term in terms], M_chol, self.rank_tol)
+
     def solve(
         self, terms: Sequence[Term], dynamics: Dynamics, rows: AugmentedJacobians | None = None
     ) -> Solution:
         """τ of eqs. (3)–(5); ``rows``: the tick's augmented Jacobians, if the caller has them."""
         M_chol, M_inv = dynamics.M_chol, dynamics.M_inv
         if rows is None:
-            rows = AugmentedJacobians([term.J for term in terms], M_chol, self.rank_tol)
+            rows = self.augmented_jacobians(terms, M_chol)
         tau = np.zeros(M_inv.shape[0])
         levels, dropped = [], []
         for i, term in enumerate(terms):

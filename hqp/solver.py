@@ -37,6 +37,15 @@ SOLVERS: dict[str, str] = {
 }
 
 
+@dataclass(frozen=True)
+class TaskBound:
+    """An inequality task's rows on the joint acceleration: J q̈ ≥ lower (J̇q̇ already in
+    ``lower``), m rows [task units / s²]."""
+
+    J: np.ndarray  # (m, n)
+    lower: np.ndarray  # (m,)
+
+
 class Term(Protocol):
     """Everything a solver reads of a task's term (``tasks.TaskTerm`` has these and more)."""
 
@@ -52,6 +61,11 @@ class Term(Protocol):
     def acceleration(self) -> np.ndarray | None:
         """(m,) feed-forward task acceleration ẍ_d − J̇q̇, or None: the solvers then add
         Λ_{i|N} a to F (``hqp.linalg.feedforward_force``)."""
+
+    @property
+    def bound(self) -> TaskBound | None:
+        """An inequality task's exact rows, for a solver that ``holds_inequalities`` (J, F and
+        acceleration are then its approximation as an equality task, for the others)."""
 
 
 @dataclass(frozen=True)
@@ -174,6 +188,10 @@ class Solver(Protocol):
     ) -> Solution: ...
 
     def reset(self) -> None: ...
+
+    def augmented_jacobians(
+        self, terms: Sequence[Term], M_chol: np.ndarray
+    ) -> AugmentedJacobians: ...
 
 
 def solver_class(name: str) -> Any:

@@ -24,6 +24,7 @@ import numpy as np
 
 from hqp.errors import TaskError
 from hqp.schema import Strict
+from hqp.solver import TaskBound
 
 if TYPE_CHECKING:
     from hqp.state import RobotState
@@ -56,6 +57,8 @@ class TaskTerm:
         value: (m,) t, the task's value at this state (in the controller's model).
         acceleration: (m,) optional feed-forward task acceleration ẍ_d − J̇q̇; the solvers add
             Λ_{i|N} a to F (``hqp.linalg.feedforward_force``).
+        bound: an inequality task's exact rows J q̈ ≥ lower (``hqp.solver.TaskBound``), for a
+            solver that holds inequalities; J, F, acceleration are then its approximation.
     """
 
     J: np.ndarray
@@ -64,6 +67,7 @@ class TaskTerm:
     reference: np.ndarray
     value: np.ndarray
     acceleration: np.ndarray | None = None
+    bound: TaskBound | None = None
 
 
 class TaskConfig(Strict):

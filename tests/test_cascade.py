@@ -26,6 +26,7 @@ class Term:
     J: np.ndarray  # (m, n)
     F: np.ndarray  # (m,)
     acceleration: np.ndarray | None = None  # (m,) feed-forward a_i, as tasks.base.TaskTerm
+    bound: None = None  # (no inequality task here)
 
 
 def random_inertia(rng: np.random.Generator) -> np.ndarray:

@@ -114,7 +114,7 @@ def _random_arm_problem(rng, robot, limits, wide=True):
 
 class _Term:
     def __init__(self, J, F):
-        self.J, self.F, self.acceleration = J, F, None
+        self.J, self.F, self.acceleration, self.bound = J, F, None, None
 
 
 @pytest.fixture(scope="module")

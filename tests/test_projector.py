@@ -88,7 +88,7 @@ def test_one_level_is_the_transpose_jacobian_law():
     F = rng.normal(size=3)
 
     class Term:  # the least a solver reads (``hqp.solver.Term``)
-        acceleration = None
+        acceleration = bound = None
 
     term = Term()
     term.J, term.F = J, F
@@ -98,7 +98,7 @@ def test_one_level_is_the_transpose_jacobian_law():
 
 class _T:
     def __init__(self, J, F):
-        self.J, self.F, self.acceleration = J, F, None
+        self.J, self.F, self.acceleration, self.bound = J, F, None, None
 
 
 @pytest.mark.parametrize(

@@ -65,8 +65,12 @@ def capture_level_qps(
         nonlocal skipped
         if k >= warmup and not out.solution.solved:
             skipped += 1
-        elif k >= warmup:
-            qps.extend(_level_qp(k, level, p, delta) for level, p, delta in pending)
+        elif k >= warmup:  # (the shoot-out covers levels with a box and equalities only)
+            qps.extend(
+                _level_qp(k, level, p, delta)
+                for level, p, delta in pending
+                if p.C is None and p.slack is None
+            )
         pending.clear()
 
     solver.recorder = record
