@@ -282,6 +282,11 @@ class CascadeQPSolver:
             self._warm[i] = False
             slack = None if problem.slack is None else np.zeros(problem.slack.b.size)
             return _LevelResult(problem.free, LevelStatus.SOLVED, slack=slack)
+        if problem.slack is not None:  # an inequality: its rows hard first, slack if it must
+            hard = self._solve_level(i, problem.hard(), self.eps_abs * problem.scale)
+            if hard.delta is not None:
+                hard.slack = np.zeros(problem.slack.b.size)
+                return hard
         result = self._solve_level(i, problem, self.eps_abs * problem.scale)
         if result.delta is None and i == 0 and problem.C is not None:
             result = self._widened(problem, result)

@@ -13,7 +13,9 @@ with P = M⁻¹, c = g = Jᵀ F (the ``torque`` objective) or P = (J M⁻¹)ᵀ 
 c = N g (``task``). Both have the projector's N g as their optimum where nothing binds.
 
 An **inequality level** (a virtual fixture: rows J q̈ ≥ a_min) adds the least torque that meets
-its rows, as far as it can, with a slack s ≥ 0 per row:
+its rows: min ½ δᵀ M⁻¹ δ s.t. J M⁻¹ δ ≥ b and the same A, C and box (``LevelProblem.hard``);
+where that has no solution (the limits do not allow it), as far as it can, with a slack
+s ≥ 0 per row:
 
     min ½ μ δᵀ M⁻¹ δ + ½ sᵀ Λ s
     s.t. J M⁻¹ δ + s ≥ b,  the same A, C and box on δ,  s ≥ 0
@@ -40,7 +42,9 @@ from .solver import AccelerationBounds, Term
 
 #: an infinite bound for ProxSuite's rows and box (it takes finite numbers)
 INFINITY = 1e30
-#: μ of the inequality levels: the torque they spend costs this much against their slack
+#: μ of the inequality levels' slack form: the torque they spend costs this much against their
+#: slack (the hard form is solved first, so it only matters where the bound cannot be met; a
+#: smaller μ left ProxSuite short of convergence on such levels)
 INEQUALITY_REGULARISATION = 1e-6
 
 
@@ -152,6 +156,20 @@ class LevelProblem:
                 ub = np.concatenate([ub, np.full(m, INFINITY)])
         arrays: tuple = (P, c, A, np.zeros(A.shape[0]), C, l, u)
         return arrays + ((lb, ub) if lb is not None else ())
+
+    def hard(self) -> LevelProblem:
+        """An inequality level's rows as hard rows K δ ≥ b and no slack: the least torque that
+        meets them, where it can (``hqp.cascade`` tries this first)."""
+        if self.slack is None:
+            return self
+        s = self.slack
+        far = np.full(s.b.size, INFINITY)
+        if self.C is None or self.l is None or self.u is None:
+            C, l, u = s.K, s.b, far
+        else:
+            C = np.vstack([self.C, s.K])
+            l, u = np.concatenate([self.l, s.b]), np.concatenate([self.u, far])
+        return dataclasses.replace(self, C=C, l=l, u=u, P=self.H, slack=None)
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(δ clipped into the box, slack) of a QP solution x."""

@@ -129,8 +129,10 @@ def nullspace_task_inertia(
     if basis is not None and basis.rank:
         W = whiten(basis.B, M_chol) / basis.sigma[:, None]  # (k, n), orthonormal rows
         P = P - (P @ W.T) @ W
+    scale = float(np.linalg.eigvalsh(J_white @ J_white.T).max())
+    if not scale > 0.0:  # J = 0 (an inactive row of an inequality task): no inertia, no force
+        return np.zeros((J.shape[0], J.shape[0]))
     w, V = np.linalg.eigh(P @ P.T)
-    scale = max(float(np.linalg.eigvalsh(J_white @ J_white.T).max()), 1e-300)
     mu = damping * scale
     w = np.clip(w, 0.0, None)
     return (V * (w / (w**2 + mu**2))) @ V.T

@@ -61,6 +61,9 @@ def paper_figures(result, out: Path, others=()) -> None:
     fig.savefig(out / "tooltip.png", dpi=120)
     plt.close(fig)
 
+    if result.fixtures:
+        fixture_figure(runs, windows, title, out / "fixtures.png", styles)
+
     fig, ax = plt.subplots(figsize=(7, 4.5))
     _shade(ax, windows)
     q = np.rad2deg(result.log["q"])
@@ -75,4 +78,24 @@ def paper_figures(result, out: Path, others=()) -> None:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(out / "joints.png", dpi=120)
+    plt.close(fig)
+
+
+def fixture_figure(runs, windows, title: str, path: Path, styles) -> None:
+    """Each inequality task's rows h (≥ 0 to keep) against time, in mm, one line per run."""
+    names = runs[0].fixtures
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.6 * len(names)), squeeze=False)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        _shade(ax, windows)
+        for run, style in zip(runs, styles, strict=False):
+            h = 1e3 * run.log[f"value_{name}"]
+            ax.plot(run.log["t"], h, style, label=f"{name}, {run.solver}")
+        ax.axhline(0.0, color="tab:red", lw=0.8, label="boundary (h = 0)")
+        ax.set_ylabel(f"{name}: h [mm]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0, 0].set_title(f"{title}: virtual fixtures (h ≥ 0 is allowed)")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
     plt.close(fig)

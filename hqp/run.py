@@ -64,6 +64,7 @@ class RunResult:
     summary: dict
     stop_reason: str
     task_names: list[str] = field(default_factory=list)
+    fixtures: list[str] = field(default_factory=list)  # the inequality tasks among them
 
     @property
     def stable(self) -> bool:
@@ -169,9 +170,22 @@ def simulate(
     summary["solver_first_failure"] = log.first_failure
     summary.update(torque_limit_numbers(arrays, controller.limits))
     summary.update(joint_limit_numbers(arrays, robot))
-    summary["fixture_penetration_max_m"] = None  # (no inequality task type yet)
+    summary["fixture_penetration_max_m"] = fixture_penetration(arrays, controller.tasks)
     summary["collisions"] = plant.collision_record()
-    return RunResult(scenario.name, name, arrays, summary, stop_reason, controller.task_names)
+    fixtures = [task.name for task in controller.tasks if task.is_inequality]
+    return RunResult(
+        scenario.name, name, arrays, summary, stop_reason, controller.task_names, fixtures
+    )
+
+
+def fixture_penetration(log: dict[str, np.ndarray], tasks) -> float | None:
+    """The largest violation [m] of any inequality task's rows h ≥ 0 over the run (in the
+    controller's model: its ``value_<task>``), 0 if none was violated; None without one."""
+    fixtures = [task.name for task in tasks if task.is_inequality]
+    if not fixtures:
+        return None
+    worst = [float(max(-log[f"value_{name}"].min(initial=0.0), 0.0)) for name in fixtures]
+    return max(worst)
 
 
 def write_outputs(result: RunResult, out: Path, figures: bool = True) -> None:

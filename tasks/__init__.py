@@ -2,6 +2,7 @@
 
 from .base import Task, TaskConfig, TaskTerm
 from .cartesian_impedance import CartesianImpedance
+from .fixtures import InequalityTask, PlaneFixture, RcmTolerance, SphereFixture
 from .joint_compliance import JointCompliance
 from .joint_limit_avoidance import JointLimitAvoidance
 from .rcm import Rcm
@@ -12,14 +13,21 @@ TASK_TYPES: dict[str, type[Task]] = {
     "rcm": Rcm,
     "joint_compliance": JointCompliance,
     "joint_limit_avoidance": JointLimitAvoidance,
+    "plane_fixture": PlaneFixture,
+    "sphere_fixture": SphereFixture,
+    "rcm_tolerance": RcmTolerance,
 }
 
 __all__ = [
     "TASK_TYPES",
     "CartesianImpedance",
+    "InequalityTask",
     "JointCompliance",
     "JointLimitAvoidance",
+    "PlaneFixture",
     "Rcm",
+    "RcmTolerance",
+    "SphereFixture",
     "Task",
     "TaskConfig",
     "TaskTerm",

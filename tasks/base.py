@@ -99,6 +99,8 @@ class Task(ABC):
     #: whether the task stands in for the joint limits in a solver that cannot hold them (the
     #: projector): a solver that keeps them as hard constraints runs the stack without it
     stands_in_for_joint_limits: ClassVar[bool] = False
+    #: whether the task is a set of rows h ≥ 0 to keep (``tasks.fixtures``), not a target
+    is_inequality: ClassVar[bool] = False
     #: operational frames whose placement and Jacobian the task reads
     frames: tuple[str, ...] = ()
     K: Gain
@@ -159,6 +161,14 @@ class Task(ABC):
 
     def reset(self) -> None:  # noqa: B027 (a hook: most tasks hold no state)
         """Forget any latched or online reference (a new run starts)."""
+
+
+def frame_problems(frame: str, robot: RobotDescription) -> list[Problem]:
+    """[("frame", message)] if ``frame`` is not a frame of the robot's model."""
+    frames = sorted({f.name for f in robot.pin_model.frames})
+    if frame in frames:
+        return []
+    return [("frame", f"unknown frame {frame!r}; available: {', '.join(frames)}")]
 
 
 def _times(gain: Gain, x: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 from hqp.errors import TaskError
 from hqp.state import TOOL_TIP, RobotState
 
-from .base import Problem, Target, Task, TaskConfig
+from .base import Problem, Target, Task, TaskConfig, frame_problems
 from .gains import GainSpec, gain_matrix, gain_size_problem
 from .references import PointReference, ReferenceConfig
 
@@ -52,12 +52,7 @@ class CartesianImpedance(Task):
 
     @classmethod
     def check(cls, config: CartesianImpedanceConfig, robot: RobotDescription) -> list[Problem]:
-        problems = []
-        frames = sorted({frame.name for frame in robot.pin_model.frames})
-        if config.frame not in frames:
-            problems.append(
-                ("frame", f"unknown frame {config.frame!r}; available: {', '.join(frames)}")
-            )
+        problems = frame_problems(config.frame, robot)
         for key in ("stiffness", "damping"):
             problems += gain_size_problem(key, getattr(config, key), 3)
         return problems
