@@ -1,17 +1,21 @@
-"""Joint limits on a lateral motion at depth: the numbers of the README's "Joint limits".
+"""Joint limits on a lateral motion at depth, and a virtual fixture: the numbers of the README's
+"Joint limits" and "Virtual fixtures".
 
-    python docs/lateral_study.py            # writes docs/lateral_study.json
+    python docs/lateral_study.py            # writes docs/lateral_study.json, docs/figures/
 
 Variants of configs/lateral.yaml, each run with both solvers: as shipped; with the joint limits
 off; in the paper's placement of the robot (10 cm closer to the trocar, q0 the paper's), with the
-limits on and off; and the paper's placement with the cascade's ``task`` objective.
+limits on and off; and the paper's placement with the cascade's ``task`` objective. Then
+``hqp compare`` of configs/virtual_fixture.yaml, with its figures.
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import shutil
 import sys
+import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -63,8 +67,25 @@ def main() -> int:
         for name, solver, numbers in pool.map(run, jobs):
             out.setdefault(name, {})[solver] = numbers
             print(name, solver, numbers, flush=True)
+    out["virtual_fixture"] = virtual_fixture()
     (ROOT / "docs" / "lateral_study.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0
+
+
+def virtual_fixture() -> dict:
+    """Both solvers on configs/virtual_fixture.yaml; figures into docs/figures/."""
+    from hqp.compare import compare
+    from hqp.plots import paper_figures
+
+    report, runs = compare(hqp.load_scenario(ROOT / "configs" / "virtual_fixture.yaml"))
+    figures = ROOT / "docs" / "figures"
+    with tempfile.TemporaryDirectory() as tmp:
+        first, second = runs.values()
+        paper_figures(first, Path(tmp), others=[second])
+        for name in ("fixtures", "tooltip"):
+            shutil.copy(Path(tmp) / f"{name}.png", figures / f"virtual_fixture_{name}.png")
+    keys = [*KEYS, "fixture_penetration_max_m"]
+    return {solver: {key: report[solver][key] for key in keys} for solver in runs}
 
 
 if __name__ == "__main__":

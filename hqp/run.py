@@ -184,7 +184,7 @@ def fixture_penetration(log: dict[str, np.ndarray], tasks) -> float | None:
     fixtures = [task.name for task in tasks if task.is_inequality]
     if not fixtures:
         return None
-    worst = [float(max(-log[f"value_{name}"].min(initial=0.0), 0.0)) for name in fixtures]
+    worst = [max(0.0, -float(log[f"value_{name}"].min(initial=0.0))) for name in fixtures]
     return max(worst)
 
 
