@@ -204,17 +204,32 @@ def _ramp(tau: float) -> tuple[float, float]:
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2), 30.0 * tau**2 * (1.0 - tau) ** 2
 
 
+def circle_basis(normal: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(e₁, e₂) of a circle's plane: e₁ the projection of W's x axis on it (y where x is normal
+    to it), e₂ = n × e₁."""
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    axis = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = axis - (axis @ n) * n
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(n, e1)
+
+
+def circle_start(config: Circle) -> np.ndarray:
+    """The circle's point at its start (angle ``phase_deg``) [m]."""
+    e1, e2 = circle_basis(config.normal)
+    phase = np.deg2rad(config.phase_deg)
+    return np.asarray(config.centre, dtype=float) + config.radius * (
+        np.cos(phase) * e1 + np.sin(phase) * e2
+    )
+
+
 class _Circle:
     """θ(t) = ω₀ ∫ w, w the angular-speed profile (ramps up over ``ramp``, down before the end);
     x = c + r (cos(φ+θ) e₁ + sin(φ+θ) e₂)."""
 
     def __init__(self, config: Circle) -> None:
-        n = np.asarray(config.normal, dtype=float)
-        n /= np.linalg.norm(n)
-        axis = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        e1 = axis - (axis @ n) * n
-        e1 /= np.linalg.norm(e1)
-        self.e1, self.e2 = e1, np.cross(n, e1)
+        self.e1, self.e2 = circle_basis(config.normal)
         self.centre = np.asarray(config.centre, dtype=float)
         self.radius, self.phase = config.radius, np.deg2rad(config.phase_deg)
         self.t_start, self.t_end = config.t_start, config.t_end

@@ -33,6 +33,10 @@ _METRICS = {
     "torque_saturation_fraction": "torque_saturation_fraction",
     "solver_failures": "solver_failures",
     "tau_c_peak_nm": "tau_c_peak_nm",
+    "joint_limit_excess_max_deg": "joint_limit_excess_max_deg",
+    "joint_limit_margin_min_deg": "joint_limit_margin_min_deg",
+    "joint_velocity_ratio_max": "joint_velocity_ratio_max",
+    "fixture_penetration_max_m": "fixture_penetration_max_m",
     "simulated_s": "simulated_s",
     "wall_time_s": "wall_time_s",
 }
@@ -60,6 +64,13 @@ def summarize_sweep(rows: Sequence[dict], runs: int, threshold_m: float = RCM_TH
         for r in stable
         if r["rcm_distance_max_m"] is not None and r["rcm_distance_max_m"] <= threshold_m
     ]
+    # ... and no joint beyond its range nor its velocity limit (the data sheet's)
+    in_range = [
+        r
+        for r in within
+        if (r.get("joint_limit_excess_max_deg") or 0.0) == 0.0
+        and (r.get("joint_velocity_ratio_max") or 0.0) <= 1.0
+    ]
     return {
         "runs": runs,
         "finished": len(rows),
@@ -70,6 +81,10 @@ def summarize_sweep(rows: Sequence[dict], runs: int, threshold_m: float = RCM_TH
         "within_threshold_and_stable": len(within),
         "share_within_threshold_and_stable": len(within) / runs if runs else None,
         "share_stable": len(stable) / runs if runs else None,
+        "within_threshold_stable_and_in_range": len(in_range),
+        "share_within_threshold_stable_and_in_range": len(in_range) / runs if runs else None,
+        "joint_limit_excess_max_deg": _stats(r.get("joint_limit_excess_max_deg") for r in stable),
+        "joint_velocity_ratio_max": _stats(r.get("joint_velocity_ratio_max") for r in stable),
         "rcm_distance_max_m": _stats(r["rcm_distance_max_m"] for r in stable),
         "rcm_distance_max_collision_m": _stats(r["rcm_distance_max_collision_m"] for r in stable),
         "tooltip_error_max_m": _stats(r["tooltip_error_max_m"] for r in stable),
@@ -93,6 +108,9 @@ def format_sweep_summary(summary: dict) -> str:
         f"  stable: {summary['stable']} of {runs} ({100 * summary['share_stable']:.1f} %)",
         f"  D <= {thr_mm:g} mm and stable: {summary['within_threshold_and_stable']} of {runs} "
         f"({100 * summary['share_within_threshold_and_stable']:.1f} %)",
+        f"  ... and every joint within its range and velocity limit: "
+        f"{summary['within_threshold_stable_and_in_range']} of {runs} "
+        f"({100 * summary['share_within_threshold_stable_and_in_range']:.1f} %)",
     ]
     for key, label, scale, unit in (
         ("rcm_distance_max_m", "D max", 1e3, "mm"),
@@ -100,6 +118,8 @@ def format_sweep_summary(summary: dict) -> str:
         ("tooltip_error_max_m", "tool-tip error max", 1e3, "mm"),
         ("tooltip_error_rms_m", "tool-tip error rms", 1e3, "mm"),
         ("posture_recovery_error_deg", "posture recovery error", 1.0, "deg"),
+        ("joint_limit_excess_max_deg", "beyond a joint's range", 1.0, "deg"),
+        ("joint_velocity_ratio_max", "max |qdot| / its limit", 1.0, ""),
     ):
         s = summary.get(key)
         if s:

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from tasks.references import circle_basis, circle_start
+
 from ..build import build_robot, initial_state
 from ..config import (
     CollisionEvent,
@@ -54,7 +56,11 @@ class Perturbations:
         q_std_deg [deg], qdot_std_deg_s [deg/s]: the measurement noise of every run (each run
             with its own seed); 0 and 0: no noise.
         trocar_offset_m: [m] the trocar moves uniformly within a ball of this radius
-            (0: it stays).
+            (0: it stays); the Cartesian references and the fixtures move with it.
+        circle_radius_scale: each circle of a Cartesian reference gets its radius scaled by
+            U(lo, hi) and a phase U(0, 360°) about the same start point: a random centre and
+            radius through the point where the circle starts (drawn last, and only where the
+            stack has a circle, so a sweep without one draws what it drew before).
     """
 
     timing_s: float = 0.5
@@ -67,9 +73,10 @@ class Perturbations:
     q_std_deg: float = 0.01
     qdot_std_deg_s: float = 0.5
     trocar_offset_m: float = 0.03
+    circle_radius_scale: tuple[float, float] = (0.5, 1.5)
 
     def __post_init__(self) -> None:
-        for name in ("length_scale", "stiffness_scale", "depth_scale"):
+        for name in ("length_scale", "stiffness_scale", "depth_scale", "circle_radius_scale"):
             lo, hi = getattr(self, name)
             if not 0.0 < lo <= hi or not math.isfinite(hi):
                 raise SweepError(f"{name} must be (lo, hi) with 0 < lo <= hi, got {(lo, hi)}")
@@ -229,16 +236,61 @@ def _draw_trocar(
         update={"trocar": [float(x) for x in np.asarray(scene.trocar) + offset]}
     )
     robot_config = robot_config.model_copy(update={"q0_deg": [float(x) for x in np.rad2deg(q)]})
-    stack = [
-        task.model_copy(update={"reference": _shift_reference(task.reference, offset)})
-        if task.type == "cartesian_impedance"
-        else task
-        for task in stack
-    ]
+    stack = [_shift_task(task, offset) for task in stack]
     params = {
         f"trocar_offset_{axis}_mm": float(1e3 * d) for axis, d in zip("xyz", offset, strict=True)
     }
     return robot_config, scene, stack, params
+
+
+def _shift_task(task, offset: np.ndarray):
+    """A task whose points in W move with the trocar: a Cartesian reference, a fixture."""
+    if task.type == "cartesian_impedance":
+        return task.model_copy(update={"reference": _shift_reference(task.reference, offset)})
+    key = {"plane_fixture": "point", "sphere_fixture": "centre"}.get(task.type)
+    if key is None:
+        return task
+    moved = [float(x) for x in np.asarray(getattr(task, key)) + offset]
+    return task.model_copy(update={key: moved})
+
+
+def _circles(reference) -> list:
+    """The circle segments of a reference (itself, or within a sequence)."""
+    if reference.type == "circle":
+        return [reference]
+    return [s for s in getattr(reference, "segments", []) if s.type == "circle"]
+
+
+def _draw_circles(stack: list, rng: np.random.Generator, p: Perturbations) -> tuple[list, dict]:
+    """Each circle of a Cartesian reference with a random radius and phase through its start."""
+    params: dict = {}
+    out = []
+    for task in stack:
+        circles = _circles(task.reference) if task.type == "cartesian_impedance" else []
+        if not circles:
+            out.append(task)
+            continue
+        replaced = {}
+        for k, circle in enumerate(circles):
+            radius = circle.radius * rng.uniform(*p.circle_radius_scale)
+            phase = rng.uniform(0.0, 360.0)
+            e1, e2 = circle_basis(circle.normal)
+            a = np.deg2rad(phase)
+            centre = circle_start(circle) - radius * (np.cos(a) * e1 + np.sin(a) * e2)
+            replaced[id(circle)] = circle.model_copy(
+                update={"radius": float(radius), "phase_deg": float(phase),
+                        "centre": [float(x) for x in centre]}
+            )  # fmt: skip
+            params[f"{task.name}_circle{k}_radius_mm"] = float(1e3 * radius)
+            params[f"{task.name}_circle{k}_phase_deg"] = float(phase)
+        reference = task.reference
+        if reference.type == "circle":
+            reference = replaced[id(reference)]
+        else:
+            segments = [replaced.get(id(s), s) for s in reference.segments]
+            reference = reference.model_copy(update={"segments": segments})
+        out.append(task.model_copy(update={"reference": reference}))
+    return out, params
 
 
 # -- the variants ---------------------------------------------------------------------------
@@ -256,7 +308,8 @@ def make_variant(
     error, error_params = _draw_model_error(scenario, rng, p)
     noise, noise_params = _draw_noise(rng, p)
     robot_config, scene, stack, trocar_params = _draw_trocar(scenario, index, rng, p, robot)
-    params.update({**error_params, **noise_params, **trocar_params})
+    stack, circle_params = _draw_circles(stack, rng, p)
+    params.update({**error_params, **noise_params, **trocar_params, **circle_params})
     controller = scenario.controller.model_copy(update={"model_error": error, "stack": stack})
     simulation = scenario.simulation.model_copy(update={"noise": noise})
     variant = scenario.model_copy(
