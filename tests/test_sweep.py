@@ -397,3 +397,21 @@ def test_cli_sweep_bad_config_exits_2_naming_the_file_and_key(tmp_path):
     )
     assert run.returncode == 2 and "Traceback" not in run.stderr
     assert f"{bad}: simulation.noise.q_std_deg:" in run.stderr
+
+
+def test_a_circles_radius_and_phase_are_drawn_through_its_start():
+    from tasks.references import circle_start
+
+    scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")
+    original = scenario.controller.stack[1].reference.segments[1]
+    variants = make_variants(scenario, 3, seed=4)
+    radii = set()
+    for variant in variants:
+        circle = variant.scenario.controller.stack[1].reference.segments[1]
+        shift = [variant.parameters[f"trocar_offset_{a}_mm"] / 1e3 for a in "xyz"]
+        np.testing.assert_allclose(
+            circle_start(circle), circle_start(original) + np.array(shift), atol=1e-12
+        )
+        assert 0.5 * original.radius <= circle.radius <= 1.5 * original.radius
+        radii.add(round(circle.radius, 9))
+    assert len(radii) == 3
