@@ -85,6 +85,24 @@ class InequalityTask(Task):
         return TaskTerm(rows, np.zeros(m), error, np.zeros(m), h, hold, TaskBound(J, lower))
 
 
+class _FrameFixture(InequalityTask):
+    """One row on a frame's origin (``frame``, default the tool tip)."""
+
+    def __init__(self, config, initial: RobotState, shape: str) -> None:
+        self.frame = config.frame
+        self.frames = (config.frame,)
+        self.quantity = f"{config.frame}.{shape}"
+        super().__init__(config, initial)
+
+    @classmethod
+    def check(cls, config, robot: RobotDescription) -> list[Problem]:
+        return frame_problems(config.frame, robot)
+
+    @property
+    def dim(self) -> int:
+        return 1
+
+
 class PlaneFixtureConfig(FixtureConfig):
     type: Literal["plane_fixture"]
     frame: str = TOOL_TIP
@@ -92,7 +110,7 @@ class PlaneFixtureConfig(FixtureConfig):
     normal: Vec3  # the side the frame must stay on (need not be unit length)
 
 
-class PlaneFixture(InequalityTask):
+class PlaneFixture(_FrameFixture):
     """h = n · (x − p) ≥ 0: the frame's origin x on the side of the plane that n points to."""
 
     Config = PlaneFixtureConfig
@@ -103,18 +121,7 @@ class PlaneFixture(InequalityTask):
             raise TaskError(f"task {config.name!r}: the plane's normal must be non-zero")
         self.normal = normal / np.linalg.norm(normal)
         self.point = np.asarray(config.point, dtype=float)
-        self.frame = config.frame
-        self.frames = (config.frame,)
-        self.quantity = f"{config.frame}.plane"
-        super().__init__(config, initial)
-
-    @classmethod
-    def check(cls, config: PlaneFixtureConfig, robot: RobotDescription) -> list[Problem]:
-        return frame_problems(config.frame, robot)
-
-    @property
-    def dim(self) -> int:
-        return 1
+        super().__init__(config, initial, "plane")
 
     def constraint(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = state.frame_position(self.frame)
@@ -131,7 +138,7 @@ class SphereFixtureConfig(FixtureConfig):
     radius: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]  # [m]
 
 
-class SphereFixture(InequalityTask):
+class SphereFixture(_FrameFixture):
     """h = R − ‖x − c‖ ≥ 0: the frame's origin inside the sphere. With r = x − c, u = r/‖r‖:
     J = −uᵀ J_v and J̇q̇ = −uᵀ a₀ − (‖ṙ‖² − (uᵀṙ)²)/‖r‖ (a₀ the origin's acceleration at
     q̈ = 0: the sphere's curvature enters the second derivative)."""
@@ -141,18 +148,7 @@ class SphereFixture(InequalityTask):
     def __init__(self, config: SphereFixtureConfig, initial: RobotState) -> None:
         self.centre = np.asarray(config.centre, dtype=float)
         self.radius = config.radius
-        self.frame = config.frame
-        self.frames = (config.frame,)
-        self.quantity = f"{config.frame}.sphere"
-        super().__init__(config, initial)
-
-    @classmethod
-    def check(cls, config: SphereFixtureConfig, robot: RobotDescription) -> list[Problem]:
-        return frame_problems(config.frame, robot)
-
-    @property
-    def dim(self) -> int:
-        return 1
+        super().__init__(config, initial, "sphere")
 
     def constraint(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r = state.frame_position(self.frame) - self.centre
