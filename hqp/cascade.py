@@ -60,6 +60,7 @@ from proxsuite import proxqp
 from .errors import SolverError
 from .levels import (
     LevelProblem,
+    equality_rows,
     inequality_problem,
     level_box,
     level_problem,
@@ -346,15 +347,6 @@ class CascadeQPSolver:
                 return _LevelResult(delta, LevelStatus.SOLVED, its, *residuals, slack=slack)
         note = f"level {i + 1} not solved: ProxSuite {status} after {its} it"
         return _LevelResult(None, LevelStatus.NOT_CONVERGED, its, *residuals, note=note)
-
-
-def equality_rows(terms: Sequence[Term], M_chol: np.ndarray, rank_tol: float) -> AugmentedJacobians:
-    """The augmented Jacobians of a solver that holds inequalities: an inequality level (a term
-    with a bound) adds no equality rows for the levels below."""
-    n = M_chol.shape[0]
-    return AugmentedJacobians(
-        [term.J if term.bound is None else np.zeros((0, n)) for term in terms], M_chol, rank_tol
-    )
 
 
 def _saturation(i: int, problem: LevelProblem, result: _LevelResult, lo, hi) -> tuple:

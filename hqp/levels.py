@@ -33,11 +33,12 @@ to their tolerance: every level below the first is feasible by construction.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from .linalg import RowBasis, feedforward_force, nullspace_task_inertia
+from .linalg import AugmentedJacobians, RowBasis, feedforward_force, nullspace_task_inertia
 from .solver import AccelerationBounds, Term
 
 #: an infinite bound for ProxSuite's rows and box (it takes finite numbers)
@@ -285,6 +286,15 @@ def stacked_rows(
     if i > 0:
         l, u = np.minimum(l, 0.0), np.maximum(u, 0.0)
     return C, l, u
+
+
+def equality_rows(terms: Sequence[Term], M_chol: np.ndarray, rank_tol: float) -> AugmentedJacobians:
+    """The augmented Jacobians of a solver that holds inequalities: an inequality level (a term
+    with a bound) adds no equality rows for the levels below."""
+    n = M_chol.shape[0]
+    return AugmentedJacobians(
+        [term.J if term.bound is None else np.zeros((0, n)) for term in terms], M_chol, rank_tol
+    )
 
 
 def level_box(

@@ -26,18 +26,7 @@ def paper_figures(result, out: Path, others=()) -> None:
     styles = ["-", "--", ":"]
     title = f"{result.scenario}"
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    _shade(ax, windows)
-    for run, style in zip(runs, styles, strict=False):
-        ax.plot(run.log["t"], 1e3 * run.log["rcm_distance"], style, label=f"D, {run.solver}")
-    ax.axhline(0.5, color="tab:red", lw=0.8, ls=":", label="0.5 mm (paper's bound)")
-    ax.set(xlabel="time [s]", ylabel="RCM distance D [mm]", title=f"{title}: RCM distance (Fig. 5)")
-    ax.set_ylim(bottom=0)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "rcm_distance.png", dpi=120)
-    plt.close(fig)
+    rcm_figure(runs, windows, title, out / "rcm_distance.png", styles)
 
     fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
     for i, (ax, name) in enumerate(zip(axes, "xyz", strict=True)):
@@ -96,6 +85,22 @@ def fixture_figure(runs, windows, title: str, path: Path, styles) -> None:
         ax.legend(fontsize=8)
     axes[0, 0].set_title(f"{title}: virtual fixtures (h ≥ 0 is allowed)")
     axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def rcm_figure(runs, windows, title: str, path: Path, styles) -> None:
+    """D(t) of each run, with the paper's 0.5 mm bound (Fig. 5)."""
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    _shade(ax, windows)
+    for run, style in zip(runs, styles, strict=False):
+        ax.plot(run.log["t"], 1e3 * run.log["rcm_distance"], style, label=f"D, {run.solver}")
+    ax.axhline(0.5, color="tab:red", lw=0.8, ls=":", label="0.5 mm (paper's bound)")
+    ax.set(xlabel="time [s]", ylabel="RCM distance D [mm]", title=f"{title}: RCM distance (Fig. 5)")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
