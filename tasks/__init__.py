@@ -6,6 +6,7 @@ from .fixtures import InequalityTask, PlaneFixture, RcmTolerance, SphereFixture
 from .joint_compliance import JointCompliance
 from .joint_limit_avoidance import JointLimitAvoidance
 from .rcm import Rcm
+from .tool_roll import ToolRoll
 
 #: YAML ``type:`` name → task class (its ``Config`` is the schema of that entry).
 TASK_TYPES: dict[str, type[Task]] = {
@@ -16,6 +17,7 @@ TASK_TYPES: dict[str, type[Task]] = {
     "plane_fixture": PlaneFixture,
     "sphere_fixture": SphereFixture,
     "rcm_tolerance": RcmTolerance,
+    "tool_roll": ToolRoll,
 }
 
 __all__ = [
@@ -31,4 +33,5 @@ __all__ = [
     "Task",
     "TaskConfig",
     "TaskTerm",
+    "ToolRoll",
 ]

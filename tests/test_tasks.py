@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import random_configuration
+from conftest import ROOT, random_configuration
 
 from hqp.state import TOOL_TIP, RobotState
 from tasks import CartesianImpedance, JointCompliance, Rcm
@@ -202,3 +202,70 @@ def test_minimum_jerk_reference():
         h = 1e-6
         np.testing.assert_allclose(ref(t)[1], (ref(t + h)[0] - ref(t - h)[0]) / (2 * h), atol=1e-9)
         np.testing.assert_allclose(ref(t)[2], (ref(t + h)[1] - ref(t - h)[1]) / (2 * h), atol=1e-7)
+
+
+def test_tool_roll_angle_jacobian_and_force(paper_robot):
+    from tasks import ToolRoll
+
+    rng = np.random.default_rng(21)
+    cfg = ToolRoll.Config(
+        name="roll", type="tool_roll", reference_axis=[0.3, -1.0, 0.2], roll_deg=170.0,
+        stiffness=2.0, damping=0.5,
+    )  # fmt: skip
+    for _ in range(N_CONFIGS):
+        q = random_configuration(paper_robot, rng)
+        v = rng.normal(size=7)
+        st = make_state(paper_robot, q, v=v)
+        task = ToolRoll(cfg, st)
+        theta, J = task.angle_and_jacobian(st)
+        R = st.frame_rotation(TOOL_TIP)
+        a = np.array([0.3, -1.0, 0.2]) / np.linalg.norm([0.3, -1.0, 0.2])
+        assert theta == pytest.approx(np.arctan2(a @ R[:, 1], a @ R[:, 0]))
+
+        def angle(x, task=task):
+            return task.angle_and_jacobian(make_state(paper_robot, x))[0]
+
+        fd = []
+        for e in np.eye(7):  # central differences of the unwrapped angle
+            d = angle(q + EPS * e) - angle(q - EPS * e)
+            fd.append(np.angle(np.exp(1j * d)) / (2 * EPS))
+        np.testing.assert_allclose(J, fd, atol=1e-6)
+        term = task.compute(st, 0.0)
+        error = np.angle(np.exp(1j * (np.deg2rad(170.0) - theta)))  # the shortest rotation
+        np.testing.assert_allclose(term.error, [error], atol=1e-12)
+        np.testing.assert_allclose(term.F, [2.0 * error - 0.5 * (J @ v)], rtol=1e-10, atol=1e-12)
+
+
+def test_tool_roll_turns_the_tool_without_moving_the_tip_or_the_shaft(paper_scenario):
+    """paper_improved with a roll task above the posture: the tool turns by 30 deg about its
+    shaft; the RCM and the tip do not notice."""
+    import hqp
+    from hqp.run import simulate
+
+    scenario = hqp.load_scenario(ROOT / "configs" / "paper_improved.yaml")
+    data = scenario.model_dump()
+    data["events"] = []
+    start = ToolRollStart.at_q0(scenario)
+    data["controller"]["stack"].insert(
+        2,
+        {"name": "roll", "type": "tool_roll", "reference_axis": [1.0, 0.0, 0.0],
+         "roll_deg": start + 30.0, "stiffness": 1.0, "damping": 0.2},
+    )  # fmt: skip
+    result = simulate(hqp.parse_scenario(data, "roll"), duration=3.0)
+    roll = np.rad2deg(result.log["value_roll"][:, 0])
+    assert result.summary["stable"]
+    assert roll[-1] == pytest.approx(start + 30.0, abs=1.0)
+    assert result.summary["rcm_distance_max_m"] <= 0.5e-3
+
+
+class ToolRollStart:
+    @staticmethod
+    def at_q0(scenario) -> float:
+        """The roll [deg] of the tool about its shaft at q0, against W's x axis."""
+        import hqp
+        from tasks import ToolRoll
+
+        robot = hqp.build_robot(scenario.robot)
+        st = make_state(robot, hqp.initial_state(scenario)[0])
+        cfg = ToolRoll.Config(name="r", type="tool_roll", stiffness=0.0, damping=0.0)
+        return float(np.rad2deg(ToolRoll(cfg, st).angle_and_jacobian(st)[0]))
