@@ -105,3 +105,18 @@ def test_bench_writes_well_formed_output(tmp_path):
     for row in rows:
         if row["median_us"]:
             assert float(row["median_us"]) >= 0.0 and math.isfinite(float(row["median_us"]))
+
+
+def test_bench_of_a_stack_with_joint_limits_skips_only_the_shootout(tmp_path):
+    """With joint limits every level QP has inequality rows, which the QP shoot-out does not
+    cover: the ticks and the scaling are still measured, and the report says why."""
+    from hqp.bench import BenchOptions, run_benchmark
+
+    options = BenchOptions(
+        config=str(CONFIGS / "lateral.yaml"), out=str(tmp_path), ticks=20, warmup=5,
+        scaling_ticks=10, levels=(1,), joints=(7,), plots=False,
+    )  # fmt: skip
+    record = run_benchmark(options)
+    assert record["qp"]["skipped"].startswith("no level QP with only a box")
+    assert record["fastest_correct_backend"] is None
+    assert record["cascade_tick_us_median"] > 0 and record["projector_tick_us_median"] > 0

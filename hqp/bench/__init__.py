@@ -94,8 +94,13 @@ def run_benchmark(options: BenchOptions) -> dict:
     qps, skipped = capture_level_qps(
         build_controller(scenario, "cascade_qp"), rec, options.warmup, options.ticks
     )
-    _progress(f"QP shootout: {len(qps)} QPs, ProxSuite API + {', '.join(backends)}")
-    shootout = qp_shootout(qps, backends)
+    if qps:
+        _progress(f"QP shootout: {len(qps)} QPs, ProxSuite API + {', '.join(backends)}")
+        shootout = qp_shootout(qps, backends)
+    else:  # (joint limits or fixtures put inequality rows on every level)
+        reason = "no level QP with only a box and equalities (the shoot-out covers those only)"
+        _progress(f"QP shootout skipped: {reason}")
+        shootout = {"skipped": reason, "backends": {}, "fastest_correct": None}
     shootout["skipped_ticks"] = skipped
     record["qp"] = shootout
     record["fastest_correct_backend"] = shootout["fastest_correct"]

@@ -177,9 +177,10 @@ def plot(record: dict, out: Path) -> list[Path]:
     _stage_breakdown(ax2, record)
     files = [_save(fig, out / "bench_ticks.png")]
 
-    fig, ax = plt.subplots(figsize=(8, 4))
-    _qp_solve_times(ax, record)
-    files.append(_save(fig, out / "bench_qp.png"))
+    if "skipped" not in record["qp"]:  # (no level QP the shoot-out covers)
+        fig, ax = plt.subplots(figsize=(8, 4))
+        _qp_solve_times(ax, record)
+        files.append(_save(fig, out / "bench_qp.png"))
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for ax, axis, label in zip(
@@ -304,6 +305,9 @@ def format_report(record: dict) -> str:
         + " (medians)"
     )
     qp = record["qp"]
+    if "skipped" in qp:
+        lines += ["", f"QP shootout skipped: {qp['skipped']}"]
+        return _scaling_lines(lines, record)
     kinds = ", ".join(f"{v} {k}" for k, v in qp["reference_kinds"].items())
     lines += [
         "",
@@ -326,6 +330,11 @@ def format_report(record: dict) -> str:
         f"fastest correct (max abs error < {qp['qp_tolerance_nm']:g} N m, no failure): "
         f"{qp['fastest_correct']}"
     )
+    return _scaling_lines(lines, record)
+
+
+def _scaling_lines(lines: list[str], record: dict) -> str:
+    """The report's scaling section appended to ``lines``; the whole report."""
     sc = record["scaling"]
     lines += ["", f"scaling (tick medians [us], {sc['ticks']} ticks each)"]
     for axis in ("levels", "joints"):
