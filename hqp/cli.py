@@ -42,12 +42,9 @@ def _run(args: argparse.Namespace) -> int:
         raise ConfigError(args.config, [("--duration", "must be > 0 s")])
     result = simulate(scenario, solver=args.solver, duration=args.duration, progress=not args.quiet)
     out = Path(args.out) if args.out else Path("runs") / scenario.name
-    write_outputs(result, out, figures=not args.no_figures)
+    written = write_outputs(result, out, figures=not args.no_figures)
     print(format_summary(result.summary))
-    print(
-        f"wrote {out}/summary.json, log.npz"
-        + ("" if args.no_figures else ", rcm_distance.png, tooltip.png, joints.png")
-    )
+    print(f"wrote {out}/" + ", ".join(written))
     if not result.stable:
         print(f"hqp run: {result.stop_reason}", file=sys.stderr)
         return 1
@@ -98,9 +95,9 @@ def _compare(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.config)
     report, runs = compare(scenario, duration=args.duration, progress=not args.quiet)
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}_compare"
-    write_compare(report, runs, out)
+    written = write_compare(report, runs, out)
     print(format_compare(report))
-    print(f"wrote {out}/compare.json, rcm_distance.png, tooltip.png, joints.png")
+    print(f"wrote {out}/" + ", ".join(written))
     unstable = [name for name, run in runs.items() if not run.stable]
     for name in unstable:
         print(f"hqp compare: {name}: {runs[name].stop_reason}", file=sys.stderr)

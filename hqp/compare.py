@@ -49,8 +49,9 @@ def compare(
     return report, runs
 
 
-def write_compare(report: dict, runs: dict[str, RunResult], out: Path) -> None:
-    """compare.json, each solver's outputs in a subfolder, and the overlaid paper figures."""
+def write_compare(report: dict, runs: dict[str, RunResult], out: Path) -> list[str]:
+    """compare.json, each solver's outputs in a subfolder, and the overlaid paper figures; the
+    names written in ``out`` itself."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "compare.json").write_text(json.dumps(report, indent=2) + "\n")
     for name, result in runs.items():
@@ -58,7 +59,7 @@ def write_compare(report: dict, runs: dict[str, RunResult], out: Path) -> None:
     from .plots import paper_figures
 
     first, second = (runs[name] for name in SOLVER_PAIR)
-    paper_figures(first, out, others=[second])
+    return ["compare.json", *paper_figures(first, out, others=[second])]
 
 
 def format_compare(report: dict) -> str:

@@ -16,7 +16,7 @@ def _shade(ax, windows) -> None:
         ax.axvspan(t0, t1, color="0.85", zorder=0, label="collision" if i == 0 else None)
 
 
-def paper_figures(result, out: Path, others=()) -> None:
+def paper_figures(result, out: Path, others=()) -> list[str]:
     """rcm_distance.png (Fig. 5), tooltip.png (Fig. 6), joints.png (Fig. 7) in ``out``.
 
     ``others`` are further runs to overlay (dashed), e.g. the other solver of ``hqp compare``.
@@ -68,6 +68,8 @@ def paper_figures(result, out: Path, others=()) -> None:
     fig.tight_layout()
     fig.savefig(out / "joints.png", dpi=120)
     plt.close(fig)
+    written = ["rcm_distance.png", "tooltip.png", "joints.png"]
+    return written + (["fixtures.png"] if result.fixtures else [])
 
 
 def fixture_figure(runs, windows, title: str, path: Path, styles) -> None:

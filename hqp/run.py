@@ -188,12 +188,13 @@ def fixture_penetration(log: dict[str, np.ndarray], tasks) -> float | None:
     return max(worst)
 
 
-def write_outputs(result: RunResult, out: Path, figures: bool = True) -> None:
-    """summary.json, log.npz and the paper's figures in ``out``."""
+def write_outputs(result: RunResult, out: Path, figures: bool = True) -> list[str]:
+    """summary.json, log.npz and the paper's figures in ``out``; the names written."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
     np.savez_compressed(out / "log.npz", allow_pickle=False, **result.log)
     if figures:
         from .plots import paper_figures
 
-        paper_figures(result, out)
+        return ["summary.json", "log.npz", *paper_figures(result, out)]
+    return ["summary.json", "log.npz"]
