@@ -190,3 +190,36 @@ def test_the_projectors_activation_keeps_the_tip_at_its_margin_and_lets_go(fixtu
 
 def test_a_stack_without_fixtures_reports_no_penetration(paper_scenario):
     assert simulate(paper_scenario, duration=0.01).summary["fixture_penetration_max_m"] is None
+
+
+def test_the_projectors_activation_rule(paper_robot):
+    """Active below the margin, driven to ḧ = ω²(m − h) − 2ωḣ − J̇q̇ (as the feed-forward
+    acceleration, F = 0); released past margin + hysteresis, or at the margin where that law
+    pulls towards the boundary; the exact bound is J q̈ ≥ −ω² h − 2ω ḣ − J̇q̇ throughout."""
+    rng = np.random.default_rng(16)
+    q = random_configuration(paper_robot, rng)
+    st = _state(paper_robot, q, np.zeros(7))
+    tip = st.frame_position(TOOL_TIP).copy()
+    w, m = 20.0, 0.002
+
+    def plane_at(height, v):  # a plane ``height`` below the tip, normal +z
+        config = PlaneFixture.Config(
+            name="p", type="plane_fixture", point=[0.0, 0.0, float(tip[2] - height)],
+            normal=[0.0, 0.0, 1.0], bandwidth=w, activation_margin=m, hysteresis=0.001,
+        )  # fmt: skip
+        s = _state(paper_robot, q, v)
+        return PlaneFixture(config, s), s
+
+    v = rng.normal(size=7)
+    task, s = plane_at(0.001, v)  # 1 mm: inside the margin
+    term = task.compute(s, 0.0)
+    h, J, bias = task.constraint(s)
+    hdot = J @ v
+    np.testing.assert_allclose(term.J, J)
+    np.testing.assert_allclose(term.acceleration, w**2 * (m - h) - 2 * w * hdot - bias)
+    np.testing.assert_allclose(term.bound.lower, -(w**2) * h - 2 * w * hdot - bias)
+    assert not term.F.any()
+    task, s = plane_at(0.0025, v)  # between the margin and margin + hysteresis: not yet active
+    assert not task.compute(s, 0.0).J.any()
+    task.active[:] = True  # (had been active) at the margin, the law would pull it down: release
+    assert not task.compute(s, 0.0).J.any()

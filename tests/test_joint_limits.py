@@ -339,3 +339,32 @@ def test_a_reference_set_online_drives_the_task(paper_scenario):
         controller.set_reference("rcm", goal)
     with pytest.raises(TaskError, match="3 finite numbers"):
         controller.set_reference("tool_tip", [0.0, np.nan, 0.0])
+
+
+def test_the_avoidance_tasks_force_and_hysteresis(paper_robot):
+    """F = K (clip(q) − q) − d M_jj q̇ on the active joints (J = diag(active)); a joint becomes
+    active inside the zone and lets go hysteresis_deg back out of it."""
+    from hqp.state import RobotState
+    from tasks import JointLimitAvoidance
+
+    cfg = JointLimitAvoidance.Config(
+        name="jl", type="joint_limit_avoidance", margin_deg=2.0, zone_deg=10.0,
+        hysteresis_deg=1.0, stiffness=200.0, damping_ratio=20.0,
+    )  # fmt: skip
+    st = RobotState(paper_robot.pin_model, ("tool_tip",), paper_robot.tool_length)
+    q = np.zeros(7)
+    st.update(q, np.zeros(7))
+    task = JointLimitAvoidance(cfg, st)
+    edge = paper_robot.q_upper[3] - np.deg2rad(12.0)  # A4's zone starts here
+    v = np.linspace(0.1, 0.7, 7)
+    q[3] = edge + np.deg2rad(3.0)  # 3 deg into the zone
+    term = task.compute(st.update(q, v), 0.0)
+    M = st.M
+    np.testing.assert_array_equal(np.diag(term.J), [0, 0, 0, 1, 0, 0, 0])
+    expected = 200.0 * (edge - q[3]) - 20.0 * M[3, 3] * v[3]
+    np.testing.assert_allclose(term.F, [0, 0, 0, expected, 0, 0, 0], rtol=1e-12, atol=1e-12)
+    q[3] = edge - np.deg2rad(0.5)  # back out, within the hysteresis: still active, no spring
+    term = task.compute(st.update(q, v), 0.0)
+    assert term.J[3, 3] == 1.0 and term.F[3] == pytest.approx(-20.0 * st.M[3, 3] * v[3])
+    q[3] = edge - np.deg2rad(1.5)  # past the hysteresis: released
+    assert not task.compute(st.update(q, v), 0.0).J.any()
