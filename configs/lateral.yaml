@@ -7,9 +7,21 @@
 # shoulder-wrist distance, which the tool's pose fixes, so no redundancy frees it (measured in
 # the README, "Joint limits"). Here every joint keeps 10 deg or more.
 #
+# The elbow: at a given tool pose the arm keeps one self-motion (the elbow swinging about the
+# shoulder-wrist line; A7, the tool's roll, is the other freedom), and along it the wrist angle
+# A6 runs from 26 to 120 deg (docs/lateral_study.py, "self_motion"). The paper's posture has A6
+# near 30 deg: the circle then tilts the shaft onto the forearm's axis (A6 = 0, where A5 and A7
+# align), A5 must spin at its velocity limit and the RCM gives way (swept: D <= 1 mm in 56 % of
+# the runs). The seed below is the middle of the stretch where every joint keeps its largest
+# margin (19 deg, A4's, which the tool pose fixes), with A6 near 66 deg.
+#
 # The joint limits are on: the cascade keeps them as bounds on each step's acceleration (the
 # joint_limit_avoidance level is then left out); the projector cannot hold an inequality and
-# has the avoidance task at level 3 instead.
+# has the avoidance task at level 3 instead. Where they bind, the cascade's levels minimise
+# their task's own acceleration error (qp.objective: task) so that the RCM keeps what the tip
+# and the posture give up. The momentum observer is faster than paper_improved's (500 /s
+# against 200 /s: its discrete pole at 0.5 per 1 ms tick) because a collision on link 5, next
+# to the wrist, reaches the RCM within the observer's lag (README, "Robustness sweep").
 name: lateral
 description: >
   paper_improved's stack with joint limits; insertion, then a 2 cm circle at depth with a
@@ -28,13 +40,15 @@ robot:
   initial_tool:               # q0 by inverse kinematics when the file loads (hqp.ik)
     tip: [0.0, 0.5, 0.1]      # at the trocar
     axis: [0.0, 0.7071, -0.7071]   # the paper's insertion direction
-    seed_deg: [15.2, 31.9, 50.5, 115.9, -127.3, 49.0, 0.0]   # the paper's q0
+    seed_deg: [-29.7, 56.4, 75.4, 100.7, -91.5, 65.8, 0.0]   # the elbow posture (see above)
 
 scene:
   trocar: [0.0, 0.5, 0.1]
 
 controller:
   solver: cascade_qp
+  qp:
+    objective: task           # a level under active limits keeps its task's acceleration first
   joint_limits:
     position_margin_deg: 2.0
     velocity_margin: 0.1
@@ -45,7 +59,7 @@ controller:
     joint_damping: 0.5        # the joints' viscous friction, identified and compensated
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
-    observer_gain: 200.0      # [1/s]
+    observer_gain: 500.0      # [1/s] (paper_improved: 200, see above)
     estimator: observer       # the momentum observer: q̇, the model and the commanded torque
   stack:
     - name: rcm

@@ -232,6 +232,23 @@ def test_the_shipped_lateral_scenario_keeps_every_joint_in_range():
     assert s["rcm_distance_max_m"] <= 0.5e-3 and s["tooltip_error_max_m"] <= 2e-3
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["cascade_qp", "projector"])
+def test_the_shipped_lateral_scenario_meets_its_targets_over_its_whole_run(solver):
+    """The circle and the collision on link 3 (5-6 s): what a surgeon needs, with either solver
+    (no limit binds on the shipped run, so the two agree: README, "Joint limits")."""
+    from hqp.run import simulate
+
+    result = simulate(hqp.load_scenario(CONFIGS / "lateral.yaml"), solver=solver)
+    s = result.summary
+    assert s["stable"], result.stop_reason
+    assert s["joint_limit_excess_max_deg"] == 0.0 and s["joint_velocity_ratio_max"] < 1.0
+    assert s["rcm_distance_max_m"] <= 0.5e-3 and s["tooltip_error_max_m"] <= 2e-3
+    assert s["collision_external_torque_peak_nm"] > 1.0  # the collision did happen
+    # the elbow posture keeps the wrist away from its singularity (A6 = 0)
+    assert np.rad2deg(np.min(np.abs(result.log["q"][:, 5]))) > 30.0
+
+
 def test_a_posture_beyond_a_limit_is_held_by_the_cascade_and_pushed_back_by_the_avoidance():
     """A posture reference 10 deg beyond A7's range (a bad reference; A7 only rolls the tool):
     with the limits the cascade keeps A7 inside at no cost to the tip and the RCM; the projector's
