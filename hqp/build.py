@@ -3,6 +3,8 @@ tasks, the solver (``hqp.solver.build_solver``), the compensation, the controlle
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pinocchio as pin
 
@@ -90,9 +92,13 @@ def build_tasks(scenario: Scenario, state: RobotState, hard_limits: bool = False
 
 
 def build_controller(
-    scenario: Scenario, solver: str | None = None, robot: RobotDescription | None = None
+    scenario: Scenario,
+    solver: str | None = None,
+    robot: RobotDescription | None = None,
+    backend: str | None = None,
 ) -> Controller:
-    """The scenario's controller; ``solver`` overrides ``controller.solver``."""
+    """The scenario's controller; ``solver`` overrides ``controller.solver``, ``backend``
+    ``controller.backend``."""
     cc = scenario.controller
     robot = robot or build_robot(scenario.robot)
     model = controller_model(robot, cc.model_error)
@@ -118,7 +124,7 @@ def build_controller(
         tuple(robot.joint_names), robot.q_lower, robot.q_upper, robot.velocity_limits
     )
     friction = np.broadcast_to(np.asarray(cc.compensation.joint_damping, float), (robot.nq,))
-    return Controller(
+    controller = Controller(
         state,
         tasks,
         solver_obj,
@@ -130,3 +136,23 @@ def build_controller(
         friction.copy() if np.any(friction > 0) else None,
         joint_limits(scenario, robot),
     )
+    if (backend or cc.backend) == "compiled":
+        use_compiled(controller)
+    return controller
+
+
+#: the notices already given in this process (one line each, not one per run of a sweep)
+_NOTICES: set[str] = set()
+
+
+def use_compiled(controller: Controller) -> None:
+    """Run ``controller``'s tick compiled if ``hqp.compiled`` covers it; else say why, once,
+    in one line on stderr, and leave it in Python."""
+    from .compiled import CompiledTick, unsupported
+
+    reason = unsupported(controller)
+    if reason is None:
+        controller.compiled = CompiledTick(controller)
+    elif reason not in _NOTICES:
+        _NOTICES.add(reason)
+        print(f"hqp: the tick runs in Python: {reason}", file=sys.stderr)

@@ -37,7 +37,7 @@ def _run(args: argparse.Namespace) -> int:
     from .config import load_scenario
     from .run import format_summary, simulate, write_outputs
 
-    scenario = load_scenario(args.config)
+    scenario = _with_backend(load_scenario(args.config), args.backend)
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(args.config, [("--duration", "must be > 0 s")])
     result = simulate(scenario, solver=args.solver, duration=args.duration, progress=not args.quiet)
@@ -57,7 +57,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from .config import load_scenario
     from .sweep import format_sweep_summary, run_sweep, write_sweep
 
-    scenario = load_scenario(args.config)
+    scenario = _with_backend(load_scenario(args.config), args.backend)
     result = run_sweep(
         scenario,
         args.runs,
@@ -92,7 +92,7 @@ def _compare(args: argparse.Namespace) -> int:
     from .compare import compare, format_compare, write_compare
     from .config import load_scenario
 
-    scenario = load_scenario(args.config)
+    scenario = _with_backend(load_scenario(args.config), args.backend)
     report, runs = compare(scenario, duration=args.duration, progress=not args.quiet)
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}_compare"
     written = write_compare(report, runs, out)
@@ -118,8 +118,21 @@ def _bench(args: argparse.Namespace) -> int:
         joints=parse_list(args.joints),
         backends=backends,
         plots=not args.no_plots,
+        backend=args.backend or "compiled",
     )
     return main(options)
+
+
+def _with_backend(scenario, backend: str | None):
+    """``scenario`` with ``controller.backend`` set to ``backend`` (None: as the file says)."""
+    if backend is None:
+        return scenario
+    controller = scenario.controller.model_copy(update={"backend": backend})
+    return scenario.model_copy(update={"controller": controller})
+
+
+def _add_backend(parser, what: str) -> None:
+    parser.add_argument("--backend", choices=("compiled", "python"), help=what)
 
 
 def _solver_name(name: str) -> str:
@@ -148,6 +161,7 @@ def _add_bench(sub) -> None:
     bench.add_argument("--joints", default="7,14,28", metavar="LIST", help="arm sizes" + default)
     bench.add_argument("--backends", metavar="LIST", help="qpsolvers backends (default: all)")
     bench.add_argument("--no-plots", action="store_true", help="write bench.json and .csv only")
+    _add_backend(bench, "compiled (default): also time the compiled projector tick; python: not")
     bench.set_defaults(func=_bench)
 
 
@@ -169,6 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, metavar="S", help="override simulation.duration [s]")
     run.add_argument("--no-figures", action="store_true", help="write summary and log only")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_backend(run, "override controller.backend (where the tick runs)")
     run.set_defaults(func=_run)
 
     comp = sub.add_parser("compare", help="run the projector and the cascade QP on one scenario")
@@ -176,6 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--out", metavar="DIR", help="output folder (default: runs/<name>_compare)")
     comp.add_argument("--duration", type=float, metavar="S", help="override simulation.duration")
     comp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_backend(comp, "override controller.backend (where the tick runs)")
     comp.set_defaults(func=_compare)
 
     sweep = sub.add_parser(
@@ -194,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--solver", type=_solver_name, help="override controller.solver")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_backend(sweep, "override controller.backend (where the tick runs)")
     sweep.set_defaults(func=_sweep)
 
     _add_bench(sub)

@@ -27,6 +27,8 @@ from .state import RobotState
 if TYPE_CHECKING:
     from tasks import Task, TaskTerm
 
+    from .compiled import CompiledTick
+
 __all__ = [
     "Q_RANGE_TOLERANCE",
     "VELOCITY_RANGE_FACTOR",
@@ -190,6 +192,13 @@ class Controller:
         self.friction = friction
         self.joint_limits = joint_limits
         self.last: ControlOutput | None = None
+        #: the C++ tick that runs in place of ``_tick`` (``hqp.compiled``), or None: Python
+        self.compiled: CompiledTick | None = None
+
+    @property
+    def backend(self) -> str:
+        """Where the tick runs: ``"compiled"`` or ``"python"``."""
+        return "python" if self.compiled is None else "compiled"
 
     @property
     def task_names(self) -> list[str]:
@@ -203,6 +212,8 @@ class Controller:
         if self.external is not None:
             self.external.reset()
         self.solver.reset()
+        if self.compiled is not None:
+            self.compiled.reset()
         self.last = None
 
     def set_reference(
@@ -214,9 +225,11 @@ class Controller:
     ) -> None:
         """Set task ``task``'s reference online (e.g. the tool tip's position [m] from a
         teleoperation device); it holds until the next call or ``reset``."""
-        for candidate in self.tasks:
+        for i, candidate in enumerate(self.tasks):
             if candidate.name == task:
-                candidate.set_reference(value, velocity, acceleration)
+                candidate.set_reference(value, velocity, acceleration)  # (validates)
+                if self.compiled is not None:
+                    self.compiled.set_reference(i, value, velocity, acceleration)
                 return
         raise TaskError(f"no task named {task!r}; the stack has {', '.join(self.task_names)}")
 
@@ -242,6 +255,9 @@ class Controller:
         ``ControllerError``: a measurement out of ``ranges`` (``MeasurementError``), a task or
         solver that fails on this state. No torque is returned for a refused tick.
         """
+        if self.compiled is not None:  # (it checks the measurement itself)
+            self.last = self.compiled.compute(t, q, qdot)
+            return self.last
         if self.ranges is not None:
             q, qdot = self.ranges.check(q, qdot)
         try:

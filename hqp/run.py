@@ -167,6 +167,7 @@ def simulate(
     arrays = log.arrays()
     steps = log.done * sim.substeps
     summary = summarize(scenario, name, arrays, duration, wall, steps, stop_reason)
+    summary["backend"] = controller.backend  # where the tick ran: "python" or "compiled"
     summary["solver_first_failure"] = log.first_failure
     summary.update(torque_limit_numbers(arrays, controller.limits))
     summary.update(joint_limit_numbers(arrays, robot))

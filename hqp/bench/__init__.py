@@ -36,7 +36,7 @@ from .report import _git_commit, format_report, machine, versions, write_outputs
 from .scaling import scaling
 from .settings import SOLVERS, BenchError, BenchOptions, _progress
 from .shootout import _installed_backends, qp_shootout
-from .ticks import Timing, _stats, interleave, library_times, record_states
+from .ticks import Replay, Timing, _stats, interleave, library_times, record_states
 
 __all__ = [
     "BenchError",
@@ -122,7 +122,9 @@ def _time_ticks(record: dict, scenario, rec, options: BenchOptions) -> dict:
         )
         for solver in SOLVERS
     }
-    interleave([job for timing in timings.values() for job in timing.jobs])
+    compiled = _compiled_replay(scenario, rec, options)
+    jobs = [job for timing in timings.values() for job in timing.jobs]
+    interleave(jobs + ([compiled] if compiled is not None else []))
     for solver, timing in timings.items():
         stages, iterations, failures = timing.result()
         key = solver_class(solver).short_name  # "projector", "cascade": bench.json's keys
@@ -139,7 +141,28 @@ def _time_ticks(record: dict, scenario, rec, options: BenchOptions) -> dict:
             record[f"{key}_{stage}_us_median"] = entry[stage]["median"]
             record[f"{key}_{stage}_us_p95"] = entry[stage]["p95"]
         record.setdefault("_tick_ns", {})[solver] = stages["total"]  # plot only, not in the JSON
+    if compiled is not None:  # the whole tick only: its stages run inside one C++ call
+        total = _stats(compiled.times[options.warmup :])
+        record["projector_compiled_tick_us_median"] = total["median"]
+        record["projector_compiled_tick_us_p95"] = total["p95"]
+        record["projector_compiled_speedup"] = record["projector_tick_us_median"] / total["median"]
     return ticks
+
+
+def _compiled_replay(scenario, rec, options: BenchOptions):
+    """A clean replay of the compiled projector tick, or None (``--backend python``, or a
+    stack it does not cover: then bench.json says why)."""
+    from ..compiled import unsupported
+
+    if options.backend != "compiled":
+        return None
+    controller = build_controller(scenario, "projector")
+    reason = unsupported(controller)
+    if reason is not None:
+        _progress(f"compiled tick not timed: {reason}")
+        return None
+    controller = build_controller(scenario, "projector", backend="compiled")
+    return Replay(controller, rec, options.warmup + options.ticks)
 
 
 def main(options: BenchOptions) -> int:

@@ -298,6 +298,12 @@ def format_report(record: dict) -> str:
             f" |          {e['update']['median']:>6.1f} {e['tasks']['median']:>6.1f}"
             f" {e['solve']['median']:>6.1f} {e['other']['median']:>6.1f}"
         )
+    if "projector_compiled_tick_us_median" in record:
+        lines.append(
+            f"{'projector, C++':<16}{record['projector_compiled_tick_us_median']:>10.1f}"
+            f"{record['projector_compiled_tick_us_p95']:>9.1f}        - | the whole tick compiled: "
+            f"{record['projector_compiled_speedup']:.1f}x the Python projector's median"
+        )
     coal_us = record["update_coal_us_median"]
     lines.append(
         f"in the update: Pinocchio {record['update_pinocchio_us_median']:.1f} us, Coal "

@@ -74,6 +74,8 @@ class BenchOptions:
     backends: tuple[str, ...] | None = None  # None: every installed one of BACKEND_SETTINGS
     plots: bool = True
     seed: int = 0
+    #: "compiled": also time the compiled tick (hqp.compiled) where it covers the stack
+    backend: str = "compiled"
 
     def check(self) -> None:
         problems = []

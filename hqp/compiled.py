@@ -1,0 +1,248 @@
+"""The compiled tick (``hqp._core``, C++ in ``src/hqp_core/``): the Python side.
+
+``controller.backend: compiled`` (or ``--backend compiled``) runs the tick of a Python
+``Controller`` in C++: the state update (Pinocchio, Coal), the tasks' terms, ĥ, the projector
+and the clip to the torque box, one call per tick. The Python tick stays the reference: the
+compiled one is built from the Python controller's own objects (its Pinocchio model, serialised;
+its tasks' gains and references; its flags), so the two compute the same thing, and
+``tests/test_compiled.py`` holds them to 1e-9 of each other.
+
+What the compiled tick covers so far (``unsupported`` says why a controller is not covered, and
+``hqp.build`` then runs it wholly in Python, with a one-line notice):
+
+- the ``projector`` solver (not yet the cascade);
+- the task types ``rcm`` (both forms), ``cartesian_impedance`` (every point reference, the
+  feed-forward, references set online) and ``joint_compliance`` (every posture reference);
+- gravity, Coriolis and known joint friction in ĥ; no external-torque compensation yet.
+
+The measurement check (``JointRanges``) stays in Python, before the call.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .errors import ControllerError
+from .solver import LevelStatus, Solution
+
+if TYPE_CHECKING:
+    from .controller import Controller, ControlOutput
+
+#: the backends a controller can run on (``controller.backend``, ``--backend``)
+BACKENDS = ("python", "compiled")
+
+
+def load_core():
+    """The extension module, or None if it is not built (a source tree without its build)."""
+    import pinocchio  # noqa: F401  (loads libpinocchio first, whatever the RPATH finds)
+
+    try:
+        from . import _core
+    except ImportError:
+        return None
+    return _core
+
+
+def unsupported(controller: Controller) -> str | None:
+    """Why ``controller`` cannot run compiled (None: it can)."""
+    from tasks.cartesian_impedance import CartesianImpedance
+    from tasks.joint_compliance import JointCompliance
+    from tasks.rcm import Rcm
+
+    if load_core() is None:
+        return "the compiled module hqp._core is not built"
+    if controller.solver.name != "projector":
+        return f"the {controller.solver.name} solver has no compiled version yet"
+    if controller.external is not None:
+        return "the external-torque compensation has no compiled version yet"
+    for task in controller.tasks:
+        if type(task) not in (Rcm, CartesianImpedance, JointCompliance):
+            return f"task {task.name!r} ({type(task).__name__}) has no compiled version yet"
+    return None
+
+
+def _legs(part) -> list:
+    """The C++ legs of one part of a point reference (tasks.references' built objects)."""
+    from tasks import references as refs
+
+    core = load_core()
+    if isinstance(part, refs._Line):
+        return [core.line(part.start, part.goal, part.t_start, part.t_end)]
+    if isinstance(part, refs._Waypoints):
+        return [leg for line in part.legs for leg in _legs(line)]
+    if isinstance(part, refs._Circle):
+        c = part
+        return [
+            core.circle(
+                c.e1,
+                c.e2,
+                c.centre,
+                c.radius,
+                float(c.phase),
+                c.t_start,
+                c.t_end,
+                float(c.omega),
+                c.ramp,
+            )
+        ]
+    raise ControllerError(f"no compiled version of the reference {type(part).__name__}")
+
+
+def point_reference(reference):
+    """The C++ ``PointReference`` of a ``tasks.references.PointReference``."""
+    from tasks import references as refs
+
+    core = load_core()
+    built = reference._reference
+    parts = built.parts if isinstance(built, refs._Sequence) else [(None, built)]
+    out = core.PointReference()
+    for start, part in parts:
+        out.add_part(0.0 if start is None else float(start), _legs(part))  # (a lone part: any)
+    return out
+
+
+def _gain(K, m: int) -> np.ndarray:
+    return np.asarray(K, dtype=float) * (np.eye(m) if np.ndim(K) == 0 else 1.0)
+
+
+class CompiledTick:
+    """The C++ tick of ``controller`` (``unsupported(controller)`` must be None)."""
+
+    def __init__(self, controller: Controller) -> None:
+        from tasks.cartesian_impedance import CartesianImpedance
+        from tasks.joint_compliance import JointCompliance
+        from tasks.rcm import Rcm
+
+        core = load_core()
+        st = controller.state
+        self.controller = controller
+        self.tick = core.Tick(
+            st.model.saveToString(),
+            list(st.frames),
+            st.tool_length or 0.0,
+            None if st.trocar is None else st.trocar,
+            controller.limits.lower,
+            controller.limits.upper,
+            controller.gravity,
+            controller.coriolis,
+            controller.friction,
+            controller.solver.rank_tol,
+        )
+        for task in controller.tasks:
+            if isinstance(task, Rcm):
+                m = task.dim
+                self.tick.add_rcm(
+                    task.name,
+                    task.formulation == "vector",
+                    _gain(task.K, m),
+                    _gain(task.D, m),
+                    task.eps,
+                )
+            elif isinstance(task, CartesianImpedance):
+                self.tick.add_cartesian_impedance(
+                    task.name,
+                    task.frame,
+                    task.K,
+                    task.D,
+                    task.feedforward_enabled,
+                    point_reference(task.reference),
+                )
+            elif isinstance(task, JointCompliance):
+                self.tick.add_joint_compliance(
+                    task.name, task.K, task.d, task._q_fixed, task.t_latch
+                )
+            else:  # (``unsupported`` said so already)
+                raise ControllerError(f"task {task.name!r} has no compiled version")
+        if controller.ranges is not None:
+            r = controller.ranges
+            self.tick.set_ranges(r._lo, r._hi, r._vmax)
+        self._views(controller)
+
+    def _views(self, controller: Controller) -> None:
+        """One output buffer for the C++ tick to write into, and the views of it that the
+        tick's output hands out (hqp._core's ``Tick.write`` gives the layout)."""
+        from tasks.base import TaskTerm
+
+        n = controller.state.n
+        self.out = np.zeros(self.tick.output_size)
+        out, k = self.out, 0
+
+        def take(size: int, shape: tuple[int, ...] | None = None) -> np.ndarray:
+            nonlocal k
+            view = out[k : k + size]
+            k += size
+            view.flags.writeable = False
+            return view if shape is None else view.reshape(shape)
+
+        self._tau_c, self._tau, self._h = take(n), take(n), take(n)
+        self._clipped = 3 * n
+        k += 1
+        self.terms, levels, self._dropped = [], [], []
+        for task in controller.tasks:
+            m = task.dim
+            value, reference, error, F = take(m), take(m), take(m), take(m)
+            has_acceleration = getattr(task, "feedforward_enabled", False)
+            k += 1
+            acceleration = take(m)
+            J = take(m * n, (m, n))
+            levels.append(take(n))
+            self._dropped.append(k)
+            k += 1
+            self.terms.append(
+                TaskTerm(J, F, error, reference, value, acceleration if has_acceleration else None)
+            )
+        assert k == out.size
+        levels_count = len(levels)
+        self.solution = Solution(
+            self._tau, levels, [LevelStatus.SOLVED] * levels_count, [0] * levels_count,
+            [0.0] * levels_count, [0.0] * levels_count, [0] * levels_count,
+        )  # fmt: skip
+
+    def reset(self) -> None:
+        self.tick.reset()
+
+    def set_reference(self, index: int, value, velocity=None, acceleration=None) -> None:
+        """Task ``index``'s online reference (validated by the Python task first)."""
+        zeros = np.zeros(3)
+        self.tick.set_reference(
+            index,
+            np.asarray(value, float),
+            zeros if velocity is None else np.asarray(velocity, float),
+            zeros if acceleration is None else np.asarray(acceleration, float),
+        )
+
+    def compute(self, t: float, q: np.ndarray, qdot: np.ndarray) -> ControlOutput:
+        """The tick at time t [s]: its output's ``terms`` and ``solution`` are views of one
+        buffer, valid until the next tick (as the Python tick's terms are views of its
+        state); τ_c, τ and ĥ are copies."""
+        from .controller import ControlOutput
+
+        try:
+            accepted = self.tick.step(t, q, qdot, self.out)
+        except TypeError:  # not float64 arrays of shape (n,): the Python check says why
+            accepted = False
+        except (ValueError, RuntimeError) as error:
+            raise ControllerError(
+                f"the compiled projector failed at t = {t:.4f} s: {error}"
+            ) from error
+        if not accepted:
+            self._refuse(q, qdot)
+        out = self.out
+        solution = self.solution
+        solution.rank_dropped[:] = [int(out[i]) for i in self._dropped]
+        return ControlOutput(
+            self._tau_c.copy(), self._tau.copy(), self._h.copy(), self.terms, solution,
+            bool(out[self._clipped]),
+        )  # fmt: skip
+
+    def _refuse(self, q, qdot) -> None:
+        """Raise the Python tick's error for a measurement the compiled tick did not accept."""
+        from .errors import StateError
+
+        controller = self.controller
+        if controller.ranges is not None:
+            q, qdot = controller.ranges.check(q, qdot)
+        controller.state._validated(q, qdot)
+        raise StateError(f"q and qdot must be {controller.state.n} finite numbers each")

@@ -1,0 +1,124 @@
+// nanobind bindings of the compiled tick: hqp._core. Built by scikit-build-core from
+// pyproject.toml (CMakeLists.txt); the Python side is hqp/compiled.py.
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <pinocchio/serialization/model.hpp>
+
+#include "tick.hpp"
+
+namespace nb = nanobind;
+using namespace hqp;
+
+namespace {
+
+Leaf line(const Vec3& start, const Vec3& goal, double t_start, double t_end) {
+  Leaf leaf;
+  leaf.kind = Leaf::Kind::line;
+  leaf.start = start;
+  leaf.delta = goal - start;
+  leaf.t_start = t_start;
+  leaf.t_end = t_end;
+  return leaf;
+}
+
+Leaf circle(const Vec3& e1, const Vec3& e2, const Vec3& centre, double radius, double phase,
+            double t_start, double t_end, double omega, double ramp) {
+  Leaf leaf;
+  leaf.kind = Leaf::Kind::circle;
+  leaf.e1 = e1;
+  leaf.e2 = e2;
+  leaf.centre = centre;
+  leaf.radius = radius;
+  leaf.phase = phase;
+  leaf.t_start = t_start;
+  leaf.t_end = t_end;
+  leaf.omega = omega;
+  leaf.ramp = ramp;
+  return leaf;
+}
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+  m.doc() = "The compiled control tick (hqp.compiled is its Python side).";
+
+  nb::class_<Leaf>(m, "Leaf");
+  m.def("line", &line, nb::arg("start"), nb::arg("goal"), nb::arg("t_start"), nb::arg("t_end"));
+  m.def("circle", &circle, nb::arg("e1"), nb::arg("e2"), nb::arg("centre"), nb::arg("radius"),
+        nb::arg("phase"), nb::arg("t_start"), nb::arg("t_end"), nb::arg("omega"), nb::arg("ramp"));
+
+  nb::class_<PointReference>(m, "PointReference")
+      .def(nb::init<>())
+      .def("add_part", [](PointReference& r, double start, std::vector<Leaf> legs) {
+        r.parts.push_back({start, std::move(legs)});
+      })
+      .def("__call__", [](const PointReference& r, double t) {
+        const Target x = r(t);
+        return nb::make_tuple(x.value, *x.velocity, *x.acceleration);
+      });
+
+  nb::class_<Tick>(m, "Tick")
+      .def("__init__",
+           [](Tick* self, const std::string& model, const std::vector<std::string>& frames, double tool_length,
+              std::optional<Vec3> trocar, Vec lower, Vec upper, bool gravity, bool coriolis,
+              std::optional<Vec> friction, double rank_tol) {
+             pinocchio::Model pin_model;
+             pin_model.loadFromString(model);
+             auto state = std::make_unique<State>(std::move(pin_model), frames, tool_length, trocar);
+             new (self) Tick(std::move(state), std::move(lower), std::move(upper), gravity, coriolis,
+                             std::move(friction), rank_tol);
+           },
+           nb::arg("model"), nb::arg("frames"), nb::arg("tool_length"), nb::arg("trocar").none(),
+           nb::arg("lower"), nb::arg("upper"), nb::arg("gravity"), nb::arg("coriolis"),
+           nb::arg("friction").none(), nb::arg("rank_tol"))
+      .def("add_rcm", [](Tick& tick, std::string name, bool vector, Mat K, Mat D, double eps) {
+        tick.add(std::make_unique<Rcm>(std::move(name), vector, std::move(K), std::move(D), eps));
+      })
+      .def("add_cartesian_impedance", [](Tick& tick, std::string name, std::string frame, Mat K, Mat D,
+                                         bool feedforward, PointReference reference) {
+        if (!tick.state().has_frame(frame)) throw std::invalid_argument("frame '" + frame + "' is not registered");
+        tick.add(std::make_unique<CartesianImpedance>(std::move(name), std::move(frame), std::move(K), std::move(D),
+                                                      feedforward, std::move(reference)));
+      })
+      .def("add_joint_compliance", [](Tick& tick, std::string name, Mat K, double d, std::optional<Vec> q_fixed,
+                                      std::optional<double> t_latch) {
+        tick.add(std::make_unique<JointCompliance>(std::move(name), std::move(K), d, std::move(q_fixed), t_latch));
+      }, nb::arg("name"), nb::arg("K"), nb::arg("d"), nb::arg("q_fixed").none(), nb::arg("t_latch").none())
+      .def("compute", &Tick::compute, nb::arg("t"), nb::arg("q"), nb::arg("v"))
+      .def("set_ranges", &Tick::set_ranges)
+      .def_prop_ro("output_size", &Tick::output_size)
+      // One tick into ``out`` (output_size doubles): False, and nothing computed, when q or v
+      // is not a measurement the tick accepts (the Python check then says why).
+      .def("step", [](Tick& tick, double t, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v,
+                      nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> out) {
+        if (out.shape(0) != tick.output_size()) throw std::invalid_argument("out has the wrong size");
+        if (!tick.accepts(q, v)) return false;
+        tick.compute(t, q, v);
+        tick.write(out.data());
+        return true;
+      }, nb::arg("t"), nb::arg("q"), nb::arg("v"), nb::arg("out"))
+      .def("reset", &Tick::reset)
+      .def("set_reference", [](Tick& tick, size_t i, Vec value, Vec velocity, Vec acceleration) {
+        tick.task(i).set_reference(value, velocity, acceleration);
+      })
+      .def_prop_ro("tau_c", &Tick::tau_c)
+      .def_prop_ro("tau", &Tick::tau)
+      .def_prop_ro("h", &Tick::h)
+      .def_prop_ro("clipped", &Tick::clipped)
+      .def_prop_ro("dropped", &Tick::dropped)
+      .def_prop_ro("levels", &Tick::levels)
+      .def("term", [](const Tick& tick, size_t i) {
+        const Term& term = tick.terms().at(i);
+        return nb::make_tuple(term.J, term.F, term.error, term.reference, term.value, term.acceleration);
+      })
+      // the state, for the tests against hqp.state.RobotState
+      .def_prop_ro("M", [](const Tick& t) { return t.state().M(); })
+      .def_prop_ro("M_inv", [](const Tick& t) { return t.state().M_inv(); })
+      .def_prop_ro("state_h", [](const Tick& t) { return t.state().h(); })
+      .def_prop_ro("shaft_distance", [](const Tick& t) { return t.state().shaft() ? t.state().shaft()->distance : -1.0; });
+}

@@ -1,0 +1,153 @@
+// RobotState in C++: what one tick needs, computed once from (q, qdot).
+// The reference is hqp/state.py; every quantity here is computed the same way (the same
+// Pinocchio calls, the same Coal query) and tested against it (tests/test_compiled.py).
+#pragma once
+
+#include <coal/collision_object.h>
+#include <coal/distance.h>
+#include <coal/shape/geometric_shapes.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <map>
+#include <memory>
+#include <optional>
+#include <pinocchio/algorithm/compute-all-terms.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace hqp {
+
+using Vec = Eigen::VectorXd;
+using Mat = Eigen::MatrixXd;
+using Vec3 = Eigen::Vector3d;
+using Mat3 = Eigen::Matrix3d;
+using Matrix6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+
+//! The tool shaft against the trocar point, as the RCM task needs it (hqp.state.ShaftGeometry).
+struct Shaft {
+  double distance = 0.0;
+  Vec3 nearest_point = Vec3::Zero();
+  Vec3 trocar = Vec3::Zero();
+  Eigen::Matrix<double, 2, 3> normal_axes;  // rows u1, u2: the flange x and y axes
+  Eigen::Matrix<double, 3, Eigen::Dynamic> J_point;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> J_angular;
+};
+
+inline constexpr const char* kToolTip = "tool_tip";
+
+class State {
+ public:
+  State(pinocchio::Model model, const std::vector<std::string>& frames, double tool_length,
+        std::optional<Vec3> trocar)
+      : model_(std::move(model)), data_(model_), n_(model_.nv), tool_length_(tool_length) {
+    std::vector<std::string> names = frames;
+    names.push_back(kToolTip);
+    for (const auto& name : names) {
+      if (!model_.existFrame(name)) throw std::invalid_argument("frame '" + name + "' is not in the robot model");
+      frame_ids_[name] = model_.getFrameId(name);
+      jacobians_[name] = Matrix6x::Zero(6, n_);
+    }
+    if (trocar) {
+      if (!(tool_length > 0.0)) throw std::invalid_argument("the RCM needs the tool length (> 0 m)");
+      shaft_.emplace();
+      shaft_->trocar = *trocar;
+      capsule_ = std::make_shared<coal::Capsule>(0.0, tool_length);
+      point_ = std::make_shared<coal::Sphere>(0.0);
+    }
+    q_ = Vec::Zero(n_);
+    v_ = Vec::Zero(n_);
+    M_ = Mat::Identity(n_, n_);
+    L_ = Mat::Identity(n_, n_);
+    M_inv_ = Mat::Identity(n_, n_);
+    h_ = Vec::Zero(n_);
+  }
+
+  //! computeAllTerms, the frames, M (mirrored from its upper triangle), its Cholesky factor,
+  //! M^-1 = L^-T L^-1, h, the frames' Jacobians and the shaft.
+  void update(const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v) {
+    q_ = q;
+    v_ = v;
+    pinocchio::computeAllTerms(model_, data_, q_, v_);
+    pinocchio::updateFramePlacements(model_, data_);
+    M_ = data_.M.selfadjointView<Eigen::Upper>();
+    llt_.compute(M_);
+    if (llt_.info() != Eigen::Success) throw std::runtime_error("the model's joint-space inertia M(q) is not positive definite");
+    L_ = llt_.matrixL();
+    Mat L_inv = L_.triangularView<Eigen::Lower>().solve(Mat::Identity(n_, n_));
+    M_inv_.noalias() = L_inv.transpose() * L_inv;
+    h_ = data_.nle;
+    for (auto& [name, id] : frame_ids_) {
+      jacobians_[name].setZero();
+      pinocchio::getFrameJacobian(model_, data_, id, pinocchio::LOCAL_WORLD_ALIGNED, jacobians_[name]);
+    }
+    if (shaft_) update_shaft();
+  }
+
+  Vec gravity() { return pinocchio::computeGeneralizedGravity(model_, data_, q_); }
+
+  Vec3 frame_position(const std::string& name) const { return data_.oMf[id(name)].translation(); }
+  Mat3 frame_rotation(const std::string& name) const { return data_.oMf[id(name)].rotation(); }
+  const Matrix6x& frame_jacobian(const std::string& name) const { return jacobians_.at(name); }
+  //! Jdot qdot of the frame's origin in W: its classical acceleration at qddot = 0.
+  Vec3 frame_bias_acceleration(const std::string& name) {
+    return pinocchio::getFrameClassicalAcceleration(model_, data_, id(name), pinocchio::LOCAL_WORLD_ALIGNED).linear();
+  }
+
+  int n() const { return n_; }
+  const Vec& q() const { return q_; }
+  const Vec& v() const { return v_; }
+  const Mat& M() const { return M_; }
+  const Mat& L() const { return L_; }
+  const Mat& M_inv() const { return M_inv_; }
+  const Vec& h() const { return h_; }
+  const std::optional<Shaft>& shaft() const { return shaft_; }
+  bool has_frame(const std::string& name) const { return frame_ids_.count(name) > 0; }
+
+ private:
+  pinocchio::FrameIndex id(const std::string& name) const { return frame_ids_.at(name); }
+
+  void update_shaft() {
+    const auto& pose = data_.oMf[id(kToolTip)];
+    const Mat3 R = pose.rotation();
+    const Vec3 p_tip = pose.translation();
+    const Vec3 axis = R.col(2);
+    // Coal's capsule is centred on its frame, along its z axis.
+    coal::Transform3s shaft_tf(R, p_tip - 0.5 * tool_length_ * axis);
+    coal::Transform3s trocar_tf(Mat3::Identity(), shaft_->trocar);
+    coal::DistanceRequest request;
+    coal::DistanceResult result;
+    const double distance = coal::distance(capsule_.get(), shaft_tf, point_.get(), trocar_tf, request, result);
+    const Vec3 c = result.nearest_points[0];
+    const Matrix6x& J_tip = jacobians_.at(kToolTip);
+    const Vec3 r = c - p_tip;
+    Mat3 skew;
+    skew << 0.0, -r(2), r(1), r(2), 0.0, -r(0), -r(1), r(0), 0.0;
+    Shaft& s = *shaft_;
+    s.J_angular = J_tip.bottomRows<3>();
+    s.J_point = J_tip.topRows<3>() - skew * s.J_angular;
+    s.distance = std::max(distance, 0.0);
+    s.nearest_point = c;
+    s.normal_axes = R.leftCols<2>().transpose();
+  }
+
+  pinocchio::Model model_;
+  pinocchio::Data data_;
+  int n_;
+  double tool_length_;
+  std::map<std::string, pinocchio::FrameIndex> frame_ids_;
+  std::map<std::string, Matrix6x> jacobians_;
+  std::optional<Shaft> shaft_;
+  std::shared_ptr<coal::Capsule> capsule_;
+  std::shared_ptr<coal::Sphere> point_;
+  Eigen::LLT<Mat> llt_;
+  Vec q_, v_, h_;
+  Mat M_, L_, M_inv_;
+};
+
+}  // namespace hqp

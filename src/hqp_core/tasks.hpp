@@ -1,0 +1,242 @@
+// The compiled task types and point references. The reference is tasks/*.py: the same laws,
+// F = K (t_d - t) + D (tdot_d - J qdot), and the same reference time laws
+// (tasks/references.py), tested against them (tests/test_compiled.py).
+#pragma once
+
+#include <cmath>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "state.hpp"
+
+namespace hqp {
+
+//! t_d, tdot_d, tddot_d; a missing velocity is 0 in the damping term.
+struct Target {
+  Vec value;
+  std::optional<Vec> velocity;
+  std::optional<Vec> acceleration;
+};
+
+//! One leg of a point reference: a minimum-jerk line (a constant point is a line from a point
+//! to itself) or a circle (tasks/references.py: _Line, _Circle).
+struct Leaf {
+  enum class Kind { line, circle } kind = Kind::line;
+  // line
+  Vec3 start = Vec3::Zero(), delta = Vec3::Zero();
+  double t_start = 0.0, t_end = 1.0;
+  // circle
+  Vec3 e1 = Vec3::Zero(), e2 = Vec3::Zero(), centre = Vec3::Zero();
+  double radius = 0.0, phase = 0.0, omega = 0.0, ramp = 0.0;
+
+  Target operator()(double t) const { return kind == Kind::line ? line(t) : circle(t); }
+
+ private:
+  Target line(double t) const {
+    const double T = t_end - t_start;
+    const double tau = std::min(std::max((t - t_start) / T, 0.0), 1.0);
+    const double s = std::pow(tau, 3) * (10.0 - 15.0 * tau + 6.0 * std::pow(tau, 2));
+    const double ds = 30.0 * std::pow(tau, 2) * std::pow(1.0 - tau, 2) / T;
+    const double dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * std::pow(tau, 2)) / std::pow(T, 2);
+    return {start + s * delta, Vec(ds * delta), Vec(dds * delta)};
+  }
+  static double ramp_integral(double tau) {
+    if (tau <= 0.0) return 0.0;
+    if (tau >= 1.0) return tau - 0.5;
+    return std::pow(tau, 4) * (2.5 - 3.0 * tau + std::pow(tau, 2));
+  }
+  static std::pair<double, double> ramp_step(double tau) {
+    if (tau <= 0.0) return {0.0, 0.0};
+    if (tau >= 1.0) return {1.0, 0.0};
+    return {std::pow(tau, 3) * (10.0 - 15.0 * tau + 6.0 * std::pow(tau, 2)), 30.0 * std::pow(tau, 2) * std::pow(1.0 - tau, 2)};
+  }
+  Target circle(double t) const {
+    const double T = t_end - t_start, r = ramp;
+    const double t_rel = std::min(std::max(t - t_start, 0.0), T);
+    double theta, w, alpha;
+    if (r > 0.0) {
+      const double up = t_rel / r, down = (t_rel - T + r) / r;
+      theta = omega * r * (ramp_integral(up) - ramp_integral(down));
+      const auto [w_up, dw_up] = ramp_step(up);
+      const auto [w_down, dw_down] = ramp_step(down);
+      w = omega * (w_up - w_down);
+      alpha = omega * (dw_up - dw_down) / r;
+    } else {
+      theta = omega * t_rel;
+      w = omega;
+      alpha = 0.0;
+    }
+    const double angle = phase + theta;
+    const Vec3 radial = std::cos(angle) * e1 + std::sin(angle) * e2;
+    const Vec3 tangent = -std::sin(angle) * e1 + std::cos(angle) * e2;
+    const double R = radius;
+    return {centre + R * radial, Vec(R * w * tangent), Vec(R * alpha * tangent - R * std::pow(w, 2) * radial)};
+  }
+};
+
+//! Legs that take over one after the other (a sequence; waypoints are a sequence of lines, each
+//! taking over at its own start): at time t the last part that has started (the first before
+//! any). A part is (start time, its legs, whether the legs are waypoints); waypoint legs pick
+//! the first leg with t < t_end (else the last), as tasks/references.py does.
+struct PointReference {
+  struct Part {
+    double start = 0.0;
+    std::vector<Leaf> legs;
+  };
+  std::vector<Part> parts;
+
+  Target operator()(double t) const {
+    const Part* current = &parts.front();
+    for (const auto& part : parts)
+      if (t >= part.start) current = &part;
+    const auto& legs = current->legs;
+    for (const auto& leg : legs)
+      if (leg.kind == Leaf::Kind::circle || t < leg.t_end) return leg(t);
+    return legs.back()(t);
+  }
+};
+
+//! What a task gives the solver and the log (tasks.TaskTerm).
+struct Term {
+  Mat J;
+  Vec F, error, reference, value;
+  std::optional<Vec> acceleration;
+};
+
+class Task {
+ public:
+  virtual ~Task() = default;
+  virtual int dim() const = 0;
+  virtual Term compute(State& state, double t) = 0;
+  virtual void reset() {}
+  virtual void set_reference(const Vec&, const Vec&, const Vec&) {
+    throw std::invalid_argument("task '" + name + "' has no settable reference");
+  }
+  std::string name;
+
+ protected:
+  //! F = K (t_d - t) + D (tdot_d - J qdot)
+  Term law(const Vec& value, Mat J, const Target& target, const Vec& qdot) const {
+    Term term;
+    term.error = target.value - value;
+    const Vec velocity = J * qdot;
+    const Vec rate = target.velocity ? Vec(*target.velocity - velocity) : Vec(-velocity);
+    term.F = K * term.error + D * rate;
+    term.J = std::move(J);
+    term.reference = target.value;
+    term.value = value;
+    return term;
+  }
+  Mat K, D;
+};
+
+class Rcm : public Task {
+ public:
+  Rcm(std::string name_, bool vector, Mat K_, Mat D_, double eps) : vector_(vector), eps_(eps) {
+    name = std::move(name_);
+    K = std::move(K_);
+    D = std::move(D_);
+  }
+  int dim() const override { return vector_ ? 2 : 1; }
+  Term compute(State& state, double) override {
+    if (!state.shaft()) throw std::invalid_argument("task '" + name + "': the RCM task needs a trocar in the scene");
+    const Shaft& s = *state.shaft();
+    const int n = state.n();
+    const Vec3 r = s.trocar - s.nearest_point;
+    if (!vector_) {
+      Vec value(1);
+      value << s.distance;
+      if (s.distance < eps_) {  // at its goal: J = 0, F = 0 (tasks/rcm.py)
+        Term term;
+        term.J = Mat::Zero(1, n);
+        term.F = Vec::Zero(1);
+        term.error = -value;
+        term.reference = Vec::Zero(1);
+        term.value = value;
+        return term;
+      }
+      const Vec3 normal = r / s.distance;
+      Mat J = -(normal.transpose() * s.J_point);
+      return law(value, std::move(J), Target{Vec::Zero(1), {}, {}}, state.v());
+    }
+    const Vec value = s.normal_axes * r;
+    Eigen::Matrix<double, 2, 3> cross;
+    for (int i = 0; i < 2; ++i) cross.row(i) = Vec3(s.normal_axes.row(i).transpose()).cross(r).transpose();
+    Mat J = cross * s.J_angular - s.normal_axes * s.J_point;
+    return law(value, std::move(J), Target{Vec::Zero(2), {}, {}}, state.v());
+  }
+
+ private:
+  bool vector_;
+  double eps_;
+};
+
+class CartesianImpedance : public Task {
+ public:
+  CartesianImpedance(std::string name_, std::string frame, Mat K_, Mat D_, bool feedforward,
+                     PointReference reference)
+      : frame_(std::move(frame)), feedforward_(feedforward), reference_(std::move(reference)) {
+    name = std::move(name_);
+    K = std::move(K_);
+    D = std::move(D_);
+  }
+  int dim() const override { return 3; }
+  Term compute(State& state, double t) override {
+    const Target target = online_ ? *online_ : reference_(t);
+    Mat J = state.frame_jacobian(frame_).topRows<3>();
+    Term term = law(state.frame_position(frame_), std::move(J), target, state.v());
+    if (feedforward_ && target.acceleration) term.acceleration = Vec(*target.acceleration - state.frame_bias_acceleration(frame_));
+    return term;
+  }
+  void set_reference(const Vec& value, const Vec& velocity, const Vec& acceleration) override {
+    online_ = Target{value, velocity, acceleration};
+  }
+  void reset() override { online_.reset(); }
+
+ private:
+  std::string frame_;
+  bool feedforward_;
+  PointReference reference_;
+  std::optional<Target> online_;
+};
+
+class JointCompliance : public Task {
+ public:
+  //! q_fixed: the posture to hold; or none and t_latch: q_d = q until t_latch, then q(t_latch).
+  JointCompliance(std::string name_, Mat K_, double d, std::optional<Vec> q_fixed, std::optional<double> t_latch)
+      : d_(d), q_fixed_(std::move(q_fixed)), t_latch_(t_latch) {
+    name = std::move(name_);
+    K = std::move(K_);
+  }
+  int dim() const override { return static_cast<int>(K.rows()); }
+  Term compute(State& state, double t) override {
+    Vec q_d;
+    if (q_fixed_) {
+      q_d = *q_fixed_;
+    } else if (latched_) {
+      q_d = *latched_;
+    } else if (t_latch_ && t >= *t_latch_) {
+      latched_ = state.q();
+      q_d = *latched_;
+    } else {
+      q_d = state.q();
+    }
+    Term term;
+    term.error = q_d - state.q();
+    term.F = K * term.error - d_ * (state.M() * state.v());  // D_j = d_j M(q)
+    term.J = Mat::Identity(state.n(), state.n());
+    term.reference = q_d;
+    term.value = state.q();
+    return term;
+  }
+  void reset() override { latched_.reset(); }
+
+ private:
+  double d_;
+  std::optional<Vec> q_fixed_;
+  std::optional<double> t_latch_;
+  std::optional<Vec> latched_;
+};
+
+}  // namespace hqp

@@ -1,0 +1,133 @@
+// One control tick in C++ (hqp.controller.Controller._tick with the projector): the state
+// update, each task's term, the compensation h, the projector, the clip to the torque box.
+#pragma once
+
+#include <algorithm>
+#include <memory>
+#include <tuple>
+#include <vector>
+
+#include "projector.hpp"
+
+namespace hqp {
+
+class Tick {
+ public:
+  Tick(std::unique_ptr<State> state, Vec lower, Vec upper, bool gravity, bool coriolis,
+       std::optional<Vec> friction, double rank_tol)
+      : state_(std::move(state)), lower_(std::move(lower)), upper_(std::move(upper)), gravity_(gravity),
+        coriolis_(coriolis), friction_(std::move(friction)), rank_tol_(rank_tol) {}
+
+  void add(std::unique_ptr<Task> task) { tasks_.push_back(std::move(task)); }
+
+  //! The measurements the tick accepts (hqp.controller.JointRanges' fast check).
+  void set_ranges(Vec lo, Vec hi, Vec vmax) { ranges_ = {std::move(lo), std::move(hi), std::move(vmax)}; }
+  //! Whether q and v are finite and within the ranges (NaN fails every comparison).
+  bool accepts(const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v) const {
+    if (q.size() != state_->n() || v.size() != state_->n()) return false;
+    if (!ranges_) return q.allFinite() && v.allFinite();
+    const auto& [lo, hi, vmax] = *ranges_;
+    return (lo.array() <= q.array()).all() && (q.array() <= hi.array()).all() &&
+           (v.array().abs() <= vmax.array()).all();
+  }
+
+  //! The size of ``write``'s output: tau_c, tau, h, clipped, then per task value, reference,
+  //! error, F, has_acceleration, acceleration, J (row-major), its level's torque, dropped.
+  size_t output_size() const {
+    const size_t n = state_->n();
+    size_t size = 3 * n + 1;
+    for (const auto& task : tasks_) {
+      const size_t m = task->dim();
+      size += 5 * m + 1 + m * n + n + 1;
+    }
+    return size;
+  }
+  void write(double* out) const {
+    const int n = state_->n();
+    auto put = [&out](const Vec& x) {
+      std::copy(x.data(), x.data() + x.size(), out);
+      out += x.size();
+    };
+    put(tau_c_);
+    put(tau_);
+    put(h_);
+    *out++ = clipped_ ? 1.0 : 0.0;
+    for (size_t i = 0; i < terms_.size(); ++i) {
+      const Term& term = terms_[i];
+      put(term.value);
+      put(term.reference);
+      put(term.error);
+      put(term.F);
+      *out++ = term.acceleration ? 1.0 : 0.0;
+      if (term.acceleration) put(*term.acceleration);
+      else out += term.value.size();
+      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(out, term.J.rows(), n) = term.J;
+      out += term.J.rows() * n;
+      put(levels_[i]);
+      *out++ = dropped_[i];
+    }
+  }
+
+  void compute(double t, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v) {
+    State& st = *state_;
+    st.update(q, v);
+    terms_.clear();
+    for (auto& task : tasks_) terms_.push_back(task->compute(st, t));
+    h_ = compensation();
+    AugmentedJacobians rows(terms_, st.L(), rank_tol_);
+    ProjectorResult result = projector_solve(terms_, st.L(), st.M_inv(), rows);
+    tau_ = std::move(result.tau);
+    levels_ = std::move(result.levels);
+    dropped_ = std::move(result.dropped);
+    const Vec raw = tau_ + h_;
+    if (!raw.allFinite()) throw std::runtime_error("non-finite torque");
+    tau_c_ = raw.cwiseMax(lower_).cwiseMin(upper_);
+    clipped_ = ((tau_c_ - raw).cwiseAbs().array() > 1e-9).any();
+  }
+
+  void reset() {
+    for (auto& task : tasks_) task->reset();
+  }
+  Task& task(size_t i) { return *tasks_.at(i); }
+  size_t size() const { return tasks_.size(); }
+  const State& state() const { return *state_; }
+  const std::vector<Term>& terms() const { return terms_; }
+  const std::vector<Vec>& levels() const { return levels_; }
+  const std::vector<int>& dropped() const { return dropped_; }
+  const Vec& tau_c() const { return tau_c_; }
+  const Vec& tau() const { return tau_; }
+  const Vec& h() const { return h_; }
+  bool clipped() const { return clipped_; }
+
+ private:
+  //! h of eq. (2): Cqdot + g as configured, plus the known joint friction b qdot.
+  Vec compensation() {
+    State& st = *state_;
+    Vec h;
+    if (gravity_ && coriolis_) {
+      h = st.h();
+    } else if (!gravity_ && !coriolis_) {
+      h = Vec::Zero(st.n());
+    } else {
+      const Vec g = st.gravity();
+      h = gravity_ ? g : Vec(st.h() - g);
+    }
+    if (friction_) h += friction_->cwiseProduct(st.v());
+    return h;
+  }
+
+  std::unique_ptr<State> state_;
+  std::vector<std::unique_ptr<Task>> tasks_;
+  Vec lower_, upper_;
+  bool gravity_, coriolis_;
+  std::optional<Vec> friction_;
+  std::optional<std::tuple<Vec, Vec, Vec>> ranges_;
+  double rank_tol_;
+  std::vector<Term> terms_;
+  std::vector<Vec> levels_;
+  std::vector<int> dropped_;
+  Vec tau_c_, tau_, h_;
+  bool clipped_ = false;
+};
+
+}  // namespace hqp

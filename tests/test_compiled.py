@@ -1,0 +1,174 @@
+"""The compiled tick (hqp._core, hqp/compiled.py) against the Python tick, its reference.
+
+Open-loop: at 1,000 seeded random states (q within the joint ranges, |q̇| up to the velocity
+limits, t over the run) for every task type and reference the compiled tick covers, both RCM
+forms and every compensation setting, its τ_c, τ, ĥ, each level's torque and each term (J, F,
+error, reference, value, feed-forward) equal the Python tick's within 1e-9 relative. Closed
+loop: paper.yaml's whole run agrees within 1e-8 rad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import CONFIGS
+
+import hqp
+from hqp.build import build_controller, build_robot, initial_state
+from hqp.compiled import load_core, unsupported
+from hqp.errors import MeasurementError
+
+pytestmark = pytest.mark.skipif(load_core() is None, reason="hqp._core is not built")
+
+TOLERANCE = 1e-9
+STATES = 1000
+
+
+def _paper(**changes) -> hqp.Scenario:
+    """paper.yaml with ``changes`` applied to its data (dotted paths into lists by index)."""
+    data = hqp.load_scenario(CONFIGS / "paper.yaml").model_dump()
+    for path, value in changes.items():
+        node = data
+        *head, last = path.split(".")
+        for key in head:
+            node = node[int(key)] if isinstance(node, list) else node[key]
+        node[last if not isinstance(node, list) else int(last)] = value
+    return hqp.parse_scenario(data, "variant of paper.yaml")
+
+
+CIRCLE = {
+    "type": "circle", "centre": [-0.02, 0.55, 0.05], "radius": 0.02,
+    "normal": [0.0, 0.7071, -0.7071], "period": 3.0, "t_start": 2.0, "t_end": 5.0,
+    "phase_deg": 30.0, "ramp": 0.4,
+}  # fmt: skip
+WAYPOINTS = {
+    "type": "min_jerk_waypoints", "points": ["initial", [0.0, 0.55, 0.05], [0.01, 0.55, 0.06]],
+    "times": [0.5, 2.0, 3.5],
+}  # fmt: skip
+SEQUENCE = {
+    "type": "sequence",
+    "segments": [
+        {"type": "min_jerk_line", "start": "initial", "goal": [0.0, 0.55, 0.05], "t_end": 2.0},
+        {**CIRCLE, "centre": [-0.02, 0.55, 0.05], "phase_deg": 0.0},
+    ],
+}
+VARIANTS = {
+    "paper": {},
+    "vector_rcm": {"controller.stack.1.formulation": "vector"},
+    "circle_feedforward": {
+        "controller.stack.0.reference": CIRCLE, "controller.stack.0.feedforward": True,
+    },
+    "waypoints": {"controller.stack.0.reference": WAYPOINTS},
+    "sequence_feedforward_vector": {
+        "controller.stack.0.reference": SEQUENCE, "controller.stack.0.feedforward": True,
+        "controller.stack.1.formulation": "vector",
+    },
+    "constant_fixed_posture": {
+        "controller.stack.0.reference": {"type": "constant", "point": [0.0, 0.52, 0.08]},
+        "controller.stack.2.reference": {"type": "fixed", "q_deg": [10, 30, 40, 100, -120, 40, 5]},
+    },
+    "initial_posture_gravity_only": {
+        "controller.stack.2.reference": {"type": "initial"},
+        "controller.compensation": {"gravity": True, "coriolis": False, "joint_damping": 0.5},
+    },
+    "coriolis_only": {"controller.compensation": {"gravity": False, "coriolis": True}},
+    "no_compensation": {"controller.compensation": {"gravity": False, "coriolis": False}},
+    "matrix_gains": {
+        "controller.stack.0.stiffness": [[700.0, 50.0, 0.0], [50.0, 600.0, 0.0], [0, 0, 800.0]],
+        "controller.stack.2.stiffness": [100, 90, 80, 70, 60, 50, 40],
+    },
+}  # fmt: skip
+
+
+def _relative(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b), initial=0.0) / max(1.0, np.max(np.abs(a), initial=0.0)))
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
+    scenario = _paper(**VARIANTS[name])
+    robot = build_robot(scenario.robot)
+    python = build_controller(scenario, robot=robot)
+    compiled = build_controller(scenario, robot=robot, backend="compiled")
+    assert python.backend == "python" and compiled.backend == "compiled"
+    rng = np.random.default_rng(sum(map(ord, name)))
+    worst = 0.0
+    # t increases (a latched posture latches once, at the same state in both)
+    for t in np.sort(rng.uniform(0.0, 6.0, STATES)):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        qdot = rng.uniform(-1.0, 1.0, robot.nq) * robot.velocity_limits
+        a, b = python.compute(float(t), q, qdot), compiled.compute(float(t), q, qdot)
+        pairs = [(a.tau_c, b.tau_c), (a.tau, b.tau), (a.h, b.h)]
+        pairs += list(zip(a.solution.levels, b.solution.levels, strict=True))
+        for ta, tb in zip(a.terms, b.terms, strict=True):
+            pairs += [(ta.J, tb.J), (ta.F, tb.F), (ta.error, tb.error)]
+            pairs += [(ta.reference, tb.reference), (ta.value, tb.value)]
+            assert (ta.acceleration is None) == (tb.acceleration is None)
+            if ta.acceleration is not None:
+                pairs.append((ta.acceleration, tb.acceleration))
+        worst = max(worst, *(_relative(x, y) for x, y in pairs))
+        assert a.solution.rank_dropped == b.solution.rank_dropped
+        assert a.clipped == b.clipped
+    assert worst <= TOLERANCE, worst
+
+
+def test_the_compiled_closed_loop_follows_the_python_one():
+    from hqp.run import simulate
+
+    scenario = hqp.load_scenario(CONFIGS / "paper.yaml")
+    python = simulate(scenario)
+    compiled = simulate(scenario.model_copy(update={
+        "controller": scenario.controller.model_copy(update={"backend": "compiled"})
+    }))  # fmt: skip
+    assert python.stable and compiled.stable
+    assert compiled.summary["backend"] == "compiled" and python.summary["backend"] == "python"
+    difference = np.max(np.abs(python.log["q"] - compiled.log["q"]))
+    assert difference <= 1e-8, difference
+    assert python.log["q"].shape == compiled.log["q"].shape
+
+
+def test_online_references_reach_the_compiled_tick():
+    scenario = _paper()
+    q, qdot = initial_state(scenario)
+    controllers = [build_controller(scenario, backend=b) for b in ("python", "compiled")]
+    for c in controllers:
+        c.set_reference("tool_tip", [0.0, 0.52, 0.08], velocity=[0.0, 0.01, 0.0])
+    a, b = (c.compute(1.0, q, qdot) for c in controllers)
+    np.testing.assert_allclose(b.terms[0].reference, [0.0, 0.52, 0.08])
+    assert _relative(a.tau_c, b.tau_c) <= TOLERANCE
+    for c in controllers:
+        c.reset()  # back to the configured reference
+    a, b = (c.compute(1.0, q, qdot) for c in controllers)
+    assert _relative(a.terms[0].reference, b.terms[0].reference) <= TOLERANCE
+    assert not np.allclose(b.terms[0].reference, [0.0, 0.52, 0.08])
+
+
+def test_a_bad_measurement_is_refused_with_the_python_tick_s_error():
+    scenario = _paper()
+    q, qdot = initial_state(scenario)
+    errors = []
+    for backend in ("python", "compiled"):
+        controller = build_controller(scenario, backend=backend)
+        bad = qdot.copy()
+        bad[2] = 10.0  # [rad/s]: over twice A3's limit
+        with pytest.raises(MeasurementError) as error:
+            controller.compute(0.0, q, bad)
+        errors.append(str(error.value))
+        with pytest.raises(MeasurementError, match="non-finite"):
+            controller.compute(0.0, q, np.full(7, np.nan))
+        with pytest.raises(hqp.StateError):
+            controller.compute(0.0, q[:3], qdot)
+    assert errors[0] == errors[1]
+
+
+def test_a_stack_the_compiled_tick_does_not_cover_runs_in_python_with_one_notice(capsys):
+    from hqp import build
+
+    build._NOTICES.clear()
+    scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")  # cascade, observer, avoidance task
+    for _ in range(3):
+        controller = build_controller(scenario, backend="compiled")
+        assert controller.backend == "python"
+    assert unsupported(controller) is not None
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hqp: the tick runs in Python: ")
