@@ -13,7 +13,8 @@ What the compiled tick covers so far (``unsupported`` says why a controller is n
 - the ``projector`` solver (not yet the cascade);
 - the task types ``rcm`` (both forms), ``cartesian_impedance`` (every point reference, the
   feed-forward, references set online) and ``joint_compliance`` (every posture reference);
-- gravity, Coriolis and known joint friction in ĥ; no external-torque compensation yet.
+- gravity, Coriolis and known joint friction in ĥ, and the external-torque compensation
+  (the momentum observer or the low-passed sensor, ``hqp.disturbance``).
 
 The measurement check (``JointRanges``) stays in Python, before the call.
 """
@@ -55,8 +56,6 @@ def unsupported(controller: Controller) -> str | None:
         return "the compiled module hqp._core is not built"
     if controller.solver.name != "projector":
         return f"the {controller.solver.name} solver has no compiled version yet"
-    if controller.external is not None:
-        return "the external-torque compensation has no compiled version yet"
     for task in controller.tasks:
         if type(task) not in (Rcm, CartesianImpedance, JointCompliance):
             return f"task {task.name!r} ({type(task).__name__}) has no compiled version yet"
@@ -158,6 +157,11 @@ class CompiledTick:
         if controller.ranges is not None:
             r = controller.ranges
             self.tick.set_ranges(r._lo, r._hi, r._vmax)
+        external = controller.external
+        if external is not None:
+            self.tick.set_external(
+                external.levels, external.gain, external.period, external.needs_measurement
+            )
         self._views(controller)
 
     def _views(self, controller: Controller) -> None:
@@ -213,14 +217,16 @@ class CompiledTick:
             zeros if acceleration is None else np.asarray(acceleration, float),
         )
 
-    def compute(self, t: float, q: np.ndarray, qdot: np.ndarray) -> ControlOutput:
+    def compute(
+        self, t: float, q: np.ndarray, qdot: np.ndarray, tau_ext: np.ndarray | None = None
+    ) -> ControlOutput:
         """The tick at time t [s]: its output's ``terms`` and ``solution`` are views of one
         buffer, valid until the next tick (as the Python tick's terms are views of its
         state); τ_c, τ and ĥ are copies."""
         from .controller import ControlOutput
 
         try:
-            accepted = self.tick.step(t, q, qdot, self.out)
+            accepted = self.tick.step(t, q, qdot, self.out, tau_ext)
         except TypeError:  # not float64 arrays of shape (n,): the Python check says why
             accepted = False
         except (ValueError, RuntimeError) as error:
@@ -228,7 +234,7 @@ class CompiledTick:
                 f"the compiled projector failed at t = {t:.4f} s: {error}"
             ) from error
         if not accepted:
-            self._refuse(q, qdot)
+            self._refuse(q, qdot, tau_ext)
         out = self.out
         solution = self.solution
         solution.rank_dropped[:] = [int(out[i]) for i in self._dropped]
@@ -237,12 +243,24 @@ class CompiledTick:
             bool(out[self._clipped]),
         )  # fmt: skip
 
-    def _refuse(self, q, qdot) -> None:
+    @property
+    def estimate(self) -> np.ndarray | None:
+        """The external-torque estimate τ̂_ext [N m] (None before the first tick, or without)."""
+        return self.tick.estimate
+
+    def _refuse(self, q, qdot, tau_ext) -> None:
         """Raise the Python tick's error for a measurement the compiled tick did not accept."""
         from .errors import StateError
 
         controller = self.controller
         if controller.ranges is not None:
             q, qdot = controller.ranges.check(q, qdot)
-        controller.state._validated(q, qdot)
-        raise StateError(f"q and qdot must be {controller.state.n} finite numbers each")
+        q, qdot = controller.state._validated(q, qdot)
+        n = controller.state.n
+        if controller.external is not None and controller.external.needs_measurement:
+            if tau_ext is None:
+                raise ControllerError(
+                    "this controller compensates a measured external torque: pass tau_ext"
+                )
+            raise ControllerError(f"tau_ext must be {n} finite values, got {tau_ext}")
+        raise StateError(f"q and qdot must be {n} finite numbers each")

@@ -256,7 +256,7 @@ class Controller:
         solver that fails on this state. No torque is returned for a refused tick.
         """
         if self.compiled is not None:  # (it checks the measurement itself)
-            self.last = self.compiled.compute(t, q, qdot)
+            self.last = self.compiled.compute(t, q, qdot, tau_ext)
             return self.last
         if self.ranges is not None:
             q, qdot = self.ranges.check(q, qdot)

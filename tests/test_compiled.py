@@ -73,6 +73,15 @@ VARIANTS = {
     },
     "coriolis_only": {"controller.compensation": {"gravity": False, "coriolis": True}},
     "no_compensation": {"controller.compensation": {"gravity": False, "coriolis": False}},
+    "observer": {
+        "controller.external_torque": {"compensate_levels": 2, "observer_gain": 200.0},
+        "controller.compensation": {"gravity": True, "coriolis": True, "joint_damping": 0.5},
+    },
+    "sensor_one_level": {
+        "controller.external_torque": {
+            "compensate_levels": 1, "observer_gain": 500.0, "estimator": "sensor",
+        },
+    },
     "matrix_gains": {
         "controller.stack.0.stiffness": [[700.0, 50.0, 0.0], [50.0, 600.0, 0.0], [0, 0, 800.0]],
         "controller.stack.2.stiffness": [100, 90, 80, 70, 60, 50, 40],
@@ -97,7 +106,9 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
     for t in np.sort(rng.uniform(0.0, 6.0, STATES)):
         q = rng.uniform(robot.q_lower, robot.q_upper)
         qdot = rng.uniform(-1.0, 1.0, robot.nq) * robot.velocity_limits
-        a, b = python.compute(float(t), q, qdot), compiled.compute(float(t), q, qdot)
+        tau_ext = rng.normal(scale=5.0, size=robot.nq)  # [N m] (read by a sensor estimator)
+        a = python.compute(float(t), q, qdot, tau_ext)
+        b = compiled.compute(float(t), q, qdot, tau_ext)
         pairs = [(a.tau_c, b.tau_c), (a.tau, b.tau), (a.h, b.h)]
         pairs += list(zip(a.solution.levels, b.solution.levels, strict=True))
         for ta, tb in zip(a.terms, b.terms, strict=True):
@@ -106,6 +117,9 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
             assert (ta.acceleration is None) == (tb.acceleration is None)
             if ta.acceleration is not None:
                 pairs.append((ta.acceleration, tb.acceleration))
+        if python.external is not None:
+            assert compiled.compiled is not None
+            pairs.append((python.external.estimate, compiled.compiled.estimate))
         worst = max(worst, *(_relative(x, y) for x, y in pairs))
         assert a.solution.rank_dropped == b.solution.rank_dropped
         assert a.clipped == b.clipped

@@ -7,6 +7,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <chrono>
 #include <pinocchio/serialization/model.hpp>
 
 #include "tick.hpp"
@@ -89,19 +90,30 @@ NB_MODULE(_core, m) {
                                       std::optional<double> t_latch) {
         tick.add(std::make_unique<JointCompliance>(std::move(name), std::move(K), d, std::move(q_fixed), t_latch));
       }, nb::arg("name"), nb::arg("K"), nb::arg("d"), nb::arg("q_fixed").none(), nb::arg("t_latch").none())
-      .def("compute", &Tick::compute, nb::arg("t"), nb::arg("q"), nb::arg("v"))
+      .def("compute", &Tick::compute, nb::arg("t"), nb::arg("q"), nb::arg("v"), nb::arg("tau_ext").none() = nb::none())
+      .def("set_external", &Tick::set_external, nb::arg("levels"), nb::arg("gain"), nb::arg("period"), nb::arg("sensor"))
       .def("set_ranges", &Tick::set_ranges)
       .def_prop_ro("output_size", &Tick::output_size)
       // One tick into ``out`` (output_size doubles): False, and nothing computed, when q or v
       // is not a measurement the tick accepts (the Python check then says why).
       .def("step", [](Tick& tick, double t, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v,
-                      nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> out) {
+                      nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> out,
+                      std::optional<Vec> tau_ext) {
         if (out.shape(0) != tick.output_size()) throw std::invalid_argument("out has the wrong size");
         if (!tick.accepts(q, v)) return false;
-        tick.compute(t, q, v);
+        if (tick.needs_measurement() && !(tau_ext && tau_ext->size() == q.size() && tau_ext->allFinite())) return false;
+        tick.compute(t, q, v, tau_ext);
         tick.write(out.data());
         return true;
-      }, nb::arg("t"), nb::arg("q"), nb::arg("v"), nb::arg("out"))
+      }, nb::arg("t"), nb::arg("q"), nb::arg("v"), nb::arg("out"), nb::arg("tau_ext").none() = nb::none())
+      // the C++ tick alone, ``count`` times at one state: seconds per tick (hqp bench)
+      .def("time_compute", [](Tick& tick, double t, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v,
+                              int count) {
+        const auto start = std::chrono::steady_clock::now();
+        for (int i = 0; i < count; ++i) tick.compute(t, q, v);
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / count;
+      })
+      .def_prop_ro("estimate", [](const Tick& tick) { return tick.external_estimate(); })
       .def("reset", &Tick::reset)
       .def("set_reference", [](Tick& tick, size_t i, Vec value, Vec velocity, Vec acceleration) {
         tick.task(i).set_reference(value, velocity, acceleration);

@@ -81,11 +81,12 @@ class AugmentedJacobians {
     const int n = terms.empty() ? 0 : static_cast<int>(terms.front().J.cols());
     stacked_.resize(rows, n);
     for (size_t i = 0; i < terms.size(); ++i) stacked_.middleRows(ends_[i], terms[i].J.rows()) = terms[i].J;
-    bases_.resize(terms.size());
+    bases_.resize(terms.size() + 1);  // (levels + 1: the external torque's, below them all)
   }
   //! The basis above level i (nullptr at the top level).
   const RowBasis* basis(size_t i) {
     if (i == 0) return nullptr;
+    if (i >= bases_.size()) throw std::out_of_range("no level " + std::to_string(i));
     if (!bases_[i]) bases_[i] = row_basis(stacked_.topRows(ends_[i]), L_, rank_tol_);
     return &*bases_[i];
   }

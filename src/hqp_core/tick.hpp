@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <tuple>
 #include <vector>
@@ -10,6 +11,58 @@
 #include "projector.hpp"
 
 namespace hqp {
+
+//! The estimate of tau_ext and the torque that keeps it out of the top levels
+//! (hqp.disturbance.ExternalTorqueCompensation): the momentum observer or a low-passed sensor.
+class ExternalTorque {
+ public:
+  ExternalTorque(int levels, double gain, double period, bool sensor)
+      : levels(levels), gain_(gain), period_(period), alpha_(1.0 - std::exp(-gain * period)), sensor(sensor) {}
+
+  void reset() {
+    estimate_.reset();
+    previous_.reset();
+  }
+  void observe(const Vec& tau_ext) {
+    if (!estimate_) estimate_ = Vec::Zero(tau_ext.size());
+    *estimate_ += alpha_ * (tau_ext - *estimate_);
+  }
+  void observe_momentum(const Mat& M, const Vec& qdot, const Vec& h, const std::optional<Vec>& tau_c_previous) {
+    const Vec p = M * qdot;
+    if (!previous_ || !tau_c_previous) {
+      estimate_ = Vec::Zero(qdot.size());
+      integral_ = Vec::Zero(qdot.size());
+      p0_ = p;
+    } else {
+      const auto& [M_prev, qdot_prev, h_prev] = *previous_;
+      integral_ += period_ * (*tau_c_previous - h_prev + *estimate_);
+      integral_ += (M - M_prev) * qdot_prev;
+      estimate_ = gain_ * (p - p0_ - integral_);
+    }
+    previous_ = std::make_tuple(M, qdot, h);
+  }
+  Vec torque(AugmentedJacobians& rows, const Mat& M_inv) const {
+    if (!estimate_) return Vec::Zero(M_inv.rows());
+    const RowBasis* basis = rows.basis(levels);
+    if (!basis || basis->rank() == 0) return Vec::Zero(estimate_->size());
+    const Vec y = basis->B * (M_inv * *estimate_);
+    return -(basis->B.transpose() * (y.array() / basis->sigma.array().square()).matrix());
+  }
+  const std::optional<Vec>& estimate() const { return estimate_; }
+
+  int levels;
+
+ private:
+  double gain_, period_, alpha_;
+
+ public:
+  bool sensor;
+
+ private:
+  std::optional<Vec> estimate_;
+  Vec integral_, p0_;
+  std::optional<std::tuple<Mat, Vec, Vec>> previous_;
+};
 
 class Tick {
  public:
@@ -68,13 +121,28 @@ class Tick {
     }
   }
 
-  void compute(double t, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v) {
+  void set_external(int levels, double gain, double period, bool sensor) {
+    external_.emplace(levels, gain, period, sensor);
+  }
+  bool needs_measurement() const { return external_ && external_->sensor; }
+  std::optional<Vec> external_estimate() const { return external_ ? external_->estimate() : std::nullopt; }
+
+  void compute(double t, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v,
+               const std::optional<Vec>& tau_ext = std::nullopt) {
     State& st = *state_;
     st.update(q, v);
     terms_.clear();
     for (auto& task : tasks_) terms_.push_back(task->compute(st, t));
     h_ = compensation();
     AugmentedJacobians rows(terms_, st.L(), rank_tol_);
+    if (external_) {
+      if (external_->sensor) {
+        external_->observe(*tau_ext);
+      } else {
+        external_->observe_momentum(st.M(), st.v(), h_, tau_c_previous_);
+      }
+      h_ += external_->torque(rows, st.M_inv());
+    }
     ProjectorResult result = projector_solve(terms_, st.L(), st.M_inv(), rows);
     tau_ = std::move(result.tau);
     levels_ = std::move(result.levels);
@@ -83,10 +151,13 @@ class Tick {
     if (!raw.allFinite()) throw std::runtime_error("non-finite torque");
     tau_c_ = raw.cwiseMax(lower_).cwiseMin(upper_);
     clipped_ = ((tau_c_ - raw).cwiseAbs().array() > 1e-9).any();
+    tau_c_previous_ = tau_c_;
   }
 
   void reset() {
     for (auto& task : tasks_) task->reset();
+    if (external_) external_->reset();
+    tau_c_previous_.reset();
   }
   Task& task(size_t i) { return *tasks_.at(i); }
   size_t size() const { return tasks_.size(); }
@@ -122,6 +193,8 @@ class Tick {
   bool gravity_, coriolis_;
   std::optional<Vec> friction_;
   std::optional<std::tuple<Vec, Vec, Vec>> ranges_;
+  std::optional<ExternalTorque> external_;
+  std::optional<Vec> tau_c_previous_;
   double rank_tol_;
   std::vector<Term> terms_;
   std::vector<Vec> levels_;
