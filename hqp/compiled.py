@@ -12,7 +12,10 @@ What the compiled tick covers so far (``unsupported`` says why a controller is n
 
 - the ``projector`` solver (not yet the cascade);
 - the task types ``rcm`` (both forms), ``cartesian_impedance`` (every point reference, the
-  feed-forward, references set online) and ``joint_compliance`` (every posture reference);
+  feed-forward, references set online), ``joint_compliance`` (every posture reference),
+  ``joint_limit_avoidance``, ``tool_roll`` and the virtual fixtures ``plane_fixture``,
+  ``sphere_fixture`` and ``rcm_tolerance`` (as the projector runs them: an equality while
+  active; their exact rows, ``TaskTerm.bound``, are for the cascade and not computed);
 - gravity, Coriolis and known joint friction in ĥ, and the external-torque compensation
   (the momentum observer or the low-passed sensor, ``hqp.disturbance``).
 
@@ -49,15 +52,22 @@ def load_core():
 def unsupported(controller: Controller) -> str | None:
     """Why ``controller`` cannot run compiled (None: it can)."""
     from tasks.cartesian_impedance import CartesianImpedance
+    from tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
     from tasks.joint_compliance import JointCompliance
+    from tasks.joint_limit_avoidance import JointLimitAvoidance
     from tasks.rcm import Rcm
+    from tasks.tool_roll import ToolRoll
 
+    covered = (
+        Rcm, CartesianImpedance, JointCompliance, JointLimitAvoidance, ToolRoll, PlaneFixture,
+        SphereFixture, RcmTolerance,
+    )  # fmt: skip
     if load_core() is None:
         return "the compiled module hqp._core is not built"
     if controller.solver.name != "projector":
         return f"the {controller.solver.name} solver has no compiled version yet"
     for task in controller.tasks:
-        if type(task) not in (Rcm, CartesianImpedance, JointCompliance):
+        if type(task) not in covered:
             return f"task {task.name!r} ({type(task).__name__}) has no compiled version yet"
     return None
 
@@ -102,6 +112,11 @@ def point_reference(reference):
     return out
 
 
+def _fixture(task) -> tuple[float, float, float]:
+    """ω, the activation margin and the hysteresis of a virtual fixture."""
+    return task.omega, task.margin, task.hysteresis
+
+
 def _gain(K, m: int) -> np.ndarray:
     return np.asarray(K, dtype=float) * (np.eye(m) if np.ndim(K) == 0 else 1.0)
 
@@ -111,8 +126,11 @@ class CompiledTick:
 
     def __init__(self, controller: Controller) -> None:
         from tasks.cartesian_impedance import CartesianImpedance
+        from tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
         from tasks.joint_compliance import JointCompliance
+        from tasks.joint_limit_avoidance import JointLimitAvoidance
         from tasks.rcm import Rcm
+        from tasks.tool_roll import ToolRoll
 
         core = load_core()
         st = controller.state
@@ -152,6 +170,22 @@ class CompiledTick:
                 self.tick.add_joint_compliance(
                     task.name, task.K, task.d, task._q_fixed, task.t_latch
                 )
+            elif isinstance(task, JointLimitAvoidance):
+                self.tick.add_joint_limit_avoidance(
+                    task.name, task.zone_lower, task.zone_upper, task.hysteresis, task.K, task.d
+                )
+            elif isinstance(task, ToolRoll):
+                self.tick.add_tool_roll(task.name, task.axis, task._theta_d, task.K, task.D)
+            elif isinstance(task, PlaneFixture):
+                self.tick.add_plane_fixture(
+                    task.name, task.frame, task.point, task.normal, *_fixture(task)
+                )
+            elif isinstance(task, SphereFixture):
+                self.tick.add_sphere_fixture(
+                    task.name, task.frame, task.centre, task.radius, *_fixture(task)
+                )
+            elif isinstance(task, RcmTolerance):
+                self.tick.add_rcm_tolerance(task.name, task.tolerance, task.eps, *_fixture(task))
             else:  # (``unsupported`` said so already)
                 raise ControllerError(f"task {task.name!r} has no compiled version")
         if controller.ranges is not None:
@@ -187,7 +221,7 @@ class CompiledTick:
         for task in controller.tasks:
             m = task.dim
             value, reference, error, F = take(m), take(m), take(m), take(m)
-            has_acceleration = getattr(task, "feedforward_enabled", False)
+            has_acceleration = task.is_inequality or getattr(task, "feedforward_enabled", False)
             k += 1
             acceleration = take(m)
             J = take(m * n, (m, n))

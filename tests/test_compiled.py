@@ -3,8 +3,9 @@
 Open-loop: at 1,000 seeded random states (q within the joint ranges, |q̇| up to the velocity
 limits, t over the run) for every task type and reference the compiled tick covers, both RCM
 forms and every compensation setting, its τ_c, τ, ĥ, each level's torque and each term (J, F,
-error, reference, value, feed-forward) equal the Python tick's within 1e-9 relative. Closed
-loop: paper.yaml's whole run agrees within 1e-8 rad.
+error, reference, value, feed-forward) equal the Python tick's within 1e-9 relative (each
+level's torque relative to the level's own J_iᵀF_i). Closed
+loop: every shipped scenario's whole run with the projector agrees within 1e-8 rad.
 """
 
 from __future__ import annotations
@@ -82,6 +83,35 @@ VARIANTS = {
             "compensate_levels": 1, "observer_gain": 500.0, "estimator": "sensor",
         },
     },
+    "avoidance_and_roll": {
+        "controller.stack": [
+            {"name": "rcm", "type": "rcm", "formulation": "vector", "stiffness": 500.0,
+             "damping": 50.0},
+            {"name": "tool_tip", "type": "cartesian_impedance", "stiffness": 2000.0,
+             "damping": 400.0, "reference": CIRCLE, "feedforward": True},
+            {"name": "roll", "type": "tool_roll", "stiffness": 5.0, "damping": 0.5,
+             "reference_axis": [0.0, 0.0, 1.0], "roll_deg": 20.0},
+            {"name": "limits", "type": "joint_limit_avoidance", "margin_deg": 2.0,
+             "zone_deg": 30.0, "hysteresis_deg": 5.0},
+            {"name": "posture", "type": "joint_compliance", "stiffness": 100.0,
+             "damping_ratio": 30.0, "reference": {"type": "latch", "t_latch": 2.7}},
+        ],
+    },
+    "fixtures": {
+        "controller.stack": [
+            {"name": "rcm", "type": "rcm", "stiffness": 500.0, "damping": 50.0},
+            {"name": "tolerance", "type": "rcm_tolerance", "tolerance": 0.001,
+             "activation_margin": 0.3},
+            {"name": "tissue", "type": "plane_fixture", "point": [0.0, 0.55, 0.05],
+             "normal": [0.0, -0.7071, 0.7071], "activation_margin": 0.5, "hysteresis": 0.1},
+            {"name": "workspace", "type": "sphere_fixture", "centre": [0.0, 0.5, 0.1],
+             "radius": 0.6, "activation_margin": 0.4},
+            {"name": "tool_tip", "type": "cartesian_impedance", "stiffness": 700.0,
+             "damping": 70.0, "reference": WAYPOINTS},
+            {"name": "posture", "type": "joint_compliance", "stiffness": 100.0,
+             "damping_ratio": 30.0, "reference": {"type": "latch", "t_latch": 2.7}},
+        ],
+    },
     "matrix_gains": {
         "controller.stack.0.stiffness": [[700.0, 50.0, 0.0], [50.0, 600.0, 0.0], [0, 0, 800.0]],
         "controller.stack.2.stiffness": [100, 90, 80, 70, 60, 50, 40],
@@ -110,7 +140,11 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
         a = python.compute(float(t), q, qdot, tau_ext)
         b = compiled.compute(float(t), q, qdot, tau_ext)
         pairs = [(a.tau_c, b.tau_c), (a.tau, b.tau), (a.h, b.h)]
-        pairs += list(zip(a.solution.levels, b.solution.levels, strict=True))
+        # each level's torque N_i g_i relative to its own g_i = J_iᵀ F_i: where the levels above
+        # leave a level (almost) no freedom, N_i g_i is a small difference of large numbers
+        for term, x, y in zip(a.terms, a.solution.levels, b.solution.levels, strict=True):
+            scale = max(1.0, float(np.max(np.abs(term.J.T @ term.F))))
+            pairs.append((x / scale, y / scale))
         for ta, tb in zip(a.terms, b.terms, strict=True):
             pairs += [(ta.J, tb.J), (ta.F, tb.F), (ta.error, tb.error)]
             pairs += [(ta.reference, tb.reference), (ta.value, tb.value)]
@@ -126,19 +160,24 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
     assert worst <= TOLERANCE, worst
 
 
-def test_the_compiled_closed_loop_follows_the_python_one():
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_shipped_scenario_runs_compiled_in_closed_loop_as_in_python(path):
+    """The whole run with the projector (the solver the compiled tick covers)."""
     from hqp.run import simulate
 
-    scenario = hqp.load_scenario(CONFIGS / "paper.yaml")
-    python = simulate(scenario)
-    compiled = simulate(scenario.model_copy(update={
-        "controller": scenario.controller.model_copy(update={"backend": "compiled"})
-    }))  # fmt: skip
-    assert python.stable and compiled.stable
-    assert compiled.summary["backend"] == "compiled" and python.summary["backend"] == "python"
-    difference = np.max(np.abs(python.log["q"] - compiled.log["q"]))
-    assert difference <= 1e-8, difference
+    scenario = hqp.load_scenario(path)
+    runs = {}
+    for backend in ("python", "compiled"):
+        controller = scenario.controller.model_copy(update={"backend": backend})
+        runs[backend] = simulate(
+            scenario.model_copy(update={"controller": controller}), solver="projector"
+        )
+        assert runs[backend].summary["backend"] == backend
+    python, compiled = runs["python"], runs["compiled"]
+    assert python.stop_reason == compiled.stop_reason
     assert python.log["q"].shape == compiled.log["q"].shape
+    difference = float(np.max(np.abs(python.log["q"] - compiled.log["q"])))
+    assert difference <= 1e-8, difference
 
 
 def test_online_references_reach_the_compiled_tick():

@@ -114,29 +114,40 @@ def assert_strict_hierarchy(out, state, tol: float = 1e-8, floor: float = 0.0) -
         assert accel <= bound, (i, accel, bound)
 
 
+#: (solver, backend) pairs: the compiled tick covers the projector (hqp.compiled)
+SOLVER_BACKENDS = [("projector", "python"), ("projector", "compiled"), ("cascade_qp", "python")]
+
+
 @pytest.fixture(scope="module")
 def controllers(paper_robot):
-    """Both shipped scenarios with both solvers, built once."""
-    return {
-        (name, solver): hqp.build_controller(
-            hqp.parse_scenario({**copy.deepcopy(data), "name": name}, name),
-            solver=solver,
-            robot=paper_robot,
-        )
-        for name, data in (("paper", PAPER), ("paper_improved", IMPROVED))
-        for solver in ("projector", "cascade_qp")
-    }
+    """Both shipped scenarios with both solvers (the projector on both backends), built once."""
+    out = {}
+    for name, data in (("paper", PAPER), ("paper_improved", IMPROVED)):
+        scenario = hqp.parse_scenario({**copy.deepcopy(data), "name": name}, name)
+        for solver, backend in SOLVER_BACKENDS:
+            c = hqp.build_controller(scenario, solver=solver, robot=paper_robot, backend=backend)
+            assert c.backend == backend
+            out[(name, solver, backend)] = c
+    return out
+
+
+def model_state(controller, q, v):
+    """The controller model's RobotState at (q, q̇): the compiled tick does not update the
+    Python one, which the checks read."""
+    if controller.backend == "compiled":
+        controller.state.update(q, v)
+    return controller.state
 
 
 # -- the properties -------------------------------------------------------------------------
-@pytest.mark.parametrize("solver", ["projector", "cascade_qp"])
+@pytest.mark.parametrize(("solver", "backend"), SOLVER_BACKENDS)
 @pytest.mark.parametrize("name", ["paper", "paper_improved"])
 @SETTINGS
 @given(state=states, tau_ext=st.lists(st.floats(-30.0, 30.0), min_size=7, max_size=7))
 def test_random_states_give_finite_torques_within_limits(
-    controllers, paper_robot, name, solver, state, tau_ext
+    controllers, paper_robot, name, solver, backend, state, tau_ext
 ):
-    c = controllers[(name, solver)]
+    c = controllers[(name, solver, backend)]
     q, v, t = to_state(paper_robot, state)
     out = c.compute(t, q, v, np.asarray(tau_ext) if c.external else None)
     assert np.all(np.isfinite(out.tau_c)) and np.all(np.isfinite(out.tau))
@@ -145,14 +156,16 @@ def test_random_states_give_finite_torques_within_limits(
         assert np.all(np.isfinite(term.J)) and np.all(np.isfinite(term.F))
 
 
+@pytest.mark.parametrize("backend", ["python", "compiled"])
 @SETTINGS
 @given(stack=stacks, state=states)
-def test_projector_is_a_strict_hierarchy_on_random_stacks(paper_robot, stack, state):
-    c = hqp.build_controller(stack_scenario(stack, "projector"), robot=paper_robot)
+def test_projector_is_a_strict_hierarchy_on_random_stacks(paper_robot, backend, stack, state):
+    c = hqp.build_controller(stack_scenario(stack, "projector"), robot=paper_robot, backend=backend)
+    assert c.backend == backend
     q, v, t = to_state(paper_robot, state)
     out = c.compute(t, q, v)
     assert np.all(np.isfinite(out.tau_c))
-    st_ = c.state
+    st_ = model_state(c, q, v)
     assert_strict_hierarchy(out, st_)
     rows = [term.J for term in out.terms]
     for i in range(1, len(rows)):  # eq. (4): J_A M⁻¹ N_i = 0 and N_i is a projector
@@ -188,13 +201,17 @@ def test_cascade_stays_within_limits_and_strict_on_random_stacks(paper_robot, st
         assert re.search(r"level 1 saturated|level \d+ not solved: ProxSuite \w+", message)
 
 
+@pytest.mark.parametrize("backend", ["python", "compiled"])
 @SETTINGS
 @given(stack=stacks, state=states)
-def test_cascade_is_the_projector_when_no_limit_binds(paper_robot, stack, state):
+def test_cascade_is_the_projector_when_no_limit_binds(paper_robot, backend, stack, state):
+    """The cascade (Python) against the projector on either backend."""
     q, v, t = to_state(paper_robot, state)
     outs = [
-        hqp.build_controller(stack_scenario(stack, solver, 1e4), robot=paper_robot).compute(t, q, v)
-        for solver in ("projector", "cascade_qp")
+        hqp.build_controller(
+            stack_scenario(stack, solver, 1e4), robot=paper_robot, backend=b
+        ).compute(t, q, v)
+        for solver, b in (("projector", backend), ("cascade_qp", "python"))
     ]
     projector, cascade = outs
     assert cascade.solution.ok, cascade.solution.message

@@ -90,6 +90,40 @@ NB_MODULE(_core, m) {
                                       std::optional<double> t_latch) {
         tick.add(std::make_unique<JointCompliance>(std::move(name), std::move(K), d, std::move(q_fixed), t_latch));
       }, nb::arg("name"), nb::arg("K"), nb::arg("d"), nb::arg("q_fixed").none(), nb::arg("t_latch").none())
+      .def("add_joint_limit_avoidance", [](Tick& tick, std::string name, Vec zone_lower, Vec zone_upper,
+                                           double hysteresis, double K, double d) {
+        tick.add(std::make_unique<JointLimitAvoidance>(std::move(name), std::move(zone_lower), std::move(zone_upper),
+                                                       hysteresis, K, d));
+      })
+      .def("add_tool_roll", [](Tick& tick, std::string name, Vec3 axis, double theta_d, double K, double D) {
+        tick.add(std::make_unique<ToolRoll>(std::move(name), std::move(axis), theta_d, K, D));
+      })
+      .def("add_plane_fixture", [](Tick& tick, std::string name, std::string frame, Vec3 point, Vec3 normal,
+                                   double omega, double margin, double hysteresis) {
+        Fixture::Shape shape;
+        shape.kind = Fixture::Kind::plane;
+        shape.frame = std::move(frame);
+        shape.point = point;
+        shape.normal = normal;
+        tick.add(std::make_unique<Fixture>(std::move(name), shape, omega, margin, hysteresis));
+      })
+      .def("add_sphere_fixture", [](Tick& tick, std::string name, std::string frame, Vec3 centre, double radius,
+                                    double omega, double margin, double hysteresis) {
+        Fixture::Shape shape;
+        shape.kind = Fixture::Kind::sphere;
+        shape.frame = std::move(frame);
+        shape.centre = centre;
+        shape.radius = radius;
+        tick.add(std::make_unique<Fixture>(std::move(name), shape, omega, margin, hysteresis));
+      })
+      .def("add_rcm_tolerance", [](Tick& tick, std::string name, double tolerance, double eps, double omega,
+                                   double margin, double hysteresis) {
+        Fixture::Shape shape;
+        shape.kind = Fixture::Kind::rcm_tolerance;
+        shape.tolerance = tolerance;
+        shape.eps = eps;
+        tick.add(std::make_unique<Fixture>(std::move(name), shape, omega, margin, hysteresis));
+      })
       .def("compute", &Tick::compute, nb::arg("t"), nb::arg("q"), nb::arg("v"), nb::arg("tau_ext").none() = nb::none())
       .def("set_external", &Tick::set_external, nb::arg("levels"), nb::arg("gain"), nb::arg("period"), nb::arg("sensor"))
       .def("set_ranges", &Tick::set_ranges)

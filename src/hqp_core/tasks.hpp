@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cmath>
+#include <complex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -237,6 +238,170 @@ class JointCompliance : public Task {
   std::optional<Vec> q_fixed_;
   std::optional<double> t_latch_;
   std::optional<Vec> latched_;
+};
+
+//! The projector's stand-in for the joint limits (tasks/joint_limit_avoidance.py): a spring
+//! on each joint inside its zone, J = diag(active), with hysteresis on when a joint lets go.
+class JointLimitAvoidance : public Task {
+ public:
+  JointLimitAvoidance(std::string name_, Vec zone_lower, Vec zone_upper, double hysteresis, double K_,
+                      double d)
+      : zone_lower_(std::move(zone_lower)), zone_upper_(std::move(zone_upper)), hysteresis_(hysteresis),
+        k_(K_), d_(d), active_(Eigen::Array<bool, Eigen::Dynamic, 1>::Constant(zone_lower_.size(), false)) {
+    name = std::move(name_);
+  }
+  int dim() const override { return static_cast<int>(zone_lower_.size()); }
+  void reset() override { active_.setConstant(false); }
+  Term compute(State& state, double) override {
+    const Vec& q = state.q();
+    const auto inside = (q.array() <= zone_lower_.array()) || (q.array() >= zone_upper_.array());
+    const auto released = (q.array() > zone_lower_.array() + hysteresis_) && (q.array() < zone_upper_.array() - hysteresis_);
+    active_ = (active_ || inside) && !released;
+    const Vec w = active_.cast<double>().matrix();
+    Term term;
+    term.value = q;
+    term.reference = q.cwiseMax(zone_lower_).cwiseMin(zone_upper_);
+    term.error = term.reference - q;
+    term.J = w.asDiagonal();
+    const Vec rate = w.cwiseProduct(state.v());  // J qdot
+    term.F = k_ * term.error - (d_ * state.M().diagonal()).cwiseProduct(rate);
+    return term;
+  }
+
+ private:
+  Vec zone_lower_, zone_upper_;
+  double hysteresis_, k_, d_;
+  Eigen::Array<bool, Eigen::Dynamic, 1> active_;
+};
+
+//! The tool's roll about its shaft (tasks/tool_roll.py): theta = atan2(a.y, a.x) with its
+//! exact Jacobian, the error wrapped into (-pi, pi].
+class ToolRoll : public Task {
+ public:
+  ToolRoll(std::string name_, Vec3 axis, double theta_d, double K_, double D_)
+      : axis_(std::move(axis)), theta_d_(theta_d), k_(K_), d_(D_) {
+    name = std::move(name_);
+  }
+  int dim() const override { return 1; }
+  Term compute(State& state, double) override {
+    const int n = state.n();
+    const Mat3 R = state.frame_rotation(kToolTip);
+    const Vec3 x = R.col(0), y = R.col(1);
+    const double c = axis_.dot(x), s = axis_.dot(y);
+    const double norm = c * c + s * s;
+    Term term;
+    term.reference = Vec::Constant(1, theta_d_);
+    if (norm < 1e-12) {  // the roll is undefined: no force either
+      term.value = term.reference;
+      term.J = Mat::Zero(1, n);
+      term.F = Vec::Zero(1);
+      term.error = Vec::Zero(1);
+      return term;
+    }
+    const Vec3 w = (c * y.cross(axis_) - s * x.cross(axis_)) / norm;
+    term.J = w.transpose() * state.frame_jacobian(kToolTip).bottomRows<3>();
+    const double theta = std::atan2(s, c);
+    if (term.J.isZero(0.0)) {  // no motion rolls the tool here: no force either
+      term.value = Vec::Constant(1, theta_d_ - std::arg(std::exp(std::complex<double>(0.0, theta_d_ - theta))));
+      term.F = Vec::Zero(1);
+      term.error = Vec::Zero(1);
+      return term;
+    }
+    // theta unwrapped to within pi of theta_d (numpy: angle(exp(1j x)) = atan2(sin x, cos x))
+    const double wrapped = std::arg(std::exp(std::complex<double>(0.0, theta_d_ - theta)));
+    term.value = Vec::Constant(1, theta_d_ - wrapped);
+    term.error = term.reference - term.value;
+    const double rate = (term.J * state.v())(0);
+    term.F = Vec::Constant(1, k_ * term.error(0) + d_ * (0.0 - rate));
+    return term;
+  }
+
+ private:
+  Vec3 axis_;
+  double theta_d_, k_, d_;
+};
+
+//! A virtual fixture, as the projector runs it (tasks/fixtures.py): the row h >= 0 becomes an
+//! equality driven to the spring-damper that holds it at the activation margin while it is
+//! active (on below the margin, off past margin + hysteresis or when that law would pull it
+//! towards the boundary). One row: a frame above a plane, inside a sphere, or D below a
+//! tolerance.
+class Fixture : public Task {
+ public:
+  enum class Kind { plane, sphere, rcm_tolerance };
+  struct Shape {
+    Kind kind = Kind::plane;
+    std::string frame = kToolTip;
+    Vec3 point = Vec3::Zero(), normal = Vec3::Zero();  // plane
+    Vec3 centre = Vec3::Zero();                        // sphere
+    double radius = 0.0;                               // sphere
+    double tolerance = 0.0, eps = 1e-9;                // rcm_tolerance
+  };
+
+  Fixture(std::string name_, Shape shape, double omega, double margin, double hysteresis)
+      : shape_(std::move(shape)), omega_(omega), margin_(margin), hysteresis_(hysteresis) {
+    name = std::move(name_);
+  }
+  int dim() const override { return 1; }
+  void reset() override { active_ = false; }
+  Term compute(State& state, double) override {
+    const int n = state.n();
+    double h = 0.0, bias = 0.0;
+    Mat J = Mat::Zero(1, n);
+    constraint(state, h, J, bias);
+    const double hdot = (J * state.v())(0);
+    const double w = omega_;
+    double hold = std::pow(w, 2) * (margin_ - h) - 2.0 * w * hdot - bias;
+    const bool release = (h > margin_ + hysteresis_) || ((h >= margin_) && (hold <= 0.0));
+    active_ = (active_ || (h < margin_)) && !release;
+    Term term;
+    term.J = active_ ? J : Mat::Zero(1, n);
+    if (!active_) hold = 0.0;
+    term.F = Vec::Zero(1);
+    term.error = Vec::Constant(1, std::min(h, 0.0));
+    term.reference = Vec::Zero(1);
+    term.value = Vec::Constant(1, h);
+    term.acceleration = Vec::Constant(1, hold);
+    return term;
+  }
+
+ private:
+  void constraint(State& state, double& h, Mat& J, double& bias) const {
+    const Shape& s = shape_;
+    if (s.kind == Kind::plane) {
+      const Vec3 x = state.frame_position(s.frame);
+      J = s.normal.transpose() * state.frame_jacobian(s.frame).topRows<3>();
+      bias = s.normal.dot(state.frame_bias_acceleration(s.frame));
+      h = s.normal.dot(x - s.point);
+      return;
+    }
+    if (s.kind == Kind::sphere) {
+      const Vec3 r = state.frame_position(s.frame) - s.centre;
+      const auto J_v = state.frame_jacobian(s.frame).topRows<3>();
+      const double distance = r.norm();
+      if (distance < 1e-12) {  // at the centre: no direction, and far from the boundary
+        h = s.radius;
+        return;
+      }
+      const Vec3 u = r / distance;
+      const Vec3 rdot = J_v * state.v();
+      const double curvature = (rdot.dot(rdot) - std::pow(u.dot(rdot), 2)) / distance;
+      bias = -u.dot(state.frame_bias_acceleration(s.frame)) - curvature;
+      h = s.radius - distance;
+      J = -(u.transpose() * J_v);
+      return;
+    }
+    if (!state.shaft()) throw std::invalid_argument("task '" + name + "': the RCM tolerance needs a trocar in the scene");
+    const Shaft& shaft = *state.shaft();
+    h = s.tolerance - shaft.distance;
+    if (shaft.distance < s.eps) return;
+    const Vec3 normal = (shaft.trocar - shaft.nearest_point) / shaft.distance;
+    J = normal.transpose() * shaft.J_point;
+  }
+
+  Shape shape_;
+  double omega_, margin_, hysteresis_;
+  bool active_ = false;
 };
 
 }  // namespace hqp
