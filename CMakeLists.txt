@@ -19,7 +19,9 @@ find_package(nanobind CONFIG REQUIRED)
 find_package(pinocchio REQUIRED)
 find_package(coal REQUIRED)
 
-nanobind_add_module(_core NB_STATIC src/hqp_core/bindings.cpp)
+# NOMINSIZE: nanobind builds for size (-Os) by default, which left Eigen's small dense kernels
+# out of line: the tick took 25 us instead of 9.6 us (paper.yaml's stack, measured here).
+nanobind_add_module(_core NB_STATIC NOMINSIZE src/hqp_core/bindings.cpp)
 target_link_libraries(_core PRIVATE pinocchio::pinocchio coal::coal)
 # The build's cmeel prefix is a temporary one (pip's isolated build): at run time the module
 # finds libpinocchio_*.so and libcoal.so in the installed wheels' prefix, next to the package.

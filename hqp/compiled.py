@@ -197,6 +197,9 @@ class CompiledTick:
                 external.levels, external.gain, external.period, external.needs_measurement
             )
         self._views(controller)
+        from .controller import ControlOutput
+
+        self._output = ControlOutput  # (an import in the tick would cost ~1 us a call)
 
     def _views(self, controller: Controller) -> None:
         """One output buffer for the C++ tick to write into, and the views of it that the
@@ -257,8 +260,6 @@ class CompiledTick:
         """The tick at time t [s]: its output's ``terms`` and ``solution`` are views of one
         buffer, valid until the next tick (as the Python tick's terms are views of its
         state); τ_c, τ and ĥ are copies."""
-        from .controller import ControlOutput
-
         try:
             accepted = self.tick.step(t, q, qdot, self.out, tau_ext)
         except TypeError:  # not float64 arrays of shape (n,): the Python check says why
@@ -272,7 +273,7 @@ class CompiledTick:
         out = self.out
         solution = self.solution
         solution.rank_dropped[:] = [int(out[i]) for i in self._dropped]
-        return ControlOutput(
+        return self._output(
             self._tau_c.copy(), self._tau.copy(), self._h.copy(), self.terms, solution,
             bool(out[self._clipped]),
         )  # fmt: skip

@@ -47,6 +47,24 @@ Leaf circle(const Vec3& e1, const Vec3& e2, const Vec3& centre, double radius, d
 
 NB_MODULE(_core, m) {
   m.doc() = "The compiled control tick (hqp.compiled is its Python side).";
+  // how the module was built (hqp bench records it with the machine)
+  m.def("build_info", [] {
+    nb::dict info;
+#ifdef NDEBUG
+    info["ndebug"] = true;
+#else
+    info["ndebug"] = false;
+#endif
+#ifdef __OPTIMIZE__
+    info["optimized"] = true;
+#else
+    info["optimized"] = false;
+#endif
+    info["compiler"] = std::string(__VERSION__);
+    info["eigen"] = std::to_string(EIGEN_WORLD_VERSION) + "." + std::to_string(EIGEN_MAJOR_VERSION) + "." +
+                    std::to_string(EIGEN_MINOR_VERSION);
+    return info;
+  });
 
   nb::class_<Leaf>(m, "Leaf");
   m.def("line", &line, nb::arg("start"), nb::arg("goal"), nb::arg("t_start"), nb::arg("t_end"));

@@ -26,7 +26,11 @@ inline Mat whiten(const Mat& J, const Mat& L) {
   return L.triangularView<Eigen::Lower>().solve(J.transpose()).transpose();
 }
 
-inline RowBasis row_basis(const Mat& J_A, const Mat& L, double rank_tol) {
+using Svd = Eigen::JacobiSVD<Mat>;
+
+//! ``svd``: a decomposition kept from tick to tick for this level (its work arrays are then
+//! allocated once).
+inline RowBasis row_basis(const Mat& J_A, const Mat& L, double rank_tol, Svd& svd) {
   const int m = static_cast<int>(J_A.rows()), n = static_cast<int>(J_A.cols());
   RowBasis basis;
   if (m == 0 || n == 0) {
@@ -35,7 +39,7 @@ inline RowBasis row_basis(const Mat& J_A, const Mat& L, double rank_tol) {
     basis.dropped = m;
     return basis;
   }
-  Eigen::JacobiSVD<Mat> svd(whiten(J_A, L), Eigen::ComputeThinU);
+  svd.compute(whiten(J_A, L), Eigen::ComputeThinU);
   const Vec& s = svd.singularValues();
   if (!(s(0) > 0.0 && std::isfinite(s(0)))) {
     basis.B = Mat::Zero(0, n);
@@ -74,7 +78,8 @@ inline Mat nullspace_task_inertia(const Mat& J, const Mat& L, const RowBasis* ba
 //! Each level's row basis of the rows above it, once per tick (hqp.linalg.AugmentedJacobians).
 class AugmentedJacobians {
  public:
-  AugmentedJacobians(const std::vector<Term>& terms, const Mat& L, double rank_tol) : L_(L), rank_tol_(rank_tol) {
+  AugmentedJacobians(const std::vector<Term>& terms, const Mat& L, double rank_tol, std::vector<Svd>& svds)
+      : L_(L), rank_tol_(rank_tol), svds_(svds) {
     int rows = 0;
     ends_.push_back(0);
     for (const auto& term : terms) ends_.push_back(rows += static_cast<int>(term.J.rows()));
@@ -82,18 +87,20 @@ class AugmentedJacobians {
     stacked_.resize(rows, n);
     for (size_t i = 0; i < terms.size(); ++i) stacked_.middleRows(ends_[i], terms[i].J.rows()) = terms[i].J;
     bases_.resize(terms.size() + 1);  // (levels + 1: the external torque's, below them all)
+    if (svds_.size() < bases_.size()) svds_.resize(bases_.size());
   }
   //! The basis above level i (nullptr at the top level).
   const RowBasis* basis(size_t i) {
     if (i == 0) return nullptr;
     if (i >= bases_.size()) throw std::out_of_range("no level " + std::to_string(i));
-    if (!bases_[i]) bases_[i] = row_basis(stacked_.topRows(ends_[i]), L_, rank_tol_);
+    if (!bases_[i]) bases_[i] = row_basis(stacked_.topRows(ends_[i]), L_, rank_tol_, svds_[i]);
     return &*bases_[i];
   }
 
  private:
   const Mat& L_;
   double rank_tol_;
+  std::vector<Svd>& svds_;
   Mat stacked_;
   std::vector<int> ends_;
   std::vector<std::optional<RowBasis>> bases_;

@@ -52,6 +52,7 @@ class State {
       if (!model_.existFrame(name)) throw std::invalid_argument("frame '" + name + "' is not in the robot model");
       frame_ids_[name] = model_.getFrameId(name);
       jacobians_[name] = Matrix6x::Zero(6, n_);
+      fresh_[name] = false;
     }
     if (trocar) {
       if (!(tool_length > 0.0)) throw std::invalid_argument("the RCM needs the tool length (> 0 m)");
@@ -82,10 +83,7 @@ class State {
     Mat L_inv = L_.triangularView<Eigen::Lower>().solve(Mat::Identity(n_, n_));
     M_inv_.noalias() = L_inv.transpose() * L_inv;
     h_ = data_.nle;
-    for (auto& [name, id] : frame_ids_) {
-      jacobians_[name].setZero();
-      pinocchio::getFrameJacobian(model_, data_, id, pinocchio::LOCAL_WORLD_ALIGNED, jacobians_[name]);
-    }
+    for (auto& [name, fresh] : fresh_) fresh = false;  // recomputed on first read, as in Python
     if (shaft_) update_shaft();
   }
 
@@ -93,7 +91,18 @@ class State {
 
   Vec3 frame_position(const std::string& name) const { return data_.oMf[id(name)].translation(); }
   Mat3 frame_rotation(const std::string& name) const { return data_.oMf[id(name)].rotation(); }
-  const Matrix6x& frame_jacobian(const std::string& name) const { return jacobians_.at(name); }
+  //! (6, n) [v; w] Jacobian of the frame's origin in W axes: a copy out of the joint
+  //! Jacobians computeAllTerms computed, made on the first read of the tick.
+  const Matrix6x& frame_jacobian(const std::string& name) {
+    Matrix6x& J = jacobians_.at(name);
+    bool& fresh = fresh_.at(name);
+    if (!fresh) {
+      J.setZero();
+      pinocchio::getFrameJacobian(model_, data_, id(name), pinocchio::LOCAL_WORLD_ALIGNED, J);
+      fresh = true;
+    }
+    return J;
+  }
   //! Jdot qdot of the frame's origin in W: its classical acceleration at qddot = 0.
   Vec3 frame_bias_acceleration(const std::string& name) {
     return pinocchio::getFrameClassicalAcceleration(model_, data_, id(name), pinocchio::LOCAL_WORLD_ALIGNED).linear();
@@ -120,11 +129,10 @@ class State {
     // Coal's capsule is centred on its frame, along its z axis.
     coal::Transform3s shaft_tf(R, p_tip - 0.5 * tool_length_ * axis);
     coal::Transform3s trocar_tf(Mat3::Identity(), shaft_->trocar);
-    coal::DistanceRequest request;
-    coal::DistanceResult result;
-    const double distance = coal::distance(capsule_.get(), shaft_tf, point_.get(), trocar_tf, request, result);
-    const Vec3 c = result.nearest_points[0];
-    const Matrix6x& J_tip = jacobians_.at(kToolTip);
+    result_.clear();
+    const double distance = coal::distance(capsule_.get(), shaft_tf, point_.get(), trocar_tf, request_, result_);
+    const Vec3 c = result_.nearest_points[0];
+    const Matrix6x& J_tip = frame_jacobian(kToolTip);
     const Vec3 r = c - p_tip;
     Mat3 skew;
     skew << 0.0, -r(2), r(1), r(2), 0.0, -r(0), -r(1), r(0), 0.0;
@@ -142,6 +150,9 @@ class State {
   double tool_length_;
   std::map<std::string, pinocchio::FrameIndex> frame_ids_;
   std::map<std::string, Matrix6x> jacobians_;
+  std::map<std::string, bool> fresh_;
+  coal::DistanceRequest request_;
+  coal::DistanceResult result_;
   std::optional<Shaft> shaft_;
   std::shared_ptr<coal::Capsule> capsule_;
   std::shared_ptr<coal::Sphere> point_;

@@ -134,7 +134,7 @@ class Tick {
     terms_.clear();
     for (auto& task : tasks_) terms_.push_back(task->compute(st, t));
     h_ = compensation();
-    AugmentedJacobians rows(terms_, st.L(), rank_tol_);
+    AugmentedJacobians rows(terms_, st.L(), rank_tol_, svds_);
     if (external_) {
       if (external_->sensor) {
         external_->observe(*tau_ext);
@@ -197,6 +197,7 @@ class Tick {
   std::optional<Vec> tau_c_previous_;
   double rank_tol_;
   std::vector<Term> terms_;
+  std::vector<Svd> svds_;  // each level's SVD, kept for its work arrays
   std::vector<Vec> levels_;
   std::vector<int> dropped_;
   Vec tau_c_, tau_, h_;
