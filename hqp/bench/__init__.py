@@ -142,6 +142,9 @@ def _time_ticks(record: dict, scenario, rec, options: BenchOptions) -> dict:
             record[f"{key}_{stage}_us_p95"] = entry[stage]["p95"]
         record.setdefault("_tick_ns", {})[solver] = stages["total"]  # plot only, not in the JSON
     if compiled is not None:  # the whole tick only: its stages run inside one C++ call
+        from ..compiled import load_core
+
+        record["projector_compiled_build"] = load_core().build_info()
         total = _stats(compiled.times[options.warmup :])
         record["projector_compiled_tick_us_median"] = total["median"]
         record["projector_compiled_tick_us_p95"] = total["p95"]
