@@ -67,6 +67,7 @@ from .levels import (
     stacked_rows,
 )
 from .linalg import DEFAULT_RANK_TOL, AugmentedJacobians
+from .polish import polish
 from .solver import Dynamics, LevelStatus, Solution, Term, TorqueLimits
 
 if TYPE_CHECKING:
@@ -343,7 +344,8 @@ class CascadeQPSolver:
             self._warm[i] = info.status == _SOLVED and bool(np.all(np.isfinite(x)))
             residuals = float(info.pri_res), float(info.dua_res)
             if self._warm[i]:
-                delta, slack = problem.split(x)
+                exact = polish(args, problem.rank, x)  # the KKT point, where it settles
+                delta, slack = problem.split(x if exact is None else exact)
                 return _LevelResult(delta, LevelStatus.SOLVED, its, *residuals, slack=slack)
         note = f"level {i + 1} not solved: ProxSuite {status} after {its} it"
         return _LevelResult(None, LevelStatus.NOT_CONVERGED, its, *residuals, note=note)

@@ -244,8 +244,12 @@ def daqp_level(terms, dyn, i, lb, ub):
     g = terms[i].J.T @ terms[i].F
     A = level_constraints(terms, dyn, i)
     b = None if A is None else np.zeros(A.shape[0])
-    # ½ (δ − g)ᵀ M⁻¹ (δ − g) = ½ δᵀ M⁻¹ δ − (M⁻¹ g)ᵀ δ + const
-    x = qpsolvers.solve_qp(dyn.M_inv, -dyn.M_inv @ g, A=A, b=b, lb=lb, ub=ub, solver="daqp")
+    # ½ (δ − g)ᵀ M⁻¹ (δ − g) = ½ δᵀ M⁻¹ δ − (M⁻¹ g)ᵀ δ + const; daqp's tolerances tightened
+    # (its default primal_tol, 1e-6, lets its own answer leave a bound by that much)
+    x = qpsolvers.solve_qp(
+        dyn.M_inv, -dyn.M_inv @ g, A=A, b=b, lb=lb, ub=ub, solver="daqp",
+        primal_tol=1e-11, dual_tol=1e-12,
+    )  # fmt: skip
     assert x is not None
     return x, scale_of(g, lb, ub)
 
@@ -277,7 +281,7 @@ def test_each_level_matches_an_independent_qp_solver(binding):
     PIN_FACTOR × the tolerance above) lets δ move; it is printed, not asserted."""
     rng = np.random.default_rng(300 + binding)
     worst = worst_brief = 0.0
-    checked = bound = 0
+    checked = bound = exact = 0
     for p in range(200):
         dims = STACKS[p % len(STACKS)]
         terms, dyn = random_problem(rng, dims, force=30.0)
@@ -286,10 +290,12 @@ def test_each_level_matches_an_independent_qp_solver(binding):
         limits = binding_limits(rng, tau_c) if binding else wide_limits(ref.levels, dyn.h)
         sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
         for err, err_brief, active in compare_levels_with_daqp(sol, terms, dyn, limits):
-            assert err <= 1e-6, (p, dims, err)
+            assert err <= 1e-6, (p, dims, err)  # ProxSuite's own accuracy, where no polish
+            exact += err <= 1e-9  # the KKT point (hqp.polish), where its active set settles
             worst, worst_brief = max(worst, err), max(worst_brief, err_brief)
             checked, bound = checked + 1, bound + active
     assert checked >= 500
+    assert exact >= 0.99 * checked, (exact, checked)
     assert (bound >= 200) if binding else (bound == 0)
     print(
         f"binding={binding}: {checked} levels, {bound} with a bound active, max error "
