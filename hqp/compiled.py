@@ -112,9 +112,9 @@ def point_reference(reference):
     return out
 
 
-def _fixture(task) -> tuple[float, float, float]:
+def _fixture(task) -> dict[str, float]:
     """ω, the activation margin and the hysteresis of a virtual fixture."""
-    return task.omega, task.margin, task.hysteresis
+    return {"omega": task.omega, "margin": task.margin, "hysteresis": task.hysteresis}
 
 
 def _gain(K, m: int) -> np.ndarray:
@@ -177,15 +177,20 @@ class CompiledTick:
             elif isinstance(task, ToolRoll):
                 self.tick.add_tool_roll(task.name, task.axis, task._theta_d, task.K, task.D)
             elif isinstance(task, PlaneFixture):
-                self.tick.add_plane_fixture(
-                    task.name, task.frame, task.point, task.normal, *_fixture(task)
-                )
+                self.tick.add_fixture(
+                    task.name, "plane", frame=task.frame, point=task.point, normal=task.normal,
+                    **_fixture(task),
+                )  # fmt: skip
             elif isinstance(task, SphereFixture):
-                self.tick.add_sphere_fixture(
-                    task.name, task.frame, task.centre, task.radius, *_fixture(task)
-                )
+                self.tick.add_fixture(
+                    task.name, "sphere", frame=task.frame, centre=task.centre,
+                    radius=task.radius, **_fixture(task),
+                )  # fmt: skip
             elif isinstance(task, RcmTolerance):
-                self.tick.add_rcm_tolerance(task.name, task.tolerance, task.eps, *_fixture(task))
+                self.tick.add_fixture(
+                    task.name, "rcm_tolerance", tolerance=task.tolerance, eps=task.eps,
+                    **_fixture(task),
+                )  # fmt: skip
             else:  # (``unsupported`` said so already)
                 raise ControllerError(f"task {task.name!r} has no compiled version")
         if controller.ranges is not None:

@@ -116,32 +116,28 @@ NB_MODULE(_core, m) {
       .def("add_tool_roll", [](Tick& tick, std::string name, Vec3 axis, double theta_d, double K, double D) {
         tick.add(std::make_unique<ToolRoll>(std::move(name), std::move(axis), theta_d, K, D));
       })
-      .def("add_plane_fixture", [](Tick& tick, std::string name, std::string frame, Vec3 point, Vec3 normal,
-                                   double omega, double margin, double hysteresis) {
+      // a virtual fixture: kind "plane" (frame, point, normal), "sphere" (frame, centre,
+      // radius) or "rcm_tolerance" (tolerance, eps), with its bound's omega, margin, hysteresis
+      .def("add_fixture", [](Tick& tick, std::string name, const std::string& kind, std::string frame, Vec3 point,
+                             Vec3 normal, Vec3 centre, double radius, double tolerance, double eps, double omega,
+                             double margin, double hysteresis) {
         Fixture::Shape shape;
-        shape.kind = Fixture::Kind::plane;
+        if (kind == "plane") shape.kind = Fixture::Kind::plane;
+        else if (kind == "sphere") shape.kind = Fixture::Kind::sphere;
+        else if (kind == "rcm_tolerance") shape.kind = Fixture::Kind::rcm_tolerance;
+        else throw std::invalid_argument("unknown fixture kind '" + kind + "'");
         shape.frame = std::move(frame);
         shape.point = point;
         shape.normal = normal;
-        tick.add(std::make_unique<Fixture>(std::move(name), shape, omega, margin, hysteresis));
-      })
-      .def("add_sphere_fixture", [](Tick& tick, std::string name, std::string frame, Vec3 centre, double radius,
-                                    double omega, double margin, double hysteresis) {
-        Fixture::Shape shape;
-        shape.kind = Fixture::Kind::sphere;
-        shape.frame = std::move(frame);
         shape.centre = centre;
         shape.radius = radius;
-        tick.add(std::make_unique<Fixture>(std::move(name), shape, omega, margin, hysteresis));
-      })
-      .def("add_rcm_tolerance", [](Tick& tick, std::string name, double tolerance, double eps, double omega,
-                                   double margin, double hysteresis) {
-        Fixture::Shape shape;
-        shape.kind = Fixture::Kind::rcm_tolerance;
         shape.tolerance = tolerance;
         shape.eps = eps;
         tick.add(std::make_unique<Fixture>(std::move(name), shape, omega, margin, hysteresis));
-      })
+      }, nb::arg("name"), nb::arg("kind"), nb::arg("frame") = kToolTip, nb::arg("point") = Vec3::Zero().eval(),
+         nb::arg("normal") = Vec3::Zero().eval(), nb::arg("centre") = Vec3::Zero().eval(), nb::arg("radius") = 0.0,
+         nb::arg("tolerance") = 0.0, nb::arg("eps") = 1e-9, nb::arg("omega") = 20.0, nb::arg("margin") = 0.002,
+         nb::arg("hysteresis") = 0.001)
       .def("compute", &Tick::compute, nb::arg("t"), nb::arg("q"), nb::arg("v"), nb::arg("tau_ext").none() = nb::none())
       .def("set_external", &Tick::set_external, nb::arg("levels"), nb::arg("gain"), nb::arg("period"), nb::arg("sensor"))
       .def("set_ranges", &Tick::set_ranges)
