@@ -19,7 +19,9 @@ What the compiled tick covers so far (``unsupported`` says why a controller is n
 - gravity, Coriolis and known joint friction in ĥ, and the external-torque compensation
   (the momentum observer or the low-passed sensor, ``hqp.disturbance``).
 
-The measurement check (``JointRanges``) stays in Python, before the call.
+The measurement check (``JointRanges``' fast test) runs in C++; a measurement it refuses is
+handed to the Python check, which raises the same error with the same message. The Python
+``RobotState`` of a compiled controller is not updated by its ticks.
 """
 
 from __future__ import annotations
@@ -33,9 +35,6 @@ from .solver import LevelStatus, Solution
 
 if TYPE_CHECKING:
     from .controller import Controller, ControlOutput
-
-#: the backends a controller can run on (``controller.backend``, ``--backend``)
-BACKENDS = ("python", "compiled")
 
 
 def load_core():
