@@ -13,8 +13,10 @@ has the sign of the bound it holds (≥ 0 at an upper bound, ≤ 0 at a lower on
 convention, P x + c + Aᵀy + Cᵀz = 0). ``polish`` starts from the rows x touches (within
 ``ACTIVE_TOL`` of a bound), and then, as a primal-dual active-set method does, frees the row
 with the most wrong multiplier or adds the most violated one, for at most ``MAX_CHANGES``
-steps. It returns None (keep ProxSuite's answer) if that does not settle: then nothing is
-claimed beyond ProxSuite's tolerance.
+steps. At a degenerate vertex (more active rows than variables: δ = 0 pinned by the box and
+the equalities) the least-norm multipliers may have wrong signs while others do not: bounded
+least squares on the multipliers decides there. It returns None (keep ProxSuite's answer) if
+the active set does not settle: then nothing is claimed beyond ProxSuite's tolerance.
 """
 
 from __future__ import annotations
@@ -69,7 +71,13 @@ def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
         scale = 1.0 + np.abs(multipliers).max(initial=0.0)
         wrong = -side[active] * multipliers  # > 0 where a multiplier has the wrong sign
         wrong[fixed[active]] = -np.inf
-        if wrong.size and wrong.max() > 1e-12 * scale:
+        if (
+            wrong.size
+            and wrong.max() > 1e-12 * scale
+            and not _signed_multipliers_exist(
+                P @ x_new + c, E0, G[active], side[active], fixed[active]
+            )
+        ):
             side[active[int(np.argmax(wrong))]] = 0
             continue
         g = G @ x_new
@@ -92,3 +100,22 @@ def _touching(g: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float) -> np.n
     side[down] = -1
     side[up & ~(down & ((g - lo) < (hi - g)))] = 1
     return side
+
+
+def _signed_multipliers_exist(
+    gradient: np.ndarray, E0: np.ndarray, G: np.ndarray, side: np.ndarray, fixed: np.ndarray
+) -> bool:
+    """Whether gradient + E0ᵀ y + Gᵀ z = 0 has a solution with each z of its row's sign (≥ 0
+    at an upper bound, ≤ 0 at a lower one, free where pinned): where the active rows are
+    dependent (a degenerate vertex: more of them than variables) the least-norm multipliers
+    may have wrong signs while others do not. Bounded least squares decides."""
+    from scipy.optimize import lsq_linear
+
+    E = np.vstack([E0, G])
+    lower = np.concatenate([np.full(E0.shape[0], -np.inf), np.where(side > 0, 0.0, -np.inf)])
+    upper = np.concatenate([np.full(E0.shape[0], np.inf), np.where(side < 0, 0.0, np.inf)])
+    lower[E0.shape[0] :][fixed] = -np.inf
+    upper[E0.shape[0] :][fixed] = np.inf
+    fit = lsq_linear(E.T, -gradient, bounds=(lower, upper), method="bvls")
+    residual = float(np.abs(E.T @ fit.x + gradient).max())
+    return residual <= 1e-9 * (1.0 + float(np.abs(gradient).max()))

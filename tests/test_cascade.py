@@ -281,7 +281,7 @@ def test_each_level_matches_an_independent_qp_solver(binding):
     PIN_FACTOR × the tolerance above) lets δ move; it is printed, not asserted."""
     rng = np.random.default_rng(300 + binding)
     worst = worst_brief = 0.0
-    checked = bound = exact = 0
+    checked = bound = 0
     for p in range(200):
         dims = STACKS[p % len(STACKS)]
         terms, dyn = random_problem(rng, dims, force=30.0)
@@ -290,12 +290,11 @@ def test_each_level_matches_an_independent_qp_solver(binding):
         limits = binding_limits(rng, tau_c) if binding else wide_limits(ref.levels, dyn.h)
         sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
         for err, err_brief, active in compare_levels_with_daqp(sol, terms, dyn, limits):
-            assert err <= 1e-6, (p, dims, err)  # ProxSuite's own accuracy, where no polish
-            exact += err <= 1e-9  # the KKT point (hqp.polish), where its active set settles
+            # the KKT point (hqp.polish), not only ProxSuite's tolerance on the residuals
+            assert err <= 1e-9, (p, dims, err)
             worst, worst_brief = max(worst, err), max(worst_brief, err_brief)
             checked, bound = checked + 1, bound + active
     assert checked >= 500
-    assert exact >= 0.99 * checked, (exact, checked)
     assert (bound >= 200) if binding else (bound == 0)
     print(
         f"binding={binding}: {checked} levels, {bound} with a bound active, max error "
@@ -326,9 +325,35 @@ def test_on_the_papers_robot(paper_scenario):
         sol = cascade.solve(out.terms, dyn)
         saturated += "saturated" in sol.message
         for err, _, _ in compare_levels_with_daqp(sol, out.terms, dyn, limits):
-            assert err <= 1e-6
+            assert err <= 1e-9, err
             checked += 1
     assert checked >= 150 and saturated >= 30
+
+
+def test_warm_started_levels_with_active_bounds_are_the_kkt_points(paper_scenario):
+    """Along a smooth path (each tick a warm start from the previous one) with limits at 15 %
+    of the data sheet, so that bounds are active on most ticks: every level is daqp's answer to
+    1e-9 of its torque scale. Before the polish (hqp.polish) warm-started levels were seen up to
+    4e-5 N m from it."""
+    controller = hqp.build_controller(paper_scenario, solver="projector")
+    dims = [task.dim for task in controller.tasks]
+    nominal = controller.limits
+    limits = TorqueLimits(0.15 * nominal.lower, 0.15 * nominal.upper)
+    cascade = CascadeQPSolver(dims, limits)
+    q0, _ = hqp.initial_state(paper_scenario)
+    st = controller.state
+    checked = active = 0
+    for k in range(150):
+        t = 0.002 * k
+        q = q0 + 0.2 * np.sin(3.0 * t + np.arange(N))
+        v = 0.6 * np.cos(3.0 * t + np.arange(N))
+        out = controller.compute(t, q, v)
+        dyn = Dynamics(st.M, st.M_chol, st.M_inv, out.h)
+        sol = cascade.solve(out.terms, dyn)
+        for err, _, bound in compare_levels_with_daqp(sol, out.terms, dyn, limits):
+            assert err <= 1e-9, (k, err)
+            checked, active = checked + 1, active + bound
+    assert checked >= 300 and active >= 100, (checked, active)
 
 
 # 4. Extreme and infeasible cases ------------------------------------------------------------
