@@ -112,6 +112,7 @@ VARIANTS = {
              "damping_ratio": 30.0, "reference": {"type": "latch", "t_latch": 2.7}},
         ],
     },
+    "binding_torque_limits": {"robot.torque_limits": {"scale": 0.1}},  # τ_c clipped often
     "matrix_gains": {
         "controller.stack.0.stiffness": [[700.0, 50.0, 0.0], [50.0, 600.0, 0.0], [0, 0, 800.0]],
         "controller.stack.2.stiffness": [100, 90, 80, 70, 60, 50, 40],
@@ -131,7 +132,7 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
     compiled = build_controller(scenario, robot=robot, backend="compiled")
     assert python.backend == "python" and compiled.backend == "compiled"
     rng = np.random.default_rng(sum(map(ord, name)))
-    worst = 0.0
+    worst, clipped = 0.0, 0
     # t increases (a latched posture latches once, at the same state in both)
     for t in np.sort(rng.uniform(0.0, 6.0, STATES)):
         q = rng.uniform(robot.q_lower, robot.q_upper)
@@ -157,7 +158,10 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
         worst = max(worst, *(_relative(x, y) for x, y in pairs))
         assert a.solution.rank_dropped == b.solution.rank_dropped
         assert a.clipped == b.clipped
+        clipped += a.clipped
     assert worst <= TOLERANCE, worst
+    if name == "binding_torque_limits":
+        assert clipped >= STATES // 2, clipped
 
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.stem)
