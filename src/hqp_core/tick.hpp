@@ -129,6 +129,8 @@ class Tick {
 
   void compute(double t, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v,
                const std::optional<Vec>& tau_ext = std::nullopt) {
+    if (needs_measurement() && !(tau_ext && tau_ext->size() == q.size()))
+      throw std::invalid_argument("this controller compensates a measured external torque: pass tau_ext");
     State& st = *state_;
     st.update(q, v);
     terms_.clear();
