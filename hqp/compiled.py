@@ -167,14 +167,14 @@ class CompiledTick:
                 )
             elif isinstance(task, JointCompliance):
                 self.tick.add_joint_compliance(
-                    task.name, task.K, task.d, task._q_fixed, task.t_latch
+                    task.name, task.K, task.d, task.q_fixed, task.t_latch
                 )
             elif isinstance(task, JointLimitAvoidance):
                 self.tick.add_joint_limit_avoidance(
                     task.name, task.zone_lower, task.zone_upper, task.hysteresis, task.K, task.d
                 )
             elif isinstance(task, ToolRoll):
-                self.tick.add_tool_roll(task.name, task.axis, task._theta_d, task.K, task.D)
+                self.tick.add_tool_roll(task.name, task.axis, task.theta_d, task.K, task.D)
             elif isinstance(task, PlaneFixture):
                 self.tick.add_fixture(
                     task.name, "plane", frame=task.frame, point=task.point, normal=task.normal,
@@ -194,7 +194,9 @@ class CompiledTick:
                 raise ControllerError(f"task {task.name!r} has no compiled version")
         if controller.ranges is not None:
             r = controller.ranges
-            self.tick.set_ranges(r._lo, r._hi, r._vmax)
+            self.tick.set_ranges(
+                r.q_lower - r.q_tolerance, r.q_upper + r.q_tolerance, r.velocity_factor * r.velocity
+            )
         external = controller.external
         if external is not None:
             self.tick.set_external(

@@ -62,13 +62,13 @@ class JointCompliance(Task):
         self.d = config.damping_ratio
         self._n = n
         ref = config.reference
-        self._q_fixed: np.ndarray | None = None
+        self.q_fixed: np.ndarray | None = None  # the posture held, or None (latched)
         if isinstance(ref, FixedPosture):
             if len(ref.q_deg) != n:
                 raise TaskError(f"reference.q_deg: expected {n} joint angles, got {len(ref.q_deg)}")
-            self._q_fixed = np.deg2rad(ref.q_deg)
+            self.q_fixed = np.deg2rad(ref.q_deg)
         elif isinstance(ref, InitialPosture):
-            self._q_fixed = initial.q.copy()
+            self.q_fixed = initial.q.copy()
         self.t_latch = ref.t_latch if isinstance(ref, LatchedPosture) else None
         self._latched: np.ndarray | None = None
         # J = I every tick: one read-only array instead of np.eye(n) per tick
@@ -93,8 +93,8 @@ class JointCompliance(Task):
 
     def desired(self, state: RobotState, t: float) -> np.ndarray:
         """q_d at time t [s]; a latched reference freezes at the first call with t ≥ t_latch."""
-        if self._q_fixed is not None:
-            return self._q_fixed
+        if self.q_fixed is not None:
+            return self.q_fixed
         if self._latched is not None:
             return self._latched
         if self.t_latch is not None and t >= self.t_latch:

@@ -53,10 +53,10 @@ class ToolRoll(Task):
             theta, _ = self.angle_and_jacobian(initial)
             if theta is None:
                 raise TaskError(f"task {config.name!r}: reference_axis lies along the shaft")
-            self._theta_d = theta
+            self.theta_d = theta
         else:
-            self._theta_d = float(np.deg2rad(roll))
-        self._target = Target(np.array([self._theta_d]), np.zeros(1))
+            self.theta_d = float(np.deg2rad(roll))
+        self._target = Target(np.array([self.theta_d]), np.zeros(1))
 
     @property
     def dim(self) -> int:
@@ -77,9 +77,9 @@ class ToolRoll(Task):
     def kinematics(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         theta, J = self.angle_and_jacobian(state)
         if theta is None:
-            return np.array([self._theta_d]), np.zeros((1, self._n))
+            return np.array([self.theta_d]), np.zeros((1, self._n))
         # θ unwrapped to within π of θ_d, so that the error θ_d − θ is the shortest rotation
-        theta = self._theta_d - float(np.angle(np.exp(1j * (self._theta_d - theta))))
+        theta = self.theta_d - float(np.angle(np.exp(1j * (self.theta_d - theta))))
         return np.array([theta]), J[None, :]
 
     def target(self, state: RobotState, t: float) -> Target:

@@ -75,10 +75,6 @@ NB_MODULE(_core, m) {
       .def(nb::init<>())
       .def("add_part", [](PointReference& r, double start, std::vector<Leaf> legs) {
         r.parts.push_back({start, std::move(legs)});
-      })
-      .def("__call__", [](const PointReference& r, double t) {
-        const Target x = r(t);
-        return nb::make_tuple(x.value, *x.velocity, *x.acceleration);
       });
 
   nb::class_<Tick>(m, "Tick")
@@ -138,7 +134,6 @@ NB_MODULE(_core, m) {
          nb::arg("normal") = Vec3::Zero().eval(), nb::arg("centre") = Vec3::Zero().eval(), nb::arg("radius") = 0.0,
          nb::arg("tolerance") = 0.0, nb::arg("eps") = 1e-9, nb::arg("omega") = 20.0, nb::arg("margin") = 0.002,
          nb::arg("hysteresis") = 0.001)
-      .def("compute", &Tick::compute, nb::arg("t"), nb::arg("q"), nb::arg("v"), nb::arg("tau_ext").none() = nb::none())
       .def("set_external", &Tick::set_external, nb::arg("levels"), nb::arg("gain"), nb::arg("period"), nb::arg("sensor"))
       .def("set_ranges", &Tick::set_ranges)
       .def_prop_ro("output_size", &Tick::output_size)
@@ -154,7 +149,7 @@ NB_MODULE(_core, m) {
         tick.write(out.data());
         return true;
       }, nb::arg("t"), nb::arg("q"), nb::arg("v"), nb::arg("out"), nb::arg("tau_ext").none() = nb::none())
-      // the C++ tick alone, ``count`` times at one state: seconds per tick (hqp bench)
+      // the C++ tick alone, ``count`` times at one state: seconds per tick (for profiling)
       .def("time_compute", [](Tick& tick, double t, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v,
                               int count) {
         const auto start = std::chrono::steady_clock::now();
@@ -165,20 +160,5 @@ NB_MODULE(_core, m) {
       .def("reset", &Tick::reset)
       .def("set_reference", [](Tick& tick, size_t i, Vec value, Vec velocity, Vec acceleration) {
         tick.task(i).set_reference(value, velocity, acceleration);
-      })
-      .def_prop_ro("tau_c", &Tick::tau_c)
-      .def_prop_ro("tau", &Tick::tau)
-      .def_prop_ro("h", &Tick::h)
-      .def_prop_ro("clipped", &Tick::clipped)
-      .def_prop_ro("dropped", &Tick::dropped)
-      .def_prop_ro("levels", &Tick::levels)
-      .def("term", [](const Tick& tick, size_t i) {
-        const Term& term = tick.terms().at(i);
-        return nb::make_tuple(term.J, term.F, term.error, term.reference, term.value, term.acceleration);
-      })
-      // the state, for the tests against hqp.state.RobotState
-      .def_prop_ro("M", [](const Tick& t) { return t.state().M(); })
-      .def_prop_ro("M_inv", [](const Tick& t) { return t.state().M_inv(); })
-      .def_prop_ro("state_h", [](const Tick& t) { return t.state().h(); })
-      .def_prop_ro("shaft_distance", [](const Tick& t) { return t.state().shaft() ? t.state().shaft()->distance : -1.0; });
+      });
 }

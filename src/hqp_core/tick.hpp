@@ -17,7 +17,10 @@ namespace hqp {
 class ExternalTorque {
  public:
   ExternalTorque(int levels, double gain, double period, bool sensor)
-      : levels(levels), gain_(gain), period_(period), alpha_(1.0 - std::exp(-gain * period)), sensor(sensor) {}
+      : levels(levels), sensor(sensor), gain_(gain), period_(period), alpha_(1.0 - std::exp(-gain * period)) {}
+
+  const int levels;   // how many levels (from the top) tau_ext is kept out of
+  const bool sensor;  // the estimate: a low-passed sensor (true) or the momentum observer
 
   void reset() {
     estimate_.reset();
@@ -50,15 +53,8 @@ class ExternalTorque {
   }
   const std::optional<Vec>& estimate() const { return estimate_; }
 
-  int levels;
-
  private:
   double gain_, period_, alpha_;
-
- public:
-  bool sensor;
-
- private:
   std::optional<Vec> estimate_;
   Vec integral_, p0_;
   std::optional<std::tuple<Mat, Vec, Vec>> previous_;
