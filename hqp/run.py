@@ -114,23 +114,48 @@ def _reset_divergence(plant: Plant, t: float) -> str | None:
 def _loop(
     plant: Plant, controller: Controller, log: RunLog, scenario: Scenario, ticks: int, bar
 ) -> str:
-    """Run ``ticks`` control ticks, recording each in ``log``; the stop reason."""
+    """Run ``ticks`` control ticks, recording each in ``log``; the stop reason.
+
+    Per tick, in order: the divergence checks on the plant's state, the controller's tick on
+    it, the log, the physics steps. The plant's state is read straight into the log's rows,
+    which are the arrays the controller receives; the divergence checks run as a cheap test
+    that is sufficient for "not diverged" (``_quick_state_check``), the exact ones (and their
+    messages) only where it fails.
+    """
     period, substeps = scenario.simulation.control_period, scenario.simulation.substeps
     velocity_bound = DIVERGENCE_VELOCITY_FACTOR * plant.robot.velocity_limits
+    quick_check = _quick_state_check(velocity_bound)
     noise = _Noise(scenario)
-    flange = plant.model.site("flange").id
+    noisy = noise.rng is not None
+    external = bool(controller.external)
+    warnings = plant.data.warning.number  # (a view: MuJoCo's counters as it updates them)
+    w_qpos, w_qvel, w_qacc = (int(w) for w in _RESET_WARNINGS.values())
+    data, sites = plant.data, plant.data.site_xpos
+    flange, tip = plant.model.site("flange").id, plant.tool_tip_site
+    compute, step, record = controller.compute, plant.step, log.record_output
+    Q, V, TAU_EXT, TIP, FLANGE = log.q, log.qdot, log.tau_ext, log.tooltip, log.flange
     try:
         for k in range(ticks):
             t = k * period
-            diverged = _reset_divergence(plant, t) or _state_divergence(plant, t, velocity_bound)
-            if diverged:
-                return diverged
-            q, v = plant.q, plant.qdot
-            tau_ext = plant.external_torque()  # what the joint-torque sensors see
-            out = controller.compute(t, *noise(q, v), tau_ext if controller.external else None)
-            points = (plant.data.site_xpos[flange], plant.tool_tip())
-            log.record(k, t, (q, v, tau_ext), points, out)
-            plant.step(out.tau_c, substeps, t)
+            if warnings[w_qpos] or warnings[w_qvel] or warnings[w_qacc]:
+                diverged = _reset_divergence(plant, t)
+                if diverged:
+                    return diverged
+            q, v = Q[k], V[k]
+            plant.read_state(q, v)
+            if not quick_check(q, v):
+                diverged = _state_divergence(plant, t, velocity_bound)
+                if diverged:
+                    return diverged
+            tau_ext = TAU_EXT[k]  # what the joint-torque sensors see (zeros: no contact)
+            if data.ncon:
+                tau_ext[:] = plant.external_torque()
+            q_seen, v_seen = noise(q, v) if noisy else (q, v)
+            out = compute(t, q_seen, v_seen, tau_ext if external else None)
+            FLANGE[k] = sites[flange]
+            TIP[k] = sites[tip]
+            record(k, t, out)
+            step(out.tau_c, substeps, t)
             log.done = k + 1
             bar.update(1)
         return _reset_divergence(plant, ticks * period) or "completed"
@@ -138,6 +163,19 @@ def _loop(
         return f"controller stopped at t = {log.done * period:.3f} s: {error}"
     except KeyboardInterrupt:
         return f"interrupted at t = {log.done * period:.3f} s"
+
+
+def _quick_state_check(velocity_bound: np.ndarray):
+    """A test of (q, q̇) that passes only where ``_state_divergence`` finds nothing: q finite
+    (|q|² is finite) and |q̇| within half the smallest bound (|q̇|² ≤ (b_min/2)², which NaN
+    fails), one dot product each (no floating-point warning: ∞·∞ and NaN·NaN raise none).
+    It may fail where the state has not diverged (a fast joint): the exact check decides."""
+    speed2 = (0.5 * float(np.min(velocity_bound))) ** 2
+
+    def check(q: np.ndarray, v: np.ndarray) -> bool:
+        return math.isfinite(q @ q) and bool(v @ v <= speed2)
+
+    return check
 
 
 def simulate(

@@ -7,6 +7,10 @@ error (``reference_<task>``, ``value_<task>``, ``error_<task>``), whatever the t
 Two columns name a quantity rather than a task, for the summary and the figures: ``tooltip_ref``
 is the reference of the first task whose quantity is the tool tip's position, ``q_d`` that of
 the first task whose quantity is q (``tasks.Task.quantity``); NaN where the stack has none.
+
+The loop (``hqp.run``) writes the plant's side straight into the rows (``q``, ``qdot``,
+``tau_ext``, ``tooltip``, ``flange``) and the controller's with ``record_output``; what follows
+from other columns (``tooltip_ref``, ``q_d``, ``rcm_distance``) is filled in by ``arrays``.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .solver import LevelStatus
 from .state import TOOL_TIP
 
 if TYPE_CHECKING:
@@ -32,6 +37,20 @@ def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     ab = b - a
     s = min(max(float((p - a) @ ab / (ab @ ab)), 0.0), 1.0)
     return float(np.linalg.norm(p - (a + s * ab)))
+
+
+def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``segment_distance`` from point p to each segment [a_k, b_k] (rows of a and b) [m],
+    to the last bit: the row products are stacked matmuls, the same dot products as the
+    scalar version's (``einsum`` or ``norm(axis=1)`` would sum in another order)."""
+
+    def dots(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return (x[:, None, :] @ y[:, :, None])[:, 0, 0]
+
+    ab = b - a
+    s = np.clip(dots(p - a, ab) / dots(ab, ab), 0.0, 1.0)
+    r = p - (a + s[:, None] * ab)
+    return np.sqrt(dots(r, r))
 
 
 class RunLog:
@@ -67,11 +86,21 @@ class RunLog:
         for task in tasks:
             for kind in ("reference", "value", "error"):
                 self.columns[f"{kind}_{task.name}"] = np.zeros((ticks, task.dim))
-        # which task fills each quantity column (the first with that quantity)
+        # which task's reference fills each quantity column (the first with that quantity)
         self._quantity_task = {
-            column: next((i for i, t in enumerate(tasks) if t.quantity == quantity), None)
+            column: next((t.name for t in tasks if t.quantity == quantity), None)
             for column, quantity in QUANTITY_COLUMNS.items()
         }
+        c = self.columns
+        #: the plant's rows, written by the loop: q, q̇, τ_ext, the tool tip and the flange [m]
+        self.q, self.qdot, self.tau_ext = c["q"], c["qdot"], c["tau_ext"]
+        self.tooltip = c["tooltip"]
+        self.flange = np.zeros((ticks, 3))  # (for D; not a column)
+        self._t, self._tau_c, self._tau = c["t"], c["tau_c"], c["tau"]
+        self._clipped, self._ok, self._iterations = c["clipped"], c["solver_ok"], c["iterations"]
+        self._task_columns = [
+            (c[f"reference_{t.name}"], c[f"value_{t.name}"], c[f"error_{t.name}"]) for t in tasks
+        ]
         self.first_failure: str | None = None  # when and why the solver first reported not ok
         #: ticks completed: recorded, and the plant stepped with their torque (set by the loop)
         self.done = 0
@@ -86,28 +115,38 @@ class RunLog:
     ) -> None:
         """Tick k at time t [s]: the plant's (q, q̇, τ_ext), its (flange, tool tip) positions
         [m], and the controller's output."""
-        c = self.columns
-        c["t"][k] = t
-        c["q"][k], c["qdot"][k], c["tau_ext"][k] = measured
-        c["tau_c"][k], c["tau"][k] = out.tau_c, out.tau
-        flange, tip = plant_points
-        c["tooltip"][k] = tip
-        if self.trocar is not None:
-            c["rcm_distance"][k] = segment_distance(self.trocar, flange, tip)
-        for column, i in self._quantity_task.items():
-            if i is not None:
-                c[column][k] = out.terms[i].reference
-        for name, term in zip(self.names, out.terms, strict=True):
-            c[f"reference_{name}"][k] = term.reference
-            c[f"value_{name}"][k] = term.value
-            c[f"error_{name}"][k] = term.error
-        c["clipped"][k] = out.clipped
+        self.q[k], self.qdot[k], self.tau_ext[k] = measured
+        self.flange[k], self.tooltip[k] = plant_points
+        self.record_output(k, t, out)
+
+    def record_output(self, k: int, t: float, out: ControlOutput) -> None:
+        """Tick k at time t [s]: the controller's output (the plant's rows are written)."""
+        self._t[k] = t
+        self._tau_c[k] = out.tau_c
+        self._tau[k] = out.tau
+        for (reference, value, error), term in zip(self._task_columns, out.terms, strict=True):
+            reference[k] = term.reference
+            value[k] = term.value
+            error[k] = term.error
+        self._clipped[k] = out.clipped
         solution = out.solution
-        c["solver_ok"][k] = solution.ok
-        if not solution.ok and self.first_failure is None:
-            self.first_failure = f"t = {t:.3f} s: {solution.message or 'not ok'}"
-        c["iterations"][k] = solution.iterations
+        status = solution.status
+        # (all levels SOLVED is ok; counting them is cheaper than the general ``ok``)
+        if status.count(LevelStatus.SOLVED) != len(status) and not solution.ok:
+            self._ok[k] = False
+            if self.first_failure is None:
+                self.first_failure = f"t = {t:.3f} s: {solution.message or 'not ok'}"
+        if any(solution.iterations):  # (the row is zeros, as for every closed-form tick)
+            self._iterations[k] = solution.iterations
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The columns up to the last recorded tick."""
-        return {key: value[: self.done] for key, value in self.columns.items()}
+        """The columns up to the last recorded tick (the derived ones filled in here)."""
+        done, c = self.done, self.columns
+        for column, name in self._quantity_task.items():
+            if name is not None:
+                c[column][:done] = c[f"reference_{name}"][:done]
+        if self.trocar is not None:
+            c["rcm_distance"][:done] = segment_distances(
+                self.trocar, self.flange[:done], self.tooltip[:done]
+            )
+        return {key: value[:done] for key, value in c.items()}

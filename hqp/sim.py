@@ -2,7 +2,9 @@
 
 Timing: the controller runs every ``control_period`` (1 ms) on the measured (q, q̇) and its
 torque is held (zero-order hold) over the ``substeps = control_period / timestep`` physics
-steps in between, as on a real robot's fieldbus.
+steps in between, as on a real robot's fieldbus. Where no obstacle's control changes over a
+hold (no collision under way), the substeps are one ``mj_step(model, data, substeps)`` call:
+the same steps, without a return to Python between them.
 
 Collisions (``events``) are physical: a sphere of the operating room on a slide joint, driven
 by a position actuator — a spring of stiffness k [N/m] whose rest point moves along the approach
@@ -69,6 +71,15 @@ class Obstacle:
         return -RETREAT + s * (self.travel + RETREAT)  # letting go: back past the contact
 
 
+def _index(addresses: np.ndarray) -> slice | np.ndarray:
+    """A slice for consecutive addresses (indexing with it gives a view, not a gather copy),
+    else the addresses themselves."""
+    first = int(addresses[0]) if addresses.size else 0
+    if np.array_equal(addresses, np.arange(first, first + addresses.size)):
+        return slice(first, first + addresses.size)
+    return addresses
+
+
 class Plant:
     """The MuJoCo model of a scenario: robot, trocar marker, collision obstacles."""
 
@@ -114,6 +125,14 @@ class Plant:
         self.qpos_adr = np.array([m.joint(j).qposadr[0] for j in robot.joint_names])
         self.dof_adr = np.array([m.joint(j).dofadr[0] for j in robot.joint_names])
         self.robot_actuators = np.array([m.actuator(j).id for j in robot.joint_names])
+        self._qpos_index = _index(self.qpos_adr)
+        self._qvel_index = _index(self.dof_adr)
+        self._ctrl_index = _index(self.robot_actuators)
+        # the robot's qpos, qvel and ctrl as views where their addresses are consecutive
+        # (MjData's arrays stay where they are for its lifetime), else None: indexed each time
+        self._qpos = self._view(self.data.qpos, self._qpos_index)
+        self._qvel = self._view(self.data.qvel, self._qvel_index)
+        self._ctrl = self._view(self.data.ctrl, self._ctrl_index)
         self.robot_bodies = {m.body(b).id for b in robot.link_names}
         self.tool_tip_site = m.site("tool_tip").id
         self.obstacles = [
@@ -139,11 +158,25 @@ class Plant:
 
     @property
     def q(self) -> np.ndarray:
-        return self.data.qpos[self.qpos_adr].copy()
+        return self.data.qpos[self._qpos_index].copy()
 
     @property
     def qdot(self) -> np.ndarray:
-        return self.data.qvel[self.dof_adr].copy()
+        return self.data.qvel[self._qvel_index].copy()
+
+    def read_state(self, q: np.ndarray, qdot: np.ndarray) -> None:
+        """Write the robot's joint positions [rad] and velocities [rad/s] into q and qdot
+        (arrays of shape (nq,)): ``q`` and ``qdot`` without allocating."""
+        if self._qpos is not None and self._qvel is not None:
+            q[:] = self._qpos
+            qdot[:] = self._qvel
+        else:
+            q[:] = self.data.qpos[self._qpos_index]
+            qdot[:] = self.data.qvel[self._qvel_index]
+
+    @staticmethod
+    def _view(array: np.ndarray, index: slice | np.ndarray) -> np.ndarray | None:
+        return array[index] if isinstance(index, slice) else None
 
     # -- collisions ---------------------------------------------------------------------------
     def _place(self, ob: Obstacle) -> None:
@@ -208,9 +241,12 @@ class Plant:
             self.data.ctrl[ob.actuator] = ob.target(t) if ob.placed else 0.0
 
     def external_torque(self) -> np.ndarray:
-        """τ_ext [N m]: the joint torque the contacts with the scene exert on the robot."""
+        """τ_ext [N m]: the joint torque the contacts with the scene exert on the robot (zero
+        without contacts: ``data.ncon`` is 0)."""
         m, d = self.model, self.data
         tau = np.zeros(self.nq)
+        if not d.ncon:
+            return tau
         wrench = np.zeros(6)
         for i in range(d.ncon):
             c = d.contact[i]
@@ -239,12 +275,47 @@ class Plant:
         ]
 
     def step(self, tau_c: np.ndarray, substeps: int, t: float) -> None:
-        """Hold tau_c [N m] for ``substeps`` physics steps (zero-order hold)."""
-        self.data.ctrl[self.robot_actuators] = tau_c
+        """Hold tau_c [N m] for ``substeps`` physics steps (zero-order hold), from time t [s].
+
+        The obstacles are driven before each step, at t + k·dt; where that gives every
+        obstacle the same control at all the steps (``_held_controls``), the control is set
+        once and MuJoCo takes the steps in one call, which is the same computation."""
+        if self._ctrl is not None:
+            self._ctrl[:] = tau_c
+        else:
+            self.data.ctrl[self._ctrl_index] = tau_c
+        held = self._held_controls(t, substeps)
+        if held is not None:
+            for ob, value in zip(self.obstacles, held, strict=True):
+                self.data.ctrl[ob.actuator] = value
+            mujoco.mj_step(self.model, self.data, substeps)
+            return
         dt = self.model.opt.timestep
         for k in range(substeps):
             self.drive_obstacles(t + k * dt)
             mujoco.mj_step(self.model, self.data)
+
+    def _held_controls(self, t: float, substeps: int) -> list[float] | None:
+        """Each obstacle's control, if ``drive_obstacles`` would set the same one at every
+        step of a hold from time t [s] and place none; else None.
+
+        That is so for an obstacle not yet placed whose start is after the hold's last step
+        (control 0), and for one placed whose window ended by t (its target is then the
+        constant retreat); during the window its rest point moves, and it is driven step by
+        step."""
+        values: list[float] = []
+        if not self.obstacles:
+            return values
+        last = t + (substeps - 1) * self.model.opt.timestep  # (the loop's last step time)
+        for ob in self.obstacles:
+            e = ob.event
+            if not ob.placed and last < e.t_start:
+                values.append(0.0)
+            elif ob.placed and t >= e.t_end and t > e.t_start:
+                values.append(ob.target(t))
+            else:
+                return None
+        return values
 
     def tool_tip(self) -> np.ndarray:
         return self.data.site_xpos[self.tool_tip_site].copy()

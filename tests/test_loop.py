@@ -1,0 +1,186 @@
+"""The run loop (``hqp.run``) computes what a plain step-by-step loop computes, to the last bit.
+
+The loop takes shortcuts for speed: the physics steps of a hold in one MuJoCo call where no
+obstacle's control changes, the plant's state read straight into the log, a cheap test before
+the exact divergence checks, derived columns filled in at the end. The reference here takes
+none: fresh copies, the obstacles driven before every physics step, every column written on
+every tick. The runs are short, with the collision moved early so that they cover the contact's
+placement, ramps, hold and retreat.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import CONFIGS
+
+import hqp
+from hqp.compiled import load_core
+from hqp.run import DIVERGENCE_VELOCITY_FACTOR, _quick_state_check, _state_divergence, simulate
+from hqp.runlog import segment_distance, segment_distances
+from hqp.sim import Plant
+
+DURATION = 0.5  # [s]
+#: the collision, moved into the short run: placed at 0.1 s, pressing 0.15-0.25 s, gone at 0.3 s
+EARLY_CONTACT = {"t_start": 0.1, "t_end": 0.3, "ramp": 0.05}
+
+
+def _shortened(name: str, **controller) -> hqp.Scenario:
+    data = hqp.load_scenario(CONFIGS / name).model_dump()
+    data["events"] = [{**event, **EARLY_CONTACT} for event in data["events"]]
+    data["controller"].update(controller)
+    return hqp.parse_scenario(data, name)
+
+
+def reference_run(scenario: hqp.Scenario) -> dict[str, np.ndarray]:
+    """The closed loop, one physics step at a time, every quantity copied when measured."""
+    sim = scenario.simulation
+    robot = hqp.build_robot(scenario.robot)
+    plant = Plant(scenario, robot)
+    controller = hqp.build_controller(scenario, robot=robot)
+    plant.reset(*hqp.initial_state(scenario))
+    m, d = plant.model, plant.data
+    flange = m.site("flange").id
+    trocar = np.array(scenario.scene.trocar)
+    noise = sim.noise
+    rng = None if noise is None else np.random.default_rng(noise.seed)
+    rows: dict[str, list] = {key: [] for key in ("q", "qdot", "tau_c", "tau", "tau_ext")}
+    rows.update(tooltip=[], rcm_distance=[], clipped=[], iterations=[], solver_ok=[])
+    for name in controller.task_names:
+        rows[f"value_{name}"] = []
+    for k in range(round(DURATION / sim.control_period)):
+        t = k * sim.control_period
+        q, v = d.qpos[plant.qpos_adr].copy(), d.qvel[plant.dof_adr].copy()
+        tau_ext = np.zeros(robot.nq)
+        wrench, jacp = np.zeros(6), np.zeros((3, m.nv))
+        for i in range(d.ncon):  # (Plant.external_torque, written out)
+            c = d.contact[i]
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            if (b1 in plant.robot_bodies) == (b2 in plant.robot_bodies):
+                continue
+            mujoco.mj_contactForce(m, d, i, wrench)
+            f_world = c.frame.reshape(3, 3).T @ wrench[:3]
+            body, sign = (b1, -1.0) if b1 in plant.robot_bodies else (b2, 1.0)
+            mujoco.mj_jac(m, d, jacp, None, c.pos, body)
+            tau_ext += sign * jacp[:, plant.dof_adr].T @ f_world
+        q_seen, v_seen = q, v
+        if rng is not None:
+            q_seen = q + rng.normal(0.0, math.radians(noise.q_std_deg), q.size)
+            v_seen = v + rng.normal(0.0, math.radians(noise.qdot_std_deg_s), v.size)
+        out = controller.compute(t, q_seen, v_seen, tau_ext if controller.external else None)
+        tip, flange_position = d.site_xpos[plant.tool_tip_site].copy(), d.site_xpos[flange].copy()
+        for key, value in (("q", q), ("qdot", v), ("tau_c", out.tau_c), ("tau", out.tau)):
+            rows[key].append(np.array(value))
+        rows["tau_ext"].append(tau_ext)
+        rows["tooltip"].append(tip)
+        rows["rcm_distance"].append(segment_distance(trocar, flange_position, tip))
+        rows["clipped"].append(out.clipped)
+        rows["iterations"].append(list(out.solution.iterations))
+        rows["solver_ok"].append(out.solution.ok)
+        for name, term in zip(controller.task_names, out.terms, strict=True):
+            rows[f"value_{name}"].append(term.value.copy())
+        d.ctrl[plant.robot_actuators] = out.tau_c
+        for j in range(sim.substeps):
+            plant.drive_obstacles(t + j * sim.timestep)
+            mujoco.mj_step(m, d)
+    return {key: np.array(value) for key, value in rows.items()}
+
+
+CASES = {
+    "paper, python": ("paper.yaml", {"backend": "python"}),
+    "paper, compiled": ("paper.yaml", {"backend": "compiled"}),
+    "improved (observer), compiled": ("paper_improved.yaml", {"backend": "compiled"}),
+    "torque_limited (cascade)": ("torque_limited.yaml", {}),
+}
+
+
+@pytest.mark.parametrize("case", CASES, ids=list(CASES))
+def test_the_run_loop_gives_the_step_by_step_trajectory_bit_for_bit(case):
+    name, controller = CASES[case]
+    if controller.get("backend") == "compiled" and load_core() is None:
+        pytest.skip("hqp._core is not built")
+    scenario = _shortened(name, **controller)
+    run = simulate(scenario, duration=DURATION)
+    assert run.stable, run.stop_reason
+    reference = reference_run(scenario)
+    assert run.log["q"].shape == reference["q"].shape
+    assert np.abs(reference["tau_ext"]).max() > 1.0  # the contact was pressed and felt
+    for key, expected in reference.items():
+        np.testing.assert_array_equal(run.log[key], expected, err_msg=key)
+    np.testing.assert_array_equal(run.log["t"], np.arange(len(reference["q"])) * 1e-3)
+    assert run.summary["steps"] == len(reference["q"]) * scenario.simulation.substeps
+
+
+def test_a_noisy_run_gives_the_step_by_step_trajectory_bit_for_bit():
+    noise = {"q_std_deg": 0.01, "qdot_std_deg_s": 0.5, "seed": 3}
+    data = _shortened("paper_improved.yaml").model_dump()
+    data["simulation"]["noise"] = noise
+    scenario = hqp.parse_scenario(data, "noisy")
+    run = simulate(scenario, duration=DURATION)
+    reference = reference_run(scenario)
+    for key in ("q", "tau_c", "tau_ext", "tooltip"):
+        np.testing.assert_array_equal(run.log[key], reference[key], err_msg=key)
+
+
+def test_a_held_step_is_the_same_as_the_substeps_one_by_one():
+    """Plant.step in one MuJoCo call (no obstacle moving) or step by step: the same state."""
+    scenario = _shortened("paper.yaml")
+    robot = hqp.build_robot(scenario.robot)
+    plants = [Plant(scenario, robot) for _ in range(2)]
+    controller = hqp.build_controller(scenario, robot=robot)
+    q0, v0 = hqp.initial_state(scenario)
+    for plant in plants:
+        plant.reset(q0, v0)
+    fast, slow = plants
+    sim = scenario.simulation
+    held = 0
+    for k in range(400):  # over the whole contact window, and after it
+        t = k * sim.control_period
+        tau = controller(t, fast.q, fast.qdot)
+        held += fast._held_controls(t, sim.substeps) is not None
+        fast.step(tau, sim.substeps, t)
+        slow.data.ctrl[slow.robot_actuators] = tau
+        for j in range(sim.substeps):
+            slow.drive_obstacles(t + j * sim.timestep)
+            mujoco.mj_step(slow.model, slow.data)
+        for field in ("qpos", "qvel", "ctrl", "qacc", "site_xpos", "mocap_pos", "mocap_quat"):
+            np.testing.assert_array_equal(getattr(fast.data, field), getattr(slow.data, field))
+        assert fast.data.time == slow.data.time
+    assert 100 < held < 400  # both paths were taken: held before and after the window
+
+
+def test_the_batched_segment_distances_are_the_scalar_ones_to_the_last_bit():
+    rng = np.random.default_rng(0)
+    p = np.array([0.0, 0.5, 0.1])
+    a = p + rng.normal(0.0, 0.1, (2000, 3))
+    b = p + rng.normal(0.0, 0.1, (2000, 3))
+    b[:5] = a[:5]  # zero-length segments: NaN in both
+    b[5:10] = a[5:10] + 1e-9
+    with np.errstate(invalid="ignore"):  # (0/0 for the zero-length ones)
+        expected = [segment_distance(p, x, y) for x, y in zip(a, b, strict=True)]
+        np.testing.assert_array_equal(segment_distances(p, a, b), expected)
+
+
+def test_the_quick_state_check_passes_only_states_that_have_not_diverged(paper_scenario):
+    robot = hqp.build_robot(paper_scenario.robot)
+    plant = Plant(paper_scenario, robot)
+    plant.reset(*hqp.initial_state(paper_scenario))
+    bound = DIVERGENCE_VELOCITY_FACTOR * robot.velocity_limits
+    check = _quick_state_check(bound)
+    rng = np.random.default_rng(1)
+    passed = 0
+    for i in range(500):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        v = rng.uniform(-1.2, 1.2) * bound * rng.uniform(0.0, 1.0, robot.nq) ** 4
+        if i % 10 == 0:
+            (q if i % 20 else v)[rng.integers(robot.nq)] = [np.nan, np.inf, -np.inf][i % 3]
+        plant.data.qpos[plant.qpos_adr], plant.data.qvel[plant.dof_adr] = q, v
+        with np.errstate(all="raise"):  # (and it warns of nothing, NaN and inf included)
+            quick = check(q, v)
+        if quick:
+            passed += 1
+            assert _state_divergence(plant, 0.0, bound) is None
+    assert passed > 100
