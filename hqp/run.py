@@ -45,6 +45,8 @@ __all__ = [
 
 #: |q̇| above this many times the data sheet's velocity limit is taken as divergence
 DIVERGENCE_VELOCITY_FACTOR = 10.0
+#: the progress bar moves by this many ticks at a time (a call per tick costs ~1 % of a tick)
+BAR_TICKS = 100
 #: MuJoCo's warnings after which it has reset the simulation to its initial state (a NaN or a
 #: huge value in qpos, qvel or qacc): the run has diverged, whatever the state looks like now
 _RESET_WARNINGS = {
@@ -132,8 +134,9 @@ def _loop(
     w_qpos, w_qvel, w_qacc = (int(w) for w in _RESET_WARNINGS.values())
     data, sites = plant.data, plant.data.site_xpos
     flange, tip = plant.model.site("flange").id, plant.tool_tip_site
+    pair = sites[flange : tip + 1] if tip == flange + 1 else None  # (both in one view)
     compute, step, record = controller.compute, plant.step, log.record_output
-    Q, V, TAU_EXT, TIP, FLANGE = log.q, log.qdot, log.tau_ext, log.tooltip, log.flange
+    Q, V, TAU_EXT, POINTS = log.q, log.qdot, log.tau_ext, log.points
     try:
         for k in range(ticks):
             t = k * period
@@ -152,17 +155,22 @@ def _loop(
                 tau_ext[:] = plant.external_torque()
             q_seen, v_seen = noise(q, v) if noisy else (q, v)
             out = compute(t, q_seen, v_seen, tau_ext if external else None)
-            FLANGE[k] = sites[flange]
-            TIP[k] = sites[tip]
+            if pair is not None:
+                POINTS[k] = pair
+            else:
+                POINTS[k] = sites[flange], sites[tip]
             record(k, t, out)
             step(out.tau_c, substeps, t)
             log.done = k + 1
-            bar.update(1)
+            if not log.done % BAR_TICKS:
+                bar.update(BAR_TICKS)
         return _reset_divergence(plant, ticks * period) or "completed"
     except HqpError as error:
         return f"controller stopped at t = {log.done * period:.3f} s: {error}"
     except KeyboardInterrupt:
         return f"interrupted at t = {log.done * period:.3f} s"
+    finally:
+        bar.update(log.done % BAR_TICKS)
 
 
 def _quick_state_check(velocity_bound: np.ndarray):
@@ -173,7 +181,7 @@ def _quick_state_check(velocity_bound: np.ndarray):
     speed2 = (0.5 * float(np.min(velocity_bound))) ** 2
 
     def check(q: np.ndarray, v: np.ndarray) -> bool:
-        return math.isfinite(q @ q) and bool(v @ v <= speed2)
+        return math.isfinite(q.dot(q)) and bool(v.dot(v) <= speed2)
 
     return check
 

@@ -9,8 +9,11 @@ is the reference of the first task whose quantity is the tool tip's position, ``
 the first task whose quantity is q (``tasks.Task.quantity``); NaN where the stack has none.
 
 The loop (``hqp.run``) writes the plant's side straight into the rows (``q``, ``qdot``,
-``tau_ext``, ``tooltip``, ``flange``) and the controller's with ``record_output``; what follows
-from other columns (``tooltip_ref``, ``q_d``, ``rcm_distance``) is filled in by ``arrays``.
+``tau_ext``, ``points``: the flange and the tool tip) and the controller's with
+``record_output``; what follows from other columns (``tooltip_ref``, ``q_d``,
+``rcm_distance``) is filled in by ``arrays``. A compiled tick hands out the same terms every
+tick, views of one buffer (``hqp.compiled``): the log then copies that buffer once a tick and
+takes the task columns from it in ``arrays`` (``_TermBuffer``).
 """
 
 from __future__ import annotations
@@ -53,6 +56,57 @@ def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.sqrt(dots(r, r))
 
 
+def _logged(terms: Sequence) -> list[np.ndarray]:
+    """The arrays of ``terms`` the log keeps, in the order of its task columns."""
+    return [a for term in terms for a in (term.reference, term.value, term.error)]
+
+
+class _TermBuffer:
+    """The task columns of a run whose ticks return the same ``terms`` list each time, every
+    reference, value and error a 1-D view of one float64 buffer (a compiled tick's): one copy
+    of that buffer's span per tick (``rows``) instead of three per task."""
+
+    def __init__(self, terms: list, base: np.ndarray, offsets: list[int], ticks: int) -> None:
+        self.terms = terms  # (the list object itself: the same one means the same views)
+        self.arrays = _logged(terms)  # (``fill`` checks that they are still the terms')
+        sizes = [a.size for a in self.arrays]
+        self.lo = min(offsets)
+        hi = max(o + m for o, m in zip(offsets, sizes, strict=True))
+        self.source = base[self.lo : hi]
+        self.spans = [(o - self.lo, o - self.lo + m) for o, m in zip(offsets, sizes, strict=True)]
+        self.rows = np.zeros((ticks, hi - self.lo))
+        self.taken = np.zeros(ticks, dtype=bool)  # the ticks recorded in ``rows``
+
+    @classmethod
+    def of(cls, terms: list, ticks: int) -> _TermBuffer | None:
+        """The buffer of ``terms``, if all their logged arrays are views of one; else None."""
+        arrays = _logged(terms)
+        base = arrays[0].base if arrays else None
+        if not (isinstance(base, np.ndarray) and base.ndim == 1 and base.dtype == np.float64):
+            return None
+        start, offsets = base.ctypes.data, []
+        for a in arrays:
+            if a.base is not base or a.ndim != 1 or not a.flags.c_contiguous:
+                return None
+            offset, rest = divmod(a.ctypes.data - start, base.itemsize)
+            if rest or offset < 0 or offset + a.size > base.size:
+                return None
+            offsets.append(offset)
+        return cls(terms, base, offsets, ticks)
+
+    def fill(self, columns: list[np.ndarray], done: int) -> None:
+        """Write the ticks recorded here into ``columns`` (the task columns, in order)."""
+        if any(a is not b for a, b in zip(_logged(self.terms), self.arrays, strict=True)):
+            raise RuntimeError(
+                "the controller replaced its terms during the run: the buffered log lost them"
+            )
+        taken = np.flatnonzero(self.taken[:done])
+        if taken.size:
+            rows = self.rows[taken]
+            for column, (a, b) in zip(columns, self.spans, strict=True):
+                column[taken] = rows[:, a:b]
+
+
 class RunLog:
     """Arrays over the ``ticks`` control ticks of a run, filled by ``record``.
 
@@ -68,6 +122,8 @@ class RunLog:
     ) -> None:
         self.trocar = trocar
         self.names = [task.name for task in tasks]
+        #: the plant's flange and tool tip [m] per tick, written by the loop (one row a tick)
+        self.points = np.zeros((ticks, 2, 3))
         self.columns: dict[str, np.ndarray] = {
             "t": np.zeros(ticks),
             "q": np.zeros((ticks, n)),
@@ -75,7 +131,7 @@ class RunLog:
             "tau_c": np.zeros((ticks, n)),
             "tau": np.zeros((ticks, n)),
             "tau_ext": np.zeros((ticks, n)),
-            "tooltip": np.zeros((ticks, 3)),
+            "tooltip": self.points[:, 1],
             "tooltip_ref": np.full((ticks, 3), np.nan),
             "rcm_distance": np.full(ticks, np.nan),
             "q_d": np.full((ticks, n), np.nan),
@@ -92,15 +148,17 @@ class RunLog:
             for column, quantity in QUANTITY_COLUMNS.items()
         }
         c = self.columns
-        #: the plant's rows, written by the loop: q, q̇, τ_ext, the tool tip and the flange [m]
+        #: the plant's rows, written by the loop: q, q̇, τ_ext (and ``points``)
         self.q, self.qdot, self.tau_ext = c["q"], c["qdot"], c["tau_ext"]
-        self.tooltip = c["tooltip"]
-        self.flange = np.zeros((ticks, 3))  # (for D; not a column)
+        self.flange, self.tooltip = self.points[:, 0], self.points[:, 1]  # (the flange for D)
         self._t, self._tau_c, self._tau = c["t"], c["tau_c"], c["tau"]
         self._clipped, self._ok, self._iterations = c["clipped"], c["solver_ok"], c["iterations"]
         self._task_columns = [
             (c[f"reference_{t.name}"], c[f"value_{t.name}"], c[f"error_{t.name}"]) for t in tasks
         ]
+        self._ticks = ticks
+        self._buffer: _TermBuffer | None = None
+        self._buffer_tried = False  # (looked for once, at the first tick)
         self.first_failure: str | None = None  # when and why the solver first reported not ok
         #: ticks completed: recorded, and the plant stepped with their torque (set by the loop)
         self.done = 0
@@ -124,10 +182,18 @@ class RunLog:
         self._t[k] = t
         self._tau_c[k] = out.tau_c
         self._tau[k] = out.tau
-        for (reference, value, error), term in zip(self._task_columns, out.terms, strict=True):
-            reference[k] = term.reference
-            value[k] = term.value
-            error[k] = term.error
+        terms, buffer = out.terms, self._buffer
+        if buffer is not None and terms is buffer.terms:
+            buffer.rows[k] = buffer.source
+            buffer.taken[k] = True
+        else:
+            for (reference, value, error), term in zip(self._task_columns, terms, strict=True):
+                reference[k] = term.reference
+                value[k] = term.value
+                error[k] = term.error
+            if not self._buffer_tried:
+                self._buffer_tried = True
+                self._buffer = _TermBuffer.of(terms, self._ticks)
         self._clipped[k] = out.clipped
         solution = out.solution
         status = solution.status
@@ -142,6 +208,8 @@ class RunLog:
     def arrays(self) -> dict[str, np.ndarray]:
         """The columns up to the last recorded tick (the derived ones filled in here)."""
         done, c = self.done, self.columns
+        if self._buffer is not None:
+            self._buffer.fill([x for columns in self._task_columns for x in columns], done)
         for column, name in self._quantity_task.items():
             if name is not None:
                 c[column][:done] = c[f"reference_{name}"][:done]
@@ -149,4 +217,7 @@ class RunLog:
             c["rcm_distance"][:done] = segment_distances(
                 self.trocar, self.flange[:done], self.tooltip[:done]
             )
-        return {key: value[:done] for key, value in c.items()}
+        return {
+            key: np.ascontiguousarray(value[:done]) if key == "tooltip" else value[:done]
+            for key, value in c.items()
+        }

@@ -4,7 +4,10 @@ Timing: the controller runs every ``control_period`` (1 ms) on the measured (q, 
 torque is held (zero-order hold) over the ``substeps = control_period / timestep`` physics
 steps in between, as on a real robot's fieldbus. Where no obstacle's control changes over a
 hold (no collision under way), the substeps are one ``mj_step(model, data, substeps)`` call:
-the same steps, without a return to Python between them.
+the same steps, without a return to Python between them. Until the first obstacle is placed
+no contact is possible (the model's only collidable pairs are obstacle against robot, and an
+obstacle waits at ``PARKED``, out of reach; ``Plant`` checks both), and those steps skip
+MuJoCo's collision detection, which would find nothing: the same physics, ~20 % cheaper.
 
 Collisions (``events``) are physical: a sphere of the operating room on a slide joint, driven
 by a position actuator — a spring of stiffness k [N/m] whose rest point moves along the approach
@@ -30,9 +33,15 @@ from .config import CollisionEvent, Scenario
 OBSTACLE_MASS = 0.5  # [kg], the moving part of the environment
 APPROACH_GAP = 0.0005  # [m], clearance between obstacle and link when the obstacle is placed
 RETREAT = 0.05  # [m], how far the obstacle withdraws after the contact
+#: [m] where an obstacle waits until its event places it, out of the robot's reach
+PARKED = (0.0, 0.0, -10.0)
+#: [m] slack on a parked obstacle's position (its slide joint is at rest there)
+PARKED_SLACK = 1.0
 #: [m] a push whose line of action passes closer to the A1 axis than this (link 1, say) is
 #: mapped with this lever arm, so that k = k_e / r² stays finite
 MIN_LEVER_ARM = 0.05
+_NO_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+_TURNING = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_BALL))
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -101,7 +110,7 @@ class Plant:
         for i, event in enumerate(scenario.events):
             name = f"{event.name}_{i}"
             names.append(name)
-            base = spec.worldbody.add_body(name=f"{name}_base", mocap=True, pos=[0, 0, -10])
+            base = spec.worldbody.add_body(name=f"{name}_base", mocap=True, pos=PARKED)
             body = base.add_body(name=name, gravcomp=1.0)
             body.add_joint(name=f"{name}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
             body.add_geom(
@@ -146,6 +155,10 @@ class Plant:
             for name, event in zip(names, scenario.events, strict=True)
         ]
         self._jacp = np.zeros((3, m.nv))
+        self._first_start = min((ob.event.t_start for ob in self.obstacles), default=np.inf)
+        self._no_controls = [0.0] * len(self.obstacles)
+        #: whether the steps before any obstacle is placed may skip collision detection
+        self.contact_free_until_placed = self._contacts_need_a_placed_obstacle()
 
     # -- state --------------------------------------------------------------------------------
     def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
@@ -279,43 +292,115 @@ class Plant:
 
         The obstacles are driven before each step, at t + k·dt; where that gives every
         obstacle the same control at all the steps (``_held_controls``), the control is set
-        once and MuJoCo takes the steps in one call, which is the same computation."""
+        once and MuJoCo takes the steps in one call, which is the same computation; before
+        every obstacle's window, with none placed, without collision detection (see the
+        module's docstring)."""
         if self._ctrl is not None:
             self._ctrl[:] = tau_c
         else:
             self.data.ctrl[self._ctrl_index] = tau_c
         held = self._held_controls(t, substeps)
-        if held is not None:
-            for ob, value in zip(self.obstacles, held, strict=True):
-                self.data.ctrl[ob.actuator] = value
-            mujoco.mj_step(self.model, self.data, substeps)
+        if held is None:
+            dt = self.model.opt.timestep
+            for k in range(substeps):
+                self.drive_obstacles(t + k * dt)
+                mujoco.mj_step(self.model, self.data)
             return
-        dt = self.model.opt.timestep
-        for k in range(substeps):
-            self.drive_obstacles(t + k * dt)
-            mujoco.mj_step(self.model, self.data)
+        for ob, value in zip(self.obstacles, held, strict=True):
+            self.data.ctrl[ob.actuator] = value
+        if held is self._no_controls and self.contact_free_until_placed and self._none_placed():
+            opt = self.model.opt
+            flags = opt.disableflags
+            opt.disableflags = flags | _NO_CONTACT
+            try:
+                mujoco.mj_step(self.model, self.data, substeps)
+            finally:
+                opt.disableflags = flags
+        else:
+            mujoco.mj_step(self.model, self.data, substeps)
 
     def _held_controls(self, t: float, substeps: int) -> list[float] | None:
         """Each obstacle's control, if ``drive_obstacles`` would set the same one at every
-        step of a hold from time t [s] and place none; else None.
+        step of a hold from time t [s] and place none; else None. (``_no_controls`` itself
+        where the hold ends before every obstacle's window.)
 
-        That is so for an obstacle not yet placed whose start is after the hold's last step
-        (control 0), and for one placed whose window ended by t (its target is then the
-        constant retreat); during the window its rest point moves, and it is driven step by
-        step."""
-        values: list[float] = []
+        That is so for an obstacle whose start is after the hold's last step (its target
+        before the start is 0, placed or not; it is not placed before it), and for one placed
+        whose window ended by t (its target is then the constant retreat); during the window
+        its rest point moves, and it is driven step by step."""
         if not self.obstacles:
-            return values
+            return self._no_controls
         last = t + (substeps - 1) * self.model.opt.timestep  # (the loop's last step time)
+        if last < self._first_start:  # before every window
+            return self._no_controls
+        values = []
         for ob in self.obstacles:
             e = ob.event
-            if not ob.placed and last < e.t_start:
+            if last < e.t_start:
                 values.append(0.0)
-            elif ob.placed and t >= e.t_end and t > e.t_start:
+            elif ob.placed and t >= e.t_end:  # (t_end > t_start: the target is the retreat)
                 values.append(ob.target(t))
             else:
                 return None
         return values
+
+    def _none_placed(self) -> bool:
+        for ob in self.obstacles:
+            if ob.placed:
+                return False
+        return True
+
+    def _contacts_need_a_placed_obstacle(self) -> bool:
+        """Whether no contact is possible while every obstacle waits at ``PARKED``: then the
+        collision detection of those steps finds none, and may be skipped.
+
+        So when (1) every geom pair the contact filter (contype, conaffinity) lets through,
+        and every explicit pair, has exactly one obstacle geom, and (2) a parked obstacle's
+        geom lies farther from the world's origin than any other geom can reach. (2) is a
+        static bound: the sum of every other body's offset from its parent (plus twice each
+        hinge's or ball's anchor offset, about which it turns), plus the largest of a geom's
+        offset, bounding radius and margin; slide, free or mocap bodies (other than the
+        obstacles') or flexes make it False."""
+        m = self.model
+        mine = {ob.geom for ob in self.obstacles}
+        ours = np.array([g in mine for g in range(m.ngeom)])
+        contype, conaffinity = m.geom_contype, m.geom_conaffinity
+        collide = ((contype[:, None] & conaffinity[None, :]) != 0) | (
+            (contype[None, :] & conaffinity[:, None]) != 0
+        )
+        np.fill_diagonal(collide, False)  # (a geom does not touch itself)
+        if np.any(collide & (ours[:, None] == ours[None, :])):  # a pair with none, or two
+            return False
+        if any(ours[m.pair_geom1[i]] == ours[m.pair_geom2[i]] for i in range(m.npair)):
+            return False
+        if m.nflex:
+            return False
+        obstacle_bodies = {int(m.geom_bodyid[g]) for g in mine}
+        obstacle_bodies |= {int(m.body_parentid[b]) for b in obstacle_bodies}  # (the bases)
+        reach = 0.0
+        for b in range(1, m.nbody):
+            if b in obstacle_bodies:
+                continue
+            if m.body_mocapid[b] >= 0:
+                return False
+            reach += float(np.linalg.norm(m.body_pos[b]))
+            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+                if m.jnt_type[j] not in _TURNING:
+                    return False
+                reach += 2.0 * float(np.linalg.norm(m.jnt_pos[j]))
+        others = [g for g in range(m.ngeom) if not ours[g]]
+        reach += max(
+            (np.linalg.norm(m.geom_pos[g]) + m.geom_rbound[g] + m.geom_margin[g] for g in others),
+            default=0.0,
+        )
+        for g in mine:
+            body = m.geom_bodyid[g]
+            base = m.body_parentid[body]
+            extent = np.linalg.norm(m.body_pos[body]) + np.linalg.norm(m.geom_pos[g])
+            extent += m.geom_rbound[g] + m.geom_margin[g] + PARKED_SLACK
+            if np.linalg.norm(m.body_pos[base]) - extent <= reach:
+                return False
+        return True
 
     def tool_tip(self) -> np.ndarray:
         return self.data.site_xpos[self.tool_tip_site].copy()

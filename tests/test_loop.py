@@ -19,9 +19,12 @@ from conftest import CONFIGS
 
 import hqp
 from hqp.compiled import load_core
+from hqp.controller import ControlOutput
 from hqp.run import DIVERGENCE_VELOCITY_FACTOR, _quick_state_check, _state_divergence, simulate
-from hqp.runlog import segment_distance, segment_distances
+from hqp.runlog import RunLog, segment_distance, segment_distances
 from hqp.sim import Plant
+from hqp.solver import LevelStatus, Solution
+from tasks.base import TaskTerm
 
 DURATION = 0.5  # [s]
 #: the collision, moved into the short run: placed at 0.1 s, pressing 0.15-0.25 s, gone at 0.3 s
@@ -135,12 +138,15 @@ def test_a_held_step_is_the_same_as_the_substeps_one_by_one():
     for plant in plants:
         plant.reset(q0, v0)
     fast, slow = plants
+    assert fast.contact_free_until_placed
     sim = scenario.simulation
-    held = 0
+    held = contact_free = 0
     for k in range(400):  # over the whole contact window, and after it
         t = k * sim.control_period
         tau = controller(t, fast.q, fast.qdot)
-        held += fast._held_controls(t, sim.substeps) is not None
+        controls = fast._held_controls(t, sim.substeps)
+        held += controls is not None
+        contact_free += controls is fast._no_controls and fast._none_placed()
         fast.step(tau, sim.substeps, t)
         slow.data.ctrl[slow.robot_actuators] = tau
         for j in range(sim.substeps):
@@ -150,6 +156,29 @@ def test_a_held_step_is_the_same_as_the_substeps_one_by_one():
             np.testing.assert_array_equal(getattr(fast.data, field), getattr(slow.data, field))
         assert fast.data.time == slow.data.time
     assert 100 < held < 400  # both paths were taken: held before and after the window
+    assert contact_free == 100  # before the obstacle is placed at 0.1 s, without collisions
+
+
+def test_the_steps_skip_collision_detection_only_where_no_contact_is_possible(paper_scenario):
+    robot = hqp.build_robot(paper_scenario.robot)
+    plant = Plant(paper_scenario, robot)
+    m = plant.model
+    assert plant.contact_free_until_placed  # obstacle against robot only, parked 10 m down
+    (ob,) = plant.obstacles
+    base = m.body_parentid[m.geom_bodyid[ob.geom]]
+    m.body_pos[base] = [0.0, 0.0, -2.0]  # parked within what the arm could reach
+    assert not plant._contacts_need_a_placed_obstacle()
+    m.body_pos[base] = [0.0, 0.0, -10.0]
+    assert plant._contacts_need_a_placed_obstacle()
+    link = m.geom("link_2_collision").id
+    m.geom_conaffinity[link] = 1  # the arm's links could touch each other
+    assert not plant._contacts_need_a_placed_obstacle()
+    data = paper_scenario.model_dump()
+    data["events"] = [data["events"][0], {**data["events"][0], "link": "link_5"}]
+    plant = Plant(hqp.parse_scenario(data, "two obstacles"), robot)
+    assert plant.contact_free_until_placed
+    plant.model.geom_contype[plant.obstacles[0].geom] = 1  # the two, parked at one point, touch
+    assert not plant._contacts_need_a_placed_obstacle()
 
 
 def test_the_batched_segment_distances_are_the_scalar_ones_to_the_last_bit():
@@ -184,3 +213,41 @@ def test_the_quick_state_check_passes_only_states_that_have_not_diverged(paper_s
             passed += 1
             assert _state_divergence(plant, 0.0, bound) is None
     assert passed > 100
+
+
+def test_a_log_of_terms_that_are_views_of_one_buffer_is_the_log_of_their_copies(paper_scenario):
+    """What a compiled tick hands out (the same terms each tick, views of one buffer) is
+    logged from one copy of the buffer a tick: the same columns as three copies per task."""
+    tasks = hqp.build_controller(paper_scenario).tasks
+    n, ticks = 7, 50
+    buffer = np.zeros(4 + sum(4 * task.dim for task in tasks))
+    terms, k = [], 4
+    for task in tasks:
+        m = task.dim
+        views = [buffer[k + i * m : k + (i + 1) * m] for i in range(4)]  # F, error, ref, value
+        terms.append(TaskTerm(np.zeros((m, n)), *views))
+        k += 4 * m
+    fast, slow = (RunLog(ticks, n, tasks, None) for _ in "ab")
+    rng = np.random.default_rng(2)
+    solution = Solution(np.zeros(n), status=[LevelStatus.SOLVED] * 3, iterations=[0] * 3)
+    for k in range(ticks - 5):  # (not every tick: the rest stays as preallocated)
+        buffer[:] = rng.normal(size=buffer.size)
+        out = ControlOutput(
+            rng.normal(size=n), rng.normal(size=n), np.zeros(n), terms, solution, False
+        )
+        fast.record_output(k, k * 1e-3, out)
+        copies = [
+            TaskTerm(t.J, t.F, t.error.copy(), t.reference.copy(), t.value.copy()) for t in terms
+        ]
+        slow.record_output(
+            k, k * 1e-3, ControlOutput(out.tau_c, out.tau, out.h, copies, solution, False)
+        )
+        fast.done = slow.done = k + 1
+    assert fast._buffer is not None and slow._buffer is None
+    a, b = fast.arrays(), slow.arrays()
+    for key in b:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    t = terms[1]  # the list now holds a term that is not a view of the buffer: refused
+    terms[1] = TaskTerm(t.J, t.F, t.error, t.reference, t.value.copy())
+    with pytest.raises(RuntimeError, match="replaced its terms"):
+        fast.arrays()
