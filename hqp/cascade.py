@@ -91,6 +91,15 @@ MAX_ITER_IN = 20
 #: fraction of max(‖b‖∞, 1).
 SATURATION_TOL = 1e-6
 
+#: ProxSuite's factorisation of each level's KKT system. Its default for these sizes
+#: (PrimalDualLDLT, updated row by row as the active set changes) took a median of 400-450
+#: Newton steps per tick at random binding states, against 21-35 for PrimalLDLT (refactorised
+#: each step: cheap at n = 7), which also left fewer levels unsolved (18 against 25 of 300
+#: ticks with limits at 10 %) and took 2.3 ms a tick against 6.2 ms; the shipped scenarios'
+#: results are the same to the digit (the polish makes each level exact). Its row updates
+#: also read out of bounds in C++ on one level sequence (an Eigen assertion in a debug build).
+DENSE_BACKEND = proxqp.dense.DenseBackend.PrimalLDLT
+_DENSE = proxqp.dense.HessianType.Dense
 _IG = proxqp.InitialGuess
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 
@@ -185,7 +194,7 @@ class CascadeQPSolver:
         shape = (problem.n_var, problem.A.shape[0], problem.n_in)
         qp = self._qps[i]
         if qp is None or self._shapes[i] != shape:
-            qp = proxqp.dense.QP(*shape, self.limits is not None)
+            qp = proxqp.dense.QP(*shape, self.limits is not None, _DENSE, DENSE_BACKEND)
             s = qp.settings
             s.eps_rel, s.max_iter_in, s.verbose = 0.0, MAX_ITER_IN, False
             # Each level QP is feasible and strictly convex (module docstring), so a certificate
@@ -275,8 +284,7 @@ class CascadeQPSolver:
     def _solve(self, i: int, problem: LevelProblem | None, lo, hi) -> _LevelResult:
         """Level i's δ: the closed form where it meets every constraint, else ProxSuite's."""
         if problem is None:
-            note = f"level {i + 1} not solved: non-finite J, F, acceleration or bound"
-            return _LevelResult(None, LevelStatus.INVALID_INPUT, note=note)
+            return _LevelResult(None, LevelStatus.INVALID_INPUT, note=invalid_note(i))
         if problem.free_is_feasible():
             # the unlimited optimum meets every constraint: it is the QP's exact solution (the
             # constraints only remove points), so ProxSuite is not needed this tick; its next
@@ -309,10 +317,7 @@ class CascadeQPSolver:
         excess = max(float(np.max(problem.l - a)), float(np.max(a - problem.u)), 0.0)
         retry.iterations += failed.iterations
         retry.status = LevelStatus.SATURATED
-        retry.note = (
-            "level 1: the torque limits and the joint limits are incompatible: the joint-"
-            f"acceleration bounds widened by up to {excess:.3g} rad/s²"
-        )
+        retry.note = widened_note(excess)
         return retry
 
     def _solve_level(self, i: int, problem: LevelProblem, eps: float) -> _LevelResult:
@@ -321,7 +326,10 @@ class CascadeQPSolver:
         ``cleanup`` (without it a failed warm attempt fails the cold solve as well).
         WARM_START_WITH_PREVIOUS_RESULT needs a few Newton steps where the problem moves
         little between ticks, but can stall where it jumps; box duals cannot be passed as a
-        warm start."""
+        warm start. After each attempt the active-set polish (``hqp.polish``) makes the answer
+        the exact KKT point where its active set settles; it also accepts a stalled attempt's
+        answer when that makes it the certified optimum (feasible, multipliers of the right
+        signs), so the cold retry runs only where it does not."""
         qp = self._qp(i, problem)
         args = problem.qp_arrays()
         qp.settings.eps_abs = eps
@@ -343,11 +351,24 @@ class CascadeQPSolver:
             its, status = its + int(info.iter), info.status.name
             self._warm[i] = info.status == _SOLVED and bool(np.all(np.isfinite(x)))
             residuals = float(info.pri_res), float(info.dua_res)
-            if self._warm[i]:
-                exact = polish(args, problem.rank, x)  # the KKT point, where it settles
+            if not np.all(np.isfinite(x)):
+                continue
+            # the KKT point, where the active set settles: from a converged answer a refinement;
+            # from a stalled one (its iteration budget spent) still the exact optimum, certified
+            # by the KKT conditions, so that the cold retry is needed only where that fails
+            exact = polish(args, problem.rank, x)
+            if self._warm[i] or exact is not None:
                 delta, slack = problem.split(x if exact is None else exact)
                 return _LevelResult(delta, LevelStatus.SOLVED, its, *residuals, slack=slack)
-        note = f"level {i + 1} not solved: ProxSuite {status} after {its} it"
+        if i > 0 and problem.slack is None:
+            # δ = 0 is feasible below level 1 (the rows are widened to contain it), and where the
+            # limits pin joints at zero it can be the only feasible point, the vertex ProxSuite
+            # stalls at: the polish from there
+            exact = polish(args, problem.rank, np.zeros(problem.n_var))
+            if exact is not None:
+                delta, slack = problem.split(exact)
+                return _LevelResult(delta, LevelStatus.SOLVED, its, *residuals, slack=slack)
+        note = not_converged_note(i, status, its)
         return _LevelResult(None, LevelStatus.NOT_CONVERGED, its, *residuals, note=note)
 
 
@@ -358,12 +379,11 @@ def _saturation(i: int, problem: LevelProblem, result: _LevelResult, lo, hi) -> 
     if problem.slack is not None:
         slack = result.slack if result.slack is not None else np.zeros(0)
         if slack.size and slack.max() > SATURATION_TOL * max(np.abs(problem.slack.b).max(), 1.0):
-            note = f"level {i + 1} saturated: its bound is missed by up to {slack.max():.3g}"
-            return LevelStatus.SATURATED, note
+            return LevelStatus.SATURATED, missed_bound_note(i, slack.max())
         return LevelStatus.SOLVED, ""
     change = result.delta - problem.free
     if np.abs(change).max() > SATURATION_TOL * max(np.abs(problem.free).max(), 1.0):
-        return LevelStatus.SATURATED, _saturation_note(i, change, lo, hi)
+        return LevelStatus.SATURATED, saturation_note(i, np.abs(change).max(), lo, hi)
     return LevelStatus.SOLVED, ""
 
 
@@ -383,7 +403,7 @@ def _solution(tau: np.ndarray, results: list[_LevelResult], dropped: list[int]) 
 
 def _invalid_dynamics(n: int, levels: int) -> Solution:
     status = [LevelStatus.INVALID_INPUT] + [LevelStatus.SKIPPED] * (levels - 1)
-    message = "level 1 not solved: non-finite dynamics (M⁻¹, its factor or ĥ)"
+    message = INVALID_DYNAMICS_NOTE
     zeros = [0] * levels
     return Solution(
         np.zeros(n), [np.zeros(n) for _ in range(levels)], status, zeros,
@@ -391,9 +411,35 @@ def _invalid_dynamics(n: int, levels: int) -> Solution:
     )  # fmt: skip
 
 
-def _saturation_note(i: int, change: np.ndarray, lo, hi) -> str:
-    """How much the limits moved level i's torque; at level 1, also where ĥ alone is outside."""
-    note = f"level {i + 1} saturated: the limits move its torque by {np.abs(change).max():.3g} N m"
+# The levels' notes, one function each: the compiled cascade (hqp.compiled) writes its notes
+# with these too.
+
+INVALID_DYNAMICS_NOTE = "level 1 not solved: non-finite dynamics (M⁻¹, its factor or ĥ)"
+
+
+def invalid_note(i: int) -> str:
+    return f"level {i + 1} not solved: non-finite J, F, acceleration or bound"
+
+
+def not_converged_note(i: int, status: str, iterations: int) -> str:
+    return f"level {i + 1} not solved: ProxSuite {status} after {iterations} it"
+
+
+def missed_bound_note(i: int, slack: float) -> str:
+    return f"level {i + 1} saturated: its bound is missed by up to {slack:.3g}"
+
+
+def widened_note(excess: float) -> str:
+    return (
+        "level 1: the torque limits and the joint limits are incompatible: the joint-"
+        f"acceleration bounds widened by up to {excess:.3g} rad/s²"
+    )
+
+
+def saturation_note(i: int, change: float, lo, hi) -> str:
+    """How much (``change`` [N m]) the limits moved level i's torque; at level 1, also where ĥ
+    alone is outside (``lo``, ``hi``: the box on τ, τ_min − ĥ and τ_max − ĥ)."""
+    note = f"level {i + 1} saturated: the limits move its torque by {change:.3g} N m"
     if lo is None or hi is None:
         return note
     outside = np.maximum(lo, -hi)  # (n,) [N m], > 0 where ĥ alone is outside a limit

@@ -10,12 +10,14 @@ its tasks' gains and references; its flags), so the two compute the same thing, 
 What the compiled tick covers so far (``unsupported`` says why a controller is not covered, and
 ``hqp.build`` then runs it wholly in Python, with a one-line notice):
 
-- the ``projector`` solver (not yet the cascade);
+- both solvers: the ``projector``, and the ``cascade_qp`` (ProxSuite's dense QP in C++, one per
+  level and shape, allocated once; the torque box, the joint limits, inequality levels, the
+  active-set polish, the warm and cold solves, the statuses and their messages);
 - the task types ``rcm`` (both forms), ``cartesian_impedance`` (every point reference, the
   feed-forward, references set online), ``joint_compliance`` (every posture reference),
   ``joint_limit_avoidance``, ``tool_roll`` and the virtual fixtures ``plane_fixture``,
   ``sphere_fixture`` and ``rcm_tolerance`` (as the projector runs them: an equality while
-  active; their exact rows, ``TaskTerm.bound``, are for the cascade and not computed);
+  active; the cascade keeps their exact rows, ``TaskTerm.bound``);
 - gravity, Coriolis and known joint friction in ĥ, and the external-torque compensation
   (the momentum observer or the low-passed sensor, ``hqp.disturbance``).
 
@@ -35,6 +37,24 @@ from .solver import LevelStatus, Solution
 
 if TYPE_CHECKING:
     from .controller import Controller, ControlOutput
+
+
+#: per level, the doubles after ``dropped`` in the buffer (tick.hpp's ``Tick::write``)
+LEVEL_FIELDS = 6
+#: cascade.hpp's LevelStatus, in its order
+_STATUSES = [
+    LevelStatus.SOLVED, LevelStatus.SATURATED, LevelStatus.NOT_CONVERGED,
+    LevelStatus.INVALID_INPUT, LevelStatus.SKIPPED,
+]  # fmt: skip
+
+
+def _proxsuite_statuses() -> list[str]:
+    from proxsuite import proxqp
+
+    return list(proxqp.QPSolverOutput.__members__)  # (in the C++ enum's order)
+
+
+_PROXSUITE_STATUS = _proxsuite_statuses()
 
 
 def load_core():
@@ -63,8 +83,18 @@ def unsupported(controller: Controller) -> str | None:
     )  # fmt: skip
     if load_core() is None:
         return "the compiled module hqp._core is not built"
-    if controller.solver.name != "projector":
-        return f"the {controller.solver.name} solver has no compiled version yet"
+    from .cascade import CascadeQPSolver
+    from .projector import ProjectorSolver
+
+    solver = controller.solver
+    if type(solver) not in (ProjectorSolver, CascadeQPSolver):
+        return f"the {solver.name} solver has no compiled version yet"
+    if isinstance(solver, CascadeQPSolver):
+        box, limits = solver.limits, controller.limits
+        if box is None or not (
+            np.array_equal(box.lower, limits.lower) and np.array_equal(box.upper, limits.upper)
+        ):
+            return "a cascade whose torque box is not the controller's has no compiled version"
     for task in controller.tasks:
         if type(task) not in covered:
             return f"task {task.name!r} ({type(task).__name__}) has no compiled version yet"
@@ -192,6 +222,19 @@ class CompiledTick:
                 )  # fmt: skip
             else:  # (``unsupported`` said so already)
                 raise ControllerError(f"task {task.name!r} has no compiled version")
+        from .cascade import CascadeQPSolver
+
+        solver = controller.solver
+        if isinstance(solver, CascadeQPSolver):
+            self.tick.set_cascade(
+                solver.rank_tol, solver.max_iter, solver.eps_abs, solver.task_weight
+            )
+            if controller.joint_limits is not None:
+                jl = controller.joint_limits
+                self.tick.set_joint_limits(
+                    jl.q_lower, jl.q_upper, jl.velocity, jl.deceleration, jl.period
+                )
+        self.cascade = isinstance(solver, CascadeQPSolver)
         if controller.ranges is not None:
             r = controller.ranges
             self.tick.set_ranges(
@@ -212,6 +255,8 @@ class CompiledTick:
         tick's output hands out (hqp._core's ``Tick.write`` gives the layout)."""
         from tasks.base import TaskTerm
 
+        from .solver import TaskBound
+
         n = controller.state.n
         self.out = np.zeros(self.tick.output_size)
         out, k = self.out, 0
@@ -226,7 +271,7 @@ class CompiledTick:
         self._tau_c, self._tau, self._h = take(n), take(n), take(n)
         self._clipped = 3 * n
         k += 1
-        self.terms, levels, self._dropped = [], [], []
+        self.terms, levels, self._dropped, self._level_fields = [], [], [], []
         for task in controller.tasks:
             m = task.dim
             value, reference, error, F = take(m), take(m), take(m), take(m)
@@ -237,8 +282,15 @@ class CompiledTick:
             levels.append(take(n))
             self._dropped.append(k)
             k += 1
+            self._level_fields.append(k)
+            k += LEVEL_FIELDS
+            bound = None
+            if task.is_inequality:
+                bound = TaskBound(take(m * n, (m, n)), take(m))
             self.terms.append(
-                TaskTerm(J, F, error, reference, value, acceleration if has_acceleration else None)
+                TaskTerm(
+                    J, F, error, reference, value, acceleration if has_acceleration else None, bound
+                )
             )
         assert k == out.size
         levels_count = len(levels)
@@ -272,17 +324,50 @@ class CompiledTick:
             accepted = False
         except (ValueError, RuntimeError) as error:
             raise ControllerError(
-                f"the compiled projector failed at t = {t:.4f} s: {error}"
+                f"the compiled {self.controller.solver.name} failed at t = {t:.4f} s: {error}"
             ) from error
         if not accepted:
             self._refuse(q, qdot, tau_ext)
         out = self.out
         solution = self.solution
         solution.rank_dropped[:] = [int(out[i]) for i in self._dropped]
+        if self.cascade:
+            self._cascade_solution(solution)
         return self._output(
             self._tau_c.copy(), self._tau.copy(), self._h.copy(), self.terms, solution,
             bool(out[self._clipped]),
         )  # fmt: skip
+
+    def _cascade_solution(self, solution: Solution) -> None:
+        """The cascade's per-level statuses, counts and message, from the buffer."""
+        out, notes = self.out, []
+        for i, k in enumerate(self._level_fields):
+            status, iterations, primal, dual, note, value = out[k : k + LEVEL_FIELDS]
+            solution.status[i] = _STATUSES[int(status)]
+            solution.iterations[i] = int(iterations)
+            solution.primal_residuals[i] = float(primal)
+            solution.dual_residuals[i] = float(dual)
+            if note:
+                notes.append(self._note(i, int(note), float(value), int(iterations)))
+        solution.message = "; ".join(notes)
+
+    def _note(self, i: int, kind: int, value: float, iterations: int) -> str:
+        """Level i's message, in the Python cascade's words (cascade.hpp's ``Note``)."""
+        from . import cascade
+
+        if kind == 1:
+            return cascade.invalid_note(i)
+        if kind == 2:
+            return cascade.not_converged_note(i, _PROXSUITE_STATUS[int(value)], iterations)
+        if kind == 3:
+            limits = self.controller.limits
+            lo, hi = limits.lower - self._h, limits.upper - self._h
+            return cascade.saturation_note(i, value, lo, hi)
+        if kind == 4:
+            return cascade.missed_bound_note(i, value)
+        if kind == 5:
+            return cascade.widened_note(value)
+        return cascade.INVALID_DYNAMICS_NOTE
 
     @property
     def estimate(self) -> np.ndarray | None:

@@ -15,8 +15,12 @@ convention, P x + c + Aᵀy + Cᵀz = 0). ``polish`` starts from the rows x touc
 with the most wrong multiplier or adds the most violated one, for at most ``MAX_CHANGES``
 steps. At a degenerate vertex (more active rows than variables: δ = 0 pinned by the box and
 the equalities) the least-norm multipliers may have wrong signs while others do not: bounded
-least squares on the multipliers decides there. It returns None (keep ProxSuite's answer) if
-the active set does not settle: then nothing is claimed beyond ProxSuite's tolerance.
+least squares on the multipliers decides there. Where the active rows contradict each other
+(rows that only touch their bounds), the one farthest from its bound is freed. It returns None
+(keep ProxSuite's answer) if the active set does not settle: then nothing is claimed beyond
+ProxSuite's tolerance. The point it returns is feasible to rounding, meets the active rows to
+rounding, and has multipliers of the right signs: the certified optimum, whatever point it
+started from (the cascade also uses it to finish a level whose ProxSuite solve stalled).
 """
 
 from __future__ import annotations
@@ -25,8 +29,12 @@ import numpy as np
 
 #: a row within this fraction of (1 + |bound|) of a bound starts in the active set
 ACTIVE_TOL = 1e-6
-#: the polished point may leave a constraint by this fraction of (1 + |bound|) (rounding)
-FEASIBILITY_TOL = 1e-9
+#: the polished point may leave a constraint by this fraction of (1 + |bound| + the size of the
+#: row's terms): rounding only. A looser tolerance let a row at its bound stay inactive 1e-10
+#: beyond it, which moved the other joints' torques by 5e-7 N m through the equalities.
+FEASIBILITY_TOL = 1e-12
+#: singular values of the active rows below this fraction of the largest count as dependent
+RANK_TOL = 1e-12
 #: how many rows may enter or leave the active set before the polish gives up
 MAX_CHANGES = 8
 
@@ -54,20 +62,23 @@ def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
     # the active set: +1 at the upper bound, −1 at the lower one, 0 free
     side = _touching(G @ x, lo, hi, ACTIVE_TOL)
     side[fixed] = 1
+    first_box = G.shape[0] - (N if box else 0)  # variable j's box is row first_box + j
+    point = x  # where the active rows were last chosen
     for _ in range(MAX_CHANGES + 1):
         active = np.flatnonzero(side)
-        E = np.vstack([E0, G[active]])
-        e = np.concatenate([e0, np.where(side[active] > 0, hi[active], lo[active])])
-        m = E.shape[0]
-        K = np.block([[P, E.T], [E, np.zeros((m, m))]])
-        rhs = np.concatenate([-c, e])
-        # least squares: active rows may depend on each other or on A's (a pinned joint, a
-        # row in the span of the equalities); x is still unique (P is positive definite),
-        # the multipliers are then the least-norm ones
-        solution = np.linalg.lstsq(K, rhs, rcond=None)[0]
-        if np.abs(K @ solution - rhs).max() > 1e-9 * (1.0 + np.abs(rhs).max()):
-            return None  # inconsistent: the active rows cannot all hold
-        x_new, multipliers = solution[:N], solution[N + E0.shape[0] :]
+        solved = _kkt(P, c, E0, e0, G, lo, hi, side, active, first_box)
+        if solved is None:
+            # the active rows cannot all hold (rows that only touch their bounds near a
+            # degenerate vertex): free the one farthest from its bound at the last point
+            free = active[~fixed[active]]
+            if not free.size:
+                return None
+            g = G[free] @ point
+            gap = np.where(side[free] > 0, hi[free] - g, g - lo[free])
+            side[free[int(np.argmax(gap / (1.0 + np.abs(g))))]] = 0
+            continue
+        x_new, multipliers = solved
+        point = x_new
         scale = 1.0 + np.abs(multipliers).max(initial=0.0)
         wrong = -side[active] * multipliers  # > 0 where a multiplier has the wrong sign
         wrong[fixed[active]] = -np.inf
@@ -81,8 +92,10 @@ def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
             side[active[int(np.argmax(wrong))]] = 0
             continue
         g = G @ x_new
-        # each side relative to its own bound (the other may be "infinite", 1e30)
-        over = np.maximum((g - hi) / (1.0 + np.abs(hi)), (lo - g) / (1.0 + np.abs(lo)))
+        # each side relative to its own bound (the other may be "infinite", 1e30) and to the
+        # size of the row's terms, the scale of its rounding error
+        size = 1.0 + np.abs(G) @ np.abs(x_new)
+        over = np.maximum((g - hi) / (size + np.abs(hi)), (lo - g) / (size + np.abs(lo)))
         over[active] = -np.inf
         k = int(np.argmax(over))
         if over[k] > FEASIBILITY_TOL:
@@ -90,6 +103,57 @@ def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
             continue
         return x_new
     return None
+
+
+def _kkt(P, c, E0, e0, G, lo, hi, side, active, first_box):
+    """(x, the active rows' multipliers) of the KKT system with the active rows as equalities,
+    or None if the active rows cannot all hold.
+
+    The active box rows fix their variables exactly at their bounds and are eliminated: near a
+    vertex the whole KKT matrix can be ill-conditioned (cond 1e10 measured), and solving it
+    whole left a bound 1e-10 off, which moved other variables by 5e-7 through the equalities.
+    The other active rows E x = e are then solved by a null-space method: a particular solution
+    (to rounding, or the rows contradict each other: e.g. more rows than variables at a vertex,
+    where least squares would return a compromise that holds none of them), then the objective
+    over E's null space; x is unique where P is positive definite on it. Where the rows depend
+    on each other the multipliers are the least-norm ones."""
+    N = P.shape[0]
+    value = np.where(side[active] > 0, hi[active], lo[active])
+    at_box = active >= first_box
+    fixed_vars = active[at_box] - first_box
+    free = np.ones(N, dtype=bool)
+    free[fixed_vars] = False
+    x = np.zeros(N)
+    x[fixed_vars] = value[at_box]
+    E = np.vstack([E0, G[active[~at_box]]])  # the equalities and the active general rows
+    e = np.concatenate([e0, value[~at_box]]) - E[:, ~free] @ x[~free]
+    Ef = E[:, free]
+    Pf = P[np.ix_(free, free)]
+    cf = c[free] + P[np.ix_(free, ~free)] @ x[~free]  # (n_f,) the linear term on the free ones
+    U, sigma, Vt = np.linalg.svd(Ef)  # (full: Vt's last rows span the null space)
+    r = int(np.sum(sigma > RANK_TOL * sigma[0])) if sigma.size and sigma[0] > 0.0 else 0
+    xf = Vt[:r].T @ ((U[:, :r].T @ e) / sigma[:r])
+    held = 1e-12 * (1.0 + np.abs(Ef) @ np.abs(xf) + np.abs(e))
+    if np.any(np.abs(Ef @ xf - e) > held):
+        return None
+    Z = Vt[r:].T  # (n_f, n_f − r)
+    if Z.shape[1]:
+        # (least squares: P is only semidefinite on an inequality level's slack whose row
+        # has no inertia, J = 0)
+        reduced = Z.T @ Pf @ Z
+        xf = xf + Z @ np.linalg.lstsq(reduced, -(Z.T @ (Pf @ xf + cf)), rcond=None)[0]
+    gradient = Pf @ xf + cf
+    y = -(U[:, :r] @ ((Vt[:r] @ gradient) / sigma[:r]))  # Efᵀ y = −gradient, least norm
+    if np.abs(Ef.T @ y + gradient).max(initial=0.0) > 1e-9 * (
+        1.0 + np.abs(gradient).max(initial=0.0)
+    ):
+        return None
+    x[free] = xf
+    multipliers = np.zeros(active.size)
+    multipliers[~at_box] = y[E0.shape[0] :]
+    # a box row's multiplier balances the gradient of its variable
+    multipliers[at_box] = -(P @ x + c + E.T @ y)[fixed_vars]
+    return x, multipliers
 
 
 def _touching(g: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float) -> np.ndarray:

@@ -451,7 +451,11 @@ def test_non_finite_dynamics_give_zero_torque_and_say_so():
     np.testing.assert_array_equal(sol.tau, 0.0)
 
 
-def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within_limits():
+def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within_limits(
+    monkeypatch,
+):
+    # one ProxSuite iteration, and no polish to certify its answer or rescue it
+    monkeypatch.setattr("hqp.cascade.polish", lambda arrays, rank, x: None)
     failures = 0
     for dims, terms, dyn, limits in binding_problems(405, 60):
         sol = CascadeQPSolver(dims, limits, max_iter=1).solve(terms, dyn)

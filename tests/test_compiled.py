@@ -18,6 +18,7 @@ import hqp
 from hqp.build import build_controller, build_robot, initial_state
 from hqp.compiled import load_core, unsupported
 from hqp.errors import MeasurementError
+from hqp.solver import LevelStatus
 
 pytestmark = pytest.mark.skipif(load_core() is None, reason="hqp._core is not built")
 
@@ -164,9 +165,77 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
         assert clipped >= STATES // 2, clipped
 
 
+JOINT_LIMITS = {"position_margin_deg": 2.0, "velocity_margin": 0.1, "deceleration_deg_s2": 500.0}
+#: the cascade's variants: the projector's, and with joint limits and the task objective
+CASCADE_VARIANTS = {
+    **{name: {**changes, "controller.solver": "cascade_qp"} for name, changes in VARIANTS.items()},
+    "joint_limits": {"controller.solver": "cascade_qp", "controller.joint_limits": JOINT_LIMITS},
+    "joint_limits_task_objective_fixtures": {
+        **VARIANTS["fixtures"], "controller.solver": "cascade_qp",
+        "controller.joint_limits": JOINT_LIMITS, "controller.qp": {"objective": "task"},
+    },
+    "joint_limits_binding_torque_observer": {
+        **VARIANTS["observer"], "controller.solver": "cascade_qp",
+        "controller.joint_limits": JOINT_LIMITS, "robot.torque_limits": {"scale": 0.3},
+    },
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(CASCADE_VARIANTS))
+def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
+    """Each level is the KKT point of its QP in either backend (ProxSuite, then the polish), so
+    they agree within 1e-9 wherever both solve every level. At these states (random q, |q̇| up
+    to the velocity limits: far harsher than a run's) a few levels stay unsolved (0-3 of 1,000
+    states measured), in the one backend or the other: those states are counted, not compared.
+    At an inequality level whose rows bind, only the split of τ between it and the levels below
+    is loosely determined (see below): τ_c, τ and ĥ are compared, and each level's torque down
+    to the first inequality level."""
+    scenario = _paper(**CASCADE_VARIANTS[name])
+    robot = build_robot(scenario.robot)
+    python = build_controller(scenario, robot=robot)
+    compiled = build_controller(scenario, robot=robot, backend="compiled")
+    assert compiled.backend == "compiled" and python.solver.name == "cascade_qp"
+    rng = np.random.default_rng(sum(map(ord, name)))
+    worst, compared, differing, saturated = 0.0, 0, 0, 0
+    for t in np.sort(rng.uniform(0.0, 6.0, STATES)):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        qdot = rng.uniform(-1.0, 1.0, robot.nq) * robot.velocity_limits
+        tau_ext = rng.normal(scale=5.0, size=robot.nq)
+        a = python.compute(float(t), q, qdot, tau_ext)
+        b = compiled.compute(float(t), q, qdot, tau_ext)
+        if not (a.solution.solved and b.solution.solved):
+            differing += a.solution.status != b.solution.status
+            continue
+        compared += 1
+        saturated += any(s is not LevelStatus.SOLVED for s in a.solution.status)
+        pairs = [(a.tau_c, b.tau_c), (a.tau, b.tau), (a.h, b.h)]
+        # each level's torque relative to the tick's, where no inequality level is above it:
+        # an inequality level's QP is flat in δ (its regularisation is 1e-6), so where its rows
+        # bind, the split of τ between it and the levels below is determined to ~1e-6 N m only
+        # (measured), while τ is exact
+        whole = max(1.0, float(np.max(np.abs(a.tau))))
+        for term, x, y in zip(a.terms, a.solution.levels, b.solution.levels, strict=True):
+            if term.bound is not None:
+                break
+            pairs.append((x / whole, y / whole))
+        for ta, tb in zip(a.terms, b.terms, strict=True):
+            assert (ta.bound is None) == (tb.bound is None)
+            if ta.bound is not None:
+                pairs += [(ta.bound.J, tb.bound.J), (ta.bound.lower, tb.bound.lower)]
+        worst = max(worst, *(_relative(x, y) for x, y in pairs))
+        assert a.solution.status == b.solution.status
+        assert a.solution.rank_dropped == b.solution.rank_dropped
+        assert a.solution.message.split(" after ")[0] == b.solution.message.split(" after ")[0]
+    assert worst <= TOLERANCE, worst
+    # nearly every state is compared, and the limits bind on most of those (the QPs are needed)
+    assert compared >= 0.99 * STATES, (compared, differing)
+    assert saturated >= 0.5 * compared, saturated
+
+
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_shipped_scenario_runs_compiled_in_closed_loop_as_in_python(path):
-    """The whole run with the projector (the solver the compiled tick covers)."""
+@pytest.mark.parametrize("solver", ["projector", "cascade_qp"])
+def test_every_shipped_scenario_runs_compiled_in_closed_loop_as_in_python(path, solver):
+    """The whole run with either solver."""
     from hqp.run import simulate
 
     scenario = hqp.load_scenario(path)
@@ -174,7 +243,7 @@ def test_every_shipped_scenario_runs_compiled_in_closed_loop_as_in_python(path):
     for backend in ("python", "compiled"):
         controller = scenario.controller.model_copy(update={"backend": backend})
         runs[backend] = simulate(
-            scenario.model_copy(update={"controller": controller}), solver="projector"
+            scenario.model_copy(update={"controller": controller}), solver=solver
         )
         assert runs[backend].summary["backend"] == backend
     python, compiled = runs["python"], runs["compiled"]

@@ -194,6 +194,13 @@ def test_rcm_exactly_at_its_goal_gives_finite_torques(paper_robot, solver, formu
 
 
 # -- a QP that fails is reported --------------------------------------------------------------
+@pytest.fixture
+def no_polish(monkeypatch):
+    """The cascade without its active-set polish, which would otherwise certify or rescue the
+    starved QPs' answers (it finds the exact optimum from them)."""
+    monkeypatch.setattr("hqp.cascade.polish", lambda arrays, rank, x: None)
+
+
 @pytest.fixture(scope="module")
 def starved_cascade():
     """The cascade with one outer ProxSuite iteration and limits that bind (below the gravity
@@ -206,7 +213,7 @@ def starved_cascade():
     )
 
 
-def test_a_failed_level_qp_is_reported_with_its_status(starved_cascade, paper_robot):
+def test_a_failed_level_qp_is_reported_with_its_status(starved_cascade, no_polish, paper_robot):
     c = hqp.build_controller(starved_cascade)
     rng = np.random.default_rng(3)
     failures = 0
@@ -224,7 +231,7 @@ def test_a_failed_level_qp_is_reported_with_its_status(starved_cascade, paper_ro
     assert failures >= 8  # one iteration is not enough: reported, not hidden
 
 
-def test_a_run_counts_solver_failures_and_names_the_first(starved_cascade):
+def test_a_run_counts_solver_failures_and_names_the_first(starved_cascade, no_polish):
     result = simulate(starved_cascade, duration=0.02)
     assert result.stable  # the fallback is within limits and finite: the run goes on
     ok = result.log["solver_ok"]

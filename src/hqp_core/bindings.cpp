@@ -136,6 +136,16 @@ NB_MODULE(_core, m) {
          nb::arg("hysteresis") = 0.001)
       .def("set_external", &Tick::set_external, nb::arg("levels"), nb::arg("gain"), nb::arg("period"), nb::arg("sensor"))
       .def("set_ranges", &Tick::set_ranges)
+      // the cascade of ProxSuite QPs in place of the projector (call after the last task)
+      .def("set_cascade", [](Tick& tick, double rank_tol, int max_iter, double eps_abs,
+                             std::optional<double> task_weight) {
+        tick.set_cascade(CascadeSettings{rank_tol, max_iter, eps_abs, task_weight});
+      }, nb::arg("rank_tol"), nb::arg("max_iter"), nb::arg("eps_abs"), nb::arg("task_weight").none())
+      .def("set_joint_limits", [](Tick& tick, Vec q_lower, Vec q_upper, Vec velocity, Vec deceleration,
+                                  double period) {
+        tick.set_joint_limits(JointLimits(std::move(q_lower), std::move(q_upper), std::move(velocity),
+                                          std::move(deceleration), period));
+      })
       .def_prop_ro("output_size", &Tick::output_size)
       // One tick into ``out`` (output_size doubles): False, and nothing computed, when q or v
       // is not a measurement the tick accepts (the Python check then says why).

@@ -78,14 +78,21 @@ inline Mat nullspace_task_inertia(const Mat& J, const Mat& L, const RowBasis* ba
 //! Each level's row basis of the rows above it, once per tick (hqp.linalg.AugmentedJacobians).
 class AugmentedJacobians {
  public:
-  AugmentedJacobians(const std::vector<Term>& terms, const Mat& L, double rank_tol, std::vector<Svd>& svds)
+  //! ``equalities_only``: an inequality level (a term with a bound) adds no rows for the levels
+  //! below (the cascade's hqp.levels.equality_rows).
+  AugmentedJacobians(const std::vector<Term>& terms, const Mat& L, double rank_tol, std::vector<Svd>& svds,
+                     bool equalities_only = false)
       : L_(L), rank_tol_(rank_tol), svds_(svds) {
     int rows = 0;
     ends_.push_back(0);
-    for (const auto& term : terms) ends_.push_back(rows += static_cast<int>(term.J.rows()));
+    auto count = [equalities_only](const Term& term) {
+      return equalities_only && term.has_bound ? 0 : static_cast<int>(term.J.rows());
+    };
+    for (const auto& term : terms) ends_.push_back(rows += count(term));
     const int n = terms.empty() ? 0 : static_cast<int>(terms.front().J.cols());
     stacked_.resize(rows, n);
-    for (size_t i = 0; i < terms.size(); ++i) stacked_.middleRows(ends_[i], terms[i].J.rows()) = terms[i].J;
+    for (size_t i = 0; i < terms.size(); ++i)
+      if (count(terms[i])) stacked_.middleRows(ends_[i], terms[i].J.rows()) = terms[i].J;
     bases_.resize(terms.size() + 1);  // (levels + 1: the external torque's, below them all)
     if (svds_.size() < bases_.size()) svds_.resize(bases_.size());
   }

@@ -103,6 +103,11 @@ struct Term {
   Mat J;
   Vec F, error, reference, value;
   std::optional<Vec> acceleration;
+  //! an inequality task's exact rows bound_J qddot >= bound_lower (hqp.solver.TaskBound), for
+  //! the cascade; has_bound false for an equality task
+  bool has_bound = false;
+  Mat bound_J;
+  Vec bound_lower;
 };
 
 class Task {
@@ -111,6 +116,8 @@ class Task {
   virtual int dim() const = 0;
   virtual Term compute(State& state, double t) = 0;
   virtual void reset() {}
+  //! an inequality task (a virtual fixture): its term carries the exact rows (Term::bound_J)
+  virtual bool inequality() const { return false; }
   virtual void set_reference(const Vec&, const Vec&, const Vec&) {
     throw std::invalid_argument("task '" + name + "' has no settable reference");
   }
@@ -344,6 +351,7 @@ class Fixture : public Task {
   }
   int dim() const override { return 1; }
   void reset() override { active_ = false; }
+  bool inequality() const override { return true; }
   Term compute(State& state, double) override {
     const int n = state.n();
     double h = 0.0, bias = 0.0;
@@ -362,6 +370,9 @@ class Fixture : public Task {
     term.reference = Vec::Zero(1);
     term.value = Vec::Constant(1, h);
     term.acceleration = Vec::Constant(1, hold);
+    term.has_bound = true;
+    term.bound_J = J;
+    term.bound_lower = Vec::Constant(1, -w * w * h - 2.0 * w * hdot - bias);
     return term;
   }
 

@@ -8,6 +8,8 @@
 #include <tuple>
 #include <vector>
 
+#include "cascade.hpp"
+#include "joint_limits.hpp"
 #include "projector.hpp"
 
 namespace hqp {
@@ -80,17 +82,30 @@ class Tick {
            (v.array().abs() <= vmax.array()).all();
   }
 
+  //! The cascade in place of the projector (hqp.cascade), with the torque box of the clip.
+  void set_cascade(CascadeSettings settings) {
+    std::vector<int> dims;
+    for (const auto& task : tasks_) dims.push_back(task->dim());
+    cascade_.emplace(std::move(dims), lower_, upper_, settings);
+  }
+  //! The joint limits the cascade keeps (hqp.joint_limits); the projector ignores them.
+  void set_joint_limits(JointLimits limits) { joint_limits_.emplace(std::move(limits)); }
+
   //! The size of ``write``'s output: tau_c, tau, h, clipped, then per task value, reference,
-  //! error, F, has_acceleration, acceleration, J (row-major), its level's torque, dropped.
+  //! error, F, has_acceleration, acceleration, J (row-major), its level's torque, dropped, then
+  //! its level's status, iterations, primal and dual residual, note and note value
+  //! (cascade.hpp's Note), then, for an inequality task, its bound's J (row-major) and lower.
   size_t output_size() const {
     const size_t n = state_->n();
     size_t size = 3 * n + 1;
     for (const auto& task : tasks_) {
       const size_t m = task->dim();
-      size += 5 * m + 1 + m * n + n + 1;
+      size += 5 * m + 1 + m * n + n + 1 + kLevelFields;
+      if (task->inequality()) size += m * n + m;
     }
     return size;
   }
+  static constexpr size_t kLevelFields = 6;
   void write(double* out) const {
     const int n = state_->n();
     auto put = [&out](const Vec& x) {
@@ -114,6 +129,24 @@ class Tick {
       out += term.J.rows() * n;
       put(levels_[i]);
       *out++ = dropped_[i];
+      if (cascade_) {
+        const LevelResult& r = cascade_result_.results[i];
+        *out++ = static_cast<double>(static_cast<int>(r.status));
+        *out++ = r.iterations;
+        *out++ = r.primal_residual;
+        *out++ = r.dual_residual;
+        *out++ = static_cast<double>(static_cast<int>(r.note));
+        *out++ = r.note_value;
+      } else {
+        std::fill(out, out + kLevelFields, 0.0);
+        out += kLevelFields;
+      }
+      if (tasks_[i]->inequality()) {
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(out, term.bound_J.rows(), n) =
+            term.bound_J;
+        out += term.bound_J.rows() * n;
+        put(term.bound_lower);
+      }
     }
   }
 
@@ -132,7 +165,7 @@ class Tick {
     terms_.clear();
     for (auto& task : tasks_) terms_.push_back(task->compute(st, t));
     h_ = compensation();
-    AugmentedJacobians rows(terms_, st.L(), rank_tol_, svds_);
+    AugmentedJacobians rows(terms_, st.L(), rank_tol_, svds_, cascade_.has_value());
     if (external_) {
       if (external_->sensor) {
         external_->observe(*tau_ext);
@@ -141,10 +174,18 @@ class Tick {
       }
       h_ += external_->torque(rows, st.M_inv());
     }
-    ProjectorResult result = projector_solve(terms_, st.L(), st.M_inv(), rows);
-    tau_ = std::move(result.tau);
-    levels_ = std::move(result.levels);
-    dropped_ = std::move(result.dropped);
+    if (cascade_) {
+      const AccelerationBounds* bounds = acceleration_bounds();
+      cascade_->solve(terms_, st.L(), st.M_inv(), h_, bounds, rows, cascade_result_);
+      tau_ = cascade_result_.tau;
+      levels_ = cascade_result_.levels;
+      dropped_ = cascade_result_.dropped;
+    } else {
+      ProjectorResult result = projector_solve(terms_, st.L(), st.M_inv(), rows);
+      tau_ = std::move(result.tau);
+      levels_ = std::move(result.levels);
+      dropped_ = std::move(result.dropped);
+    }
     const Vec raw = tau_ + h_;
     if (!raw.allFinite()) throw std::runtime_error("non-finite torque");
     tau_c_ = raw.cwiseMax(lower_).cwiseMin(upper_);
@@ -155,8 +196,11 @@ class Tick {
   void reset() {
     for (auto& task : tasks_) task->reset();
     if (external_) external_->reset();
+    if (cascade_) cascade_->reset();
     tau_c_previous_.reset();
   }
+  bool has_cascade() const { return cascade_.has_value(); }
+  const CascadeResult& cascade_result() const { return cascade_result_; }
   Task& task(size_t i) { return *tasks_.at(i); }
   size_t size() const { return tasks_.size(); }
   const State& state() const { return *state_; }
@@ -185,7 +229,25 @@ class Tick {
     return h;
   }
 
+  //! The joint limits as a box on qddot = M^-1 tau + drift, the drift being what h and the
+  //! estimated external torque accelerate beyond the model's C qdot + g + b qdot
+  //! (hqp.controller.Controller._acceleration_bounds); nullptr without joint limits.
+  const AccelerationBounds* acceleration_bounds() {
+    if (!joint_limits_) return nullptr;
+    State& st = *state_;
+    joint_limits_->acceleration_bounds(st.q(), st.v(), bounds_.lower, bounds_.upper);
+    Vec unbalanced = h_ - st.h();
+    if (friction_) unbalanced -= friction_->cwiseProduct(st.v());
+    if (external_ && external_->estimate()) unbalanced += *external_->estimate();
+    bounds_.drift = st.M_inv() * unbalanced;
+    return &bounds_;
+  }
+
   std::unique_ptr<State> state_;
+  std::optional<Cascade> cascade_;
+  CascadeResult cascade_result_;
+  std::optional<JointLimits> joint_limits_;
+  AccelerationBounds bounds_;
   std::vector<std::unique_ptr<Task>> tasks_;
   Vec lower_, upper_;
   bool gravity_, coriolis_;

@@ -1,0 +1,538 @@
+// The cascade of torque QPs in C++ (hqp/cascade.py and hqp/levels.py, whose docstrings have
+// the math): one ProxSuite dense QP per level and shape, allocated once, warm-started from the
+// previous tick, polished to the KKT point (polish.hpp). Equality levels with the torque or the
+// task objective, the joint-acceleration rows, inequality levels (hard, then with a slack),
+// widening, pinning, the fallbacks and the statuses are those of the Python cascade.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <optional>
+#include <proxsuite/proxqp/dense/dense.hpp>
+#include <tuple>
+#include <vector>
+
+#include "joint_limits.hpp"
+#include "polish.hpp"
+#include "projector.hpp"
+
+namespace hqp {
+
+//! hqp.solver.LevelStatus, in the order Python maps them.
+enum class LevelStatus : int { solved = 0, saturated = 1, not_converged = 2, invalid_input = 3, skipped = 4 };
+
+//! What the Python side writes into a level's message (hqp.cascade's notes); value: the number
+//! the note quotes.
+enum class Note : int {
+  none = 0,
+  invalid_term = 1,      // non-finite J, F, acceleration or bound
+  not_converged = 2,     // value: ProxSuite's status (QPSolverOutput)
+  saturated = 3,         // value: how far the limits moved the torque [N m]
+  missed_bound = 4,      // value: the largest slack
+  widened = 5,           // value: how far the joint rows widened [rad/s^2]
+  invalid_dynamics = 6,  // non-finite M^-1, its factor or h
+};
+
+struct LevelResult {
+  std::optional<Vec> delta;  // nullopt: not solved
+  LevelStatus status = LevelStatus::solved;
+  int iterations = 0;
+  double primal_residual = 0.0, dual_residual = 0.0;
+  Note note = Note::none;
+  double note_value = 0.0;
+  std::optional<Vec> slack;
+};
+
+//! One level's QP (hqp.levels.LevelProblem).
+struct LevelProblem {
+  Mat H;  // M^-1, symmetrised
+  Vec g;  // J^T F (0 for an inequality level)
+  Mat A;  // (n_eq, n): rank rows B M^-1 / sigma, then zeros
+  int rank = 0, dropped = 0;
+  Vec free;  // the projector's N g
+  bool box = false;
+  Vec lb, ub;
+  double scale = 1.0;
+  bool rows = false;  // C, l, u
+  Mat C;
+  Vec l, u;
+  bool objective = false;  // P, centre (else P = H, centre = g)
+  Mat P;
+  Vec centre;
+  bool slack = false;  // K delta + s >= b, s >= 0 costing 1/2 s^T W s
+  Mat K, W;
+  Vec b;
+
+  Eigen::Index n() const { return H.rows(); }
+  Eigen::Index n_var() const { return n() + (slack ? b.size() : 0); }
+  Eigen::Index n_in() const { return (rows ? C.rows() : 0) + (slack ? b.size() : 0); }
+
+  bool feasible(const Vec& delta) const {
+    if (box && !((delta.array() >= lb.array()) && (delta.array() <= ub.array())).all()) return false;
+    if (rows) {
+      const Vec a = C * delta;
+      if (!((a.array() >= l.array()) && (a.array() <= u.array())).all()) return false;
+    }
+    return !slack || ((K * delta).array() >= b.array()).all();
+  }
+  bool free_is_feasible() const { return feasible(free); }
+
+  //! The rows C widened to contain C delta.
+  LevelProblem widened_to(const Vec& delta) const {
+    LevelProblem out = *this;
+    if (!rows) return out;
+    const Vec a = C * delta;
+    out.l = l.cwiseMin(a);
+    out.u = u.cwiseMax(a);
+    return out;
+  }
+
+  //! An inequality level's rows as hard rows K delta >= b and no slack.
+  LevelProblem hard(double infinity) const {
+    LevelProblem out = *this;
+    if (!slack) return out;
+    const Eigen::Index k = rows ? C.rows() : 0, m = b.size();
+    out.C.resize(k + m, n());
+    out.l.resize(k + m);
+    out.u.resize(k + m);
+    if (k) {
+      out.C.topRows(k) = C;
+      out.l.head(k) = l;
+      out.u.head(k) = u;
+    }
+    out.C.bottomRows(m) = K;
+    out.l.tail(m) = b;
+    out.u.tail(m).setConstant(infinity);
+    out.rows = true;
+    out.objective = true;
+    out.P = H;
+    out.slack = false;
+    return out;
+  }
+
+  //! (P, c, A, b, C, l, u[, lb, ub]) over all the QP's variables (delta, then the slack).
+  void arrays(QpArrays& qp, double infinity) const {
+    const Eigen::Index N = n_var(), nn = n(), m = slack ? b.size() : 0, k = rows ? C.rows() : 0;
+    qp.P.setZero(N, N);
+    qp.c.setZero(N);
+    if (objective) {
+      qp.P.topLeftCorner(nn, nn) = P;
+      qp.c.head(nn) = -(P * centre);
+    } else {
+      qp.P.topLeftCorner(nn, nn) = H;
+      qp.c.head(nn) = -(H * g);
+    }
+    qp.A.setZero(A.rows(), N);
+    qp.A.leftCols(nn) = A;
+    qp.b.setZero(A.rows());
+    qp.C.setZero(k + m, N);
+    qp.l.resize(k + m);
+    qp.u.resize(k + m);
+    if (k) {
+      qp.C.topLeftCorner(k, nn) = C;
+      qp.l.head(k) = l;
+      qp.u.head(k) = u;
+    }
+    if (m) {
+      qp.P.bottomRightCorner(m, m) = W;
+      qp.C.bottomLeftCorner(m, nn) = K;
+      qp.C.bottomRightCorner(m, m).setIdentity();
+      qp.l.tail(m) = b;
+      qp.u.tail(m).setConstant(infinity);
+    }
+    qp.box = box;
+    if (box) {
+      qp.lb.resize(N);
+      qp.ub.resize(N);
+      qp.lb.head(nn) = lb;
+      qp.ub.head(nn) = ub;
+      if (m) {
+        qp.lb.tail(m).setZero();
+        qp.ub.tail(m).setConstant(infinity);
+      }
+    }
+  }
+
+  //! delta clipped into the box, and the slack (>= 0), of a QP solution x.
+  std::pair<Vec, Vec> split(const Vec& x) const {
+    Vec delta = x.head(n());
+    if (box) delta = delta.cwiseMax(lb).cwiseMin(ub);
+    Vec s = slack ? Vec(x.tail(b.size()).cwiseMax(0.0)) : Vec(0);
+    return {delta, s};
+  }
+};
+
+struct CascadeSettings {
+  double rank_tol = 1e-9;
+  int max_iter = 100;
+  double eps_abs = 1e-10;
+  std::optional<double> task_weight;  // mu of the task objective; nullopt: the torque objective
+};
+
+struct CascadeResult {
+  Vec tau;
+  std::vector<Vec> levels;
+  std::vector<LevelResult> results;
+  std::vector<int> dropped;
+};
+
+class Cascade {
+ public:
+  static constexpr double kInfinity = 1e30;               // hqp.levels.INFINITY
+  static constexpr double kInequalityRegularisation = 1e-6;  // hqp.levels.INEQUALITY_REGULARISATION
+  static constexpr double kPinFactor = 1e3;                // hqp.cascade.PIN_FACTOR
+  static constexpr int kWarmMaxIter = 20;                  // hqp.cascade.WARM_MAX_ITER
+  static constexpr int kMaxIterIn = 20;                    // hqp.cascade.MAX_ITER_IN
+  static constexpr double kSaturationTol = 1e-6;           // hqp.cascade.SATURATION_TOL
+
+  Cascade(std::vector<int> dims, Vec lower, Vec upper, CascadeSettings settings)
+      : dims_(std::move(dims)), lower_(std::move(lower)), upper_(std::move(upper)), settings_(settings),
+        slots_(dims_.size()) {
+    if (dims_.empty() || *std::min_element(dims_.begin(), dims_.end()) < 1)
+      throw std::invalid_argument("dims must be a non-empty list of positive sizes");
+    if (settings_.max_iter < 1 || !(settings_.eps_abs > 0.0))
+      throw std::invalid_argument("need max_iter >= 1 and eps_abs > 0");
+    if (settings_.task_weight && !(*settings_.task_weight > 0.0))
+      throw std::invalid_argument("task_weight must be > 0");
+  }
+
+  const CascadeSettings& settings() const { return settings_; }
+
+  //! Forget the warm starts: the next tick solves every level cold.
+  void reset() {
+    for (auto& slot : slots_) slot.warm = false;
+  }
+
+  int n_eq(size_t i, Eigen::Index n) const {
+    int above = 0;
+    for (size_t j = 0; j < i; ++j) above += dims_[j];
+    return static_cast<int>(std::min<Eigen::Index>(above, n));
+  }
+
+  //! The hierarchy's tau within the box (hqp.cascade.CascadeQPSolver.solve).
+  void solve(const std::vector<Term>& terms, const Mat& L, const Mat& M_inv, const Vec& h,
+             const AccelerationBounds* bounds, AugmentedJacobians& rows, CascadeResult& out) {
+    const Eigen::Index n = M_inv.rows();
+    if (terms.size() != dims_.size()) throw std::invalid_argument("the cascade got the wrong number of terms");
+    H_ = 0.5 * (M_inv + M_inv.transpose());
+    out.results.assign(terms.size(), LevelResult{});
+    out.levels.assign(terms.size(), Vec::Zero(n));
+    out.dropped.assign(terms.size(), 0);
+    out.tau = Vec::Zero(n);
+    if (!H_.allFinite() || !L.allFinite() || !h.allFinite()) {
+      out.results[0].status = LevelStatus::invalid_input;
+      out.results[0].note = Note::invalid_dynamics;
+      for (size_t i = 1; i < terms.size(); ++i) out.results[i].status = LevelStatus::skipped;
+      return;
+    }
+    lo_ = lower_ - h;
+    hi_ = upper_ - h;
+    const Vec drift = bounds ? bounds->drift : Vec::Zero(n);
+    inequalities_.clear();
+    Vec& tau = out.tau;
+    double tol_above = 0.0;
+    bool failed = false;
+    for (size_t i = 0; i < terms.size(); ++i) {
+      // the box on delta, with bounds within the pin of zero set to zero
+      Vec lb = lo_ - tau, ub = hi_ - tau;
+      const double pin = kPinFactor * tol_above;
+      if (pin > 0.0) {
+        for (Eigen::Index j = 0; j < n; ++j) {
+          if (std::abs(lb(j)) < pin) lb(j) = 0.0;
+          if (std::abs(ub(j)) < pin) ub(j) = 0.0;
+        }
+      }
+      LevelResult& result = out.results[i];
+      std::optional<LevelProblem> problem;
+      if (failed) {
+        result.status = LevelStatus::skipped;
+      } else {
+        problem = make_problem(i, terms[i], rows, L, lb, ub, bounds, drift, tau);
+        result = solve_level(i, problem);
+      }
+      if (problem) tol_above = std::max(tol_above, settings_.eps_abs * problem->scale);
+      if (!result.delta) {  // the fallback: keeps the levels above, meets the box
+        failed = true;
+        result.delta = Vec::Zero(n).cwiseMax(lb).cwiseMin(ub);
+      }
+      if (problem && problem->slack && result.slack)
+        inequalities_.emplace_back(problem->K, Vec(problem->b - *result.slack + problem->K * tau));
+      out.dropped[i] = problem ? problem->dropped : 0;
+      tau += *result.delta;
+      out.levels[i] = *result.delta;
+    }
+  }
+
+ private:
+  struct Slot {
+    std::map<std::tuple<Eigen::Index, Eigen::Index, Eigen::Index>, std::unique_ptr<proxsuite::proxqp::dense::QP<double>>>
+        qps;  // one QP per shape, allocated on first use
+    std::tuple<Eigen::Index, Eigen::Index, Eigen::Index> shape{-1, -1, -1};
+    bool warm = false;  // the last result converged: warm-start
+    QpArrays arrays;
+  };
+
+  //! Level i's rows (C, l, u): the joint-acceleration box less what the drift and the levels
+  //! above accelerate, and each inequality level above (hqp.levels.stacked_rows).
+  bool stacked_rows(const AccelerationBounds* bounds, const Vec& tau, size_t i, Mat& C, Vec& l, Vec& u) const {
+    const Eigen::Index n = H_.rows();
+    Eigen::Index k = bounds ? n : 0;
+    for (const auto& [K, required] : inequalities_) k += K.rows();
+    if (k == 0) return false;
+    C.resize(k, n);
+    l.resize(k);
+    u.resize(k);
+    Eigen::Index r = 0;
+    if (bounds) {
+      const Vec commanded = bounds->drift + H_ * tau;
+      C.topRows(n) = H_;
+      l.head(n) = bounds->lower - commanded;
+      u.head(n) = bounds->upper - commanded;
+      r = n;
+    }
+    for (const auto& [K, required] : inequalities_) {
+      C.middleRows(r, K.rows()) = K;
+      l.segment(r, K.rows()) = required - K * tau;
+      u.segment(r, K.rows()).setConstant(kInfinity);
+      r += K.rows();
+    }
+    if (i > 0) {
+      l = l.cwiseMin(0.0);
+      u = u.cwiseMax(0.0);
+    }
+    return true;
+  }
+
+  //! A level's torque scale [N m]: its own torque g, or how far its box is from delta = 0.
+  static double torque_scale(const Vec& g, const Vec& lb, const Vec& ub) {
+    const double box = Vec::Zero(g.size()).cwiseMax(lb).cwiseMin(ub).cwiseAbs().maxCoeff();
+    return std::max({1.0, g.cwiseAbs().maxCoeff(), box});
+  }
+
+  //! A, the unlimited optimum N g, rank and dropped rows below ``basis``.
+  void equality_rows(const RowBasis* basis, int n_eq, const Vec& g, LevelProblem& p) const {
+    p.A = Mat::Zero(n_eq, H_.rows());
+    p.free = g;
+    if (basis) {
+      p.rank = basis->rank();
+      p.dropped = basis->dropped;
+      if (p.rank) {
+        p.A.topRows(p.rank) = (basis->B * H_).array().colwise() / basis->sigma.array();
+        p.free = g - basis->B.transpose() * ((basis->B * (H_ * g)).array() / basis->sigma.array().square()).matrix();
+      }
+    }
+  }
+
+  std::optional<LevelProblem> make_problem(size_t i, const Term& term, AugmentedJacobians& rows, const Mat& L,
+                                           const Vec& lb, const Vec& ub, const AccelerationBounds* bounds,
+                                           const Vec& drift, const Vec& tau) const {
+    const Eigen::Index n = H_.rows();
+    const RowBasis* basis = rows.basis(i);
+    const int n_eq = this->n_eq(i, n);
+    LevelProblem p;
+    p.H = H_;
+    p.box = true;
+    p.lb = lb;
+    p.ub = ub;
+    p.rows = stacked_rows(bounds, tau, i, p.C, p.l, p.u);
+    if (term.has_bound) {
+      if (!std::isfinite(term.bound_J.sum() + term.bound_lower.sum())) return std::nullopt;
+      // J qddot >= lower, qddot = M^-1 (tau + delta) + drift
+      p.b = term.bound_lower - term.bound_J * (drift + H_ * tau);
+      const Vec zero = Vec::Zero(n);
+      equality_rows(basis, n_eq, zero, p);
+      p.g = zero;
+      p.free = zero;
+      const Mat W = nullspace_task_inertia(term.bound_J, L, basis);
+      p.slack = true;
+      p.K = term.bound_J * H_;
+      p.W = 0.5 * (W + W.transpose());
+      p.scale = torque_scale(zero, lb, ub);
+      p.objective = true;
+      p.P = kInequalityRegularisation * H_;
+      p.centre = zero;
+      return p;
+    }
+    double total = term.J.sum() + term.F.sum() + (term.acceleration ? term.acceleration->sum() : 0.0);
+    if (!std::isfinite(total)) return std::nullopt;
+    Vec F = term.F;
+    if (term.acceleration) F += nullspace_task_inertia(term.J, L, basis) * *term.acceleration;
+    p.g = term.J.transpose() * F;
+    equality_rows(basis, n_eq, p.g, p);
+    p.scale = torque_scale(p.g, lb, ub);
+    if (!settings_.task_weight || p.free_is_feasible()) return p;
+    const Mat Lambda = nullspace_task_inertia(term.J, L, basis);
+    const Mat K = term.J * H_;
+    const Mat P = K.transpose() * Lambda * K + *settings_.task_weight * H_;
+    p.objective = true;
+    p.P = 0.5 * (P + P.transpose());
+    p.centre = p.free;
+    return p;
+  }
+
+  LevelResult solve_level(size_t i, const std::optional<LevelProblem>& problem) {
+    LevelResult result;
+    if (!problem) {
+      result.status = LevelStatus::invalid_input;
+      result.note = Note::invalid_term;
+      return result;
+    }
+    const LevelProblem& p = *problem;
+    const double eps = settings_.eps_abs * p.scale;
+    if (p.free_is_feasible()) {
+      // the unlimited optimum meets every constraint: the QP's exact solution; the next solve
+      // starts cold (the QP's previous result is stale)
+      slots_[i].warm = false;
+      result.delta = p.free;
+      if (p.slack) result.slack = Vec::Zero(p.b.size());
+      return result;
+    }
+    if (p.slack) {  // an inequality: its rows hard first, slack if it must
+      LevelResult hard = solve_qp(i, p.hard(kInfinity), eps);
+      if (hard.delta) {
+        hard.slack = Vec::Zero(p.b.size());
+        return hard;
+      }
+    }
+    result = solve_qp(i, p, eps);
+    if (!result.delta && i == 0 && p.rows) result = widened(p, result, eps);
+    if (result.delta && result.status == LevelStatus::solved) saturation(p, result);
+    return result;
+  }
+
+  //! Level 1 after a failed solve with rows: the box holds, the rows widen to the box point
+  //! nearest 0.
+  LevelResult widened(const LevelProblem& p, const LevelResult& failed, double eps) {
+    const Vec near = Vec::Zero(p.n()).cwiseMax(p.lb).cwiseMin(p.ub);
+    LevelResult retry = solve_qp(0, p.widened_to(near), eps);
+    if (!retry.delta) return failed;
+    const Vec a = p.C * near;
+    const double excess = std::max({(p.l - a).maxCoeff(), (a - p.u).maxCoeff(), 0.0});
+    retry.iterations += failed.iterations;
+    retry.status = LevelStatus::saturated;
+    retry.note = Note::widened;
+    retry.note_value = excess;
+    return retry;
+  }
+
+  static void saturation(const LevelProblem& p, LevelResult& result) {
+    if (p.slack) {
+      const double slack = result.slack && result.slack->size() ? result.slack->maxCoeff() : 0.0;
+      if (result.slack && result.slack->size() &&
+          slack > kSaturationTol * std::max(p.b.cwiseAbs().maxCoeff(), 1.0)) {
+        result.status = LevelStatus::saturated;
+        result.note = Note::missed_bound;
+        result.note_value = slack;
+      }
+      return;
+    }
+    const double change = (*result.delta - p.free).cwiseAbs().maxCoeff();
+    if (change > kSaturationTol * std::max(p.free.cwiseAbs().maxCoeff(), 1.0)) {
+      result.status = LevelStatus::saturated;
+      result.note = Note::saturated;
+      result.note_value = change;
+    }
+  }
+
+  //! Level i's QP with ProxSuite: warm-started from the previous result for kWarmMaxIter
+  //! outer iterations where that converged, then cold after cleanup (hqp.cascade._solve_level).
+  LevelResult solve_qp(size_t i, const LevelProblem& p, double eps) {
+    using namespace proxsuite::proxqp;
+    Slot& slot = slots_[i];
+    const auto shape = std::make_tuple(p.n_var(), p.A.rows(), p.n_in());
+    auto& qp_ptr = slot.qps[shape];
+    if (!qp_ptr) {
+      // (hqp.cascade.DENSE_BACKEND: the default row-updated factorisation stalls and read out of
+      // bounds here on one level sequence)
+      qp_ptr = std::make_unique<dense::QP<double>>(p.n_var(), p.A.rows(), p.n_in(), true, HessianType::Dense,
+                                                   DenseBackend::PrimalLDLT);
+      auto& s = qp_ptr->settings;
+      s.eps_rel = 0.0;
+      s.max_iter_in = kMaxIterIn;
+      s.verbose = false;
+      // each level QP is feasible and strictly convex: an infeasibility certificate is false
+      s.eps_primal_inf = -1.0;
+      s.eps_dual_inf = -1.0;
+    }
+    if (slot.shape != shape) {  // (Python reallocates the QP here: it starts cold)
+      slot.shape = shape;
+      slot.warm = false;
+    }
+    dense::QP<double>& qp = *qp_ptr;
+    QpArrays& a = slot.arrays;
+    p.arrays(a, kInfinity);
+    qp.settings.eps_abs = eps;
+    LevelResult result;
+    int its = 0;
+    QPSolverOutput status = QPSolverOutput::PROXQP_NOT_RUN;
+    const bool warm_first = slot.warm;
+    for (int attempt = warm_first ? 0 : 1; attempt < 2; ++attempt) {
+      const bool warm = attempt == 0;
+      std::optional<dense::MatRef<double>> C;
+      std::optional<dense::VecRef<double>> l, u;
+      if (a.C.rows()) {
+        C.emplace(a.C);
+        l.emplace(a.l);
+        u.emplace(a.u);
+      }
+      if (warm) {
+        qp.update(a.P, a.c, a.A, a.b, C, l, u, a.lb, a.ub, false);
+        qp.settings.initial_guess = InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
+        qp.settings.max_iter = kWarmMaxIter;
+      } else {
+        qp.cleanup();
+        qp.init(a.P, a.c, a.A, a.b, C, l, u, a.lb, a.ub);
+        qp.settings.initial_guess = InitialGuessStatus::EQUALITY_CONSTRAINED_INITIAL_GUESS;
+        qp.settings.max_iter = settings_.max_iter;
+      }
+      qp.solve();
+      const auto& info = qp.results.info;
+      its += static_cast<int>(info.iter);
+      status = info.status;
+      slot.warm = info.status == QPSolverOutput::PROXQP_SOLVED && qp.results.x.allFinite();
+      result.primal_residual = info.pri_res;
+      result.dual_residual = info.dua_res;
+      if (!qp.results.x.allFinite()) continue;
+      // the KKT point, where the active set settles: from a converged answer a refinement; from
+      // a stalled one still the exact optimum, certified by the KKT conditions
+      const std::optional<Vec> exact = polish(a, p.rank, qp.results.x);
+      if (slot.warm || exact) {
+        auto [delta, slack] = p.split(exact ? *exact : Vec(qp.results.x));
+        result.delta = std::move(delta);
+        if (p.slack) result.slack = std::move(slack);
+        result.iterations = its;
+        result.status = LevelStatus::solved;
+        return result;
+      }
+    }
+    if (i > 0 && !p.slack) {
+      // delta = 0 is feasible below level 1 and can be the only feasible point (joints pinned at
+      // zero), the vertex ProxSuite stalls at: the polish from there (hqp.cascade)
+      const std::optional<Vec> exact = polish(a, p.rank, Vec::Zero(p.n_var()));
+      if (exact) {
+        auto [delta, slack] = p.split(*exact);
+        result.delta = std::move(delta);
+        result.iterations = its;
+        result.status = LevelStatus::solved;
+        return result;
+      }
+    }
+    result.iterations = its;
+    result.status = LevelStatus::not_converged;
+    result.note = Note::not_converged;
+    result.note_value = static_cast<double>(static_cast<int>(status));
+    return result;
+  }
+
+  std::vector<int> dims_;
+  Vec lower_, upper_;
+  CascadeSettings settings_;
+  std::vector<Slot> slots_;
+  std::vector<std::pair<Mat, Vec>> inequalities_;  // (K, required) of the inequality levels above
+  Mat H_;
+  Vec lo_, hi_;
+};
+
+}  // namespace hqp
