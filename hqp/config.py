@@ -188,7 +188,7 @@ class ControllerConfig(Strict):
     solver: str = "projector"  # a name of hqp.controller.SOLVERS
     # where the tick runs: "python" (the reference) or "compiled" (hqp._core, hqp/compiled.py;
     # a controller it does not cover yet runs in Python, with a one-line notice)
-    backend: Literal["python", "compiled"] = "python"
+    backend: Literal["python", "compiled"] = "compiled"
     compensation: CompensationConfig = CompensationConfig()
     rank_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-6
     model_error: ModelErrorConfig = ModelErrorConfig()

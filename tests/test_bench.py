@@ -56,6 +56,18 @@ def test_bench_writes_well_formed_output(tmp_path):
             assert record[f"{solver}_tick_us_{stat}"] > 0
         for stage in ("update", "tasks", "solve", "other"):
             assert _finite(record[f"{solver}_{stage}_us_median"])
+    # both backends side by side; the unprefixed keys are the default (compiled) backend's
+    assert record["backend"] == "compiled"
+    for solver in ("projector", "cascade"):
+        assert record[f"{solver}_tick_us_median"] == record[f"compiled_{solver}_tick_us_median"]
+        assert record[f"python_{solver}_tick_us_median"] > record[f"{solver}_tick_us_median"]
+        assert record[f"{solver}_compiled_speedup"] > 1.0
+        for stage in ("update", "tasks", "solve", "other"):  # timed inside the C++ tick
+            assert record[f"compiled_{solver}_{stage}_us_median"] >= 0.0
+    assert 0.0 < record["floor_us_median"] < record["projector_tick_us_median"]
+    worst = record["cascade_tick_us_worst"]
+    assert record["cascade_tick_us_median"] <= record["cascade_tick_us_p99"] <= worst
+    assert {"projector (compiled)", "cascade_qp (python)"} <= set(record["tick_stages"])
     assert record["ticks"] == 200 and record["warmup"] == 50
     assert _finite(record["update_pinocchio_us_median"]) and _finite(
         record["update_coal_us_median"]

@@ -306,7 +306,7 @@ def test_on_the_papers_robot(paper_scenario):
     """Real M, J, F and limits. At the paper's start the RCM row is nearly in the tip rows' span
     (σ_min/σ_max ≈ 3e-6): the cascade is the projector. At random states (most saturate the
     joint task; each a jump for the warm start) each level matches daqp."""
-    controller = hqp.build_controller(paper_scenario, solver="projector")
+    controller = hqp.build_controller(paper_scenario, solver="projector", backend="python")
     dims, limits = [task.dim for task in controller.tasks], controller.limits
     cascade = CascadeQPSolver(dims, limits)  # the defaults, not the scenario's settings
     q0, v0 = hqp.initial_state(paper_scenario)
@@ -335,7 +335,7 @@ def test_warm_started_levels_with_active_bounds_are_the_kkt_points(paper_scenari
     of the data sheet, so that bounds are active on most ticks: every level is daqp's answer to
     1e-9 of its torque scale. Before the polish (hqp.polish) warm-started levels were seen up to
     4e-5 N m from it."""
-    controller = hqp.build_controller(paper_scenario, solver="projector")
+    controller = hqp.build_controller(paper_scenario, solver="projector", backend="python")
     dims = [task.dim for task in controller.tasks]
     nominal = controller.limits
     limits = TorqueLimits(0.15 * nominal.lower, 0.15 * nominal.upper)

@@ -129,7 +129,7 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
 def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
     scenario = _paper(**VARIANTS[name])
     robot = build_robot(scenario.robot)
-    python = build_controller(scenario, robot=robot)
+    python = build_controller(scenario, robot=robot, backend="python")
     compiled = build_controller(scenario, robot=robot, backend="compiled")
     assert python.backend == "python" and compiled.backend == "compiled"
     rng = np.random.default_rng(sum(map(ord, name)))
@@ -192,7 +192,7 @@ def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
     to the first inequality level."""
     scenario = _paper(**CASCADE_VARIANTS[name])
     robot = build_robot(scenario.robot)
-    python = build_controller(scenario, robot=robot)
+    python = build_controller(scenario, robot=robot, backend="python")
     compiled = build_controller(scenario, robot=robot, backend="compiled")
     assert compiled.backend == "compiled" and python.solver.name == "cascade_qp"
     rng = np.random.default_rng(sum(map(ord, name)))
@@ -288,13 +288,22 @@ def test_a_bad_measurement_is_refused_with_the_python_tick_s_error():
 
 
 def test_a_stack_the_compiled_tick_does_not_cover_runs_in_python_with_one_notice(capsys):
+    """A task type with no compiled twin (here a subclass of one that has one, as a new task
+    would be): the controller runs wholly in Python, and says so once per process."""
     from hqp import build
+    from tasks.joint_compliance import JointCompliance
+
+    class NewPosture(JointCompliance):
+        pass
 
     build._NOTICES.clear()
-    scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")  # cascade, observer, avoidance task
+    scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")  # cascade, observer, limits
+    assert build_controller(scenario).backend == "compiled"
     for _ in range(3):
-        controller = build_controller(scenario, backend="compiled")
+        controller = build_controller(scenario, backend="python")
+        controller.tasks[-1].__class__ = NewPosture
+        build.use_compiled(controller)
         assert controller.backend == "python"
-    assert unsupported(controller) is not None
+    assert "NewPosture" in (unsupported(controller) or "")
     lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("hqp: the tick runs in Python: ")
+    assert len(lines) == 1 and lines[0].startswith("hqp: the tick runs in Python: "), lines

@@ -116,7 +116,7 @@ def test_each_quantity_is_computed_once_per_tick(monkeypatch, solver):
     Pinocchio pass, one measurement check, one row basis per level below the top (the
     compensation shares the solver's), one Dynamics."""
     scenario = hqp.load_scenario(CONFIGS / "paper_improved.yaml")
-    controller = hqp.build_controller(scenario, solver)
+    controller = hqp.build_controller(scenario, solver, backend="python")
     q0, v0 = hqp.initial_state(scenario)
     counts = {
         "pinocchio": _count_calls(monkeypatch, pin, "computeAllTerms"),
@@ -226,7 +226,7 @@ def test_solver_registry_and_factory(paper_scenario):
 
 
 def test_projector_reports_every_level_solved(paper_scenario):
-    controller = hqp.build_controller(paper_scenario)
+    controller = hqp.build_controller(paper_scenario, backend="python")
     out = controller.compute(0.0, *hqp.initial_state(paper_scenario))
     assert out.solution.status == [LevelStatus.SOLVED] * 3 and out.solution.ok
     assert out.solution.iterations == [0, 0, 0]
@@ -244,7 +244,7 @@ def test_the_run_log_reads_each_tasks_reference_value_and_error(paper_scenario):
 
 
 def test_errors_inside_a_tick_are_the_projects(paper_scenario, monkeypatch):
-    controller = hqp.build_controller(paper_scenario)
+    controller = hqp.build_controller(paper_scenario, backend="python")
     q0, v0 = hqp.initial_state(paper_scenario)
     with pytest.raises(StateError, match="arrays of 7 numbers"):
         controller.compute(0.0, ["a"] * 7, v0)
@@ -261,7 +261,7 @@ def test_errors_inside_a_tick_are_the_projects(paper_scenario, monkeypatch):
 
 def test_a_non_finite_task_term_is_a_controller_error_for_both_solvers(paper_scenario, monkeypatch):
     for name in SOLVERS:
-        controller = hqp.build_controller(paper_scenario, name)
+        controller = hqp.build_controller(paper_scenario, name, backend="python")
         q0, v0 = hqp.initial_state(paper_scenario)
         task = controller.tasks[0]
         inner = task.kinematics
@@ -288,7 +288,7 @@ def test_bad_limits_and_sizes_are_solver_errors():
 
 
 def test_controller_reset_forgets_the_warm_starts(paper_scenario):
-    controller = hqp.build_controller(paper_scenario, "cascade_qp")
+    controller = hqp.build_controller(paper_scenario, "cascade_qp", backend="python")
     controller.solver._warm = [True] * 3
     controller.reset()
     assert controller.solver._warm == [False] * 3

@@ -35,7 +35,7 @@ def test_momentum_observer_recovers_a_constant_external_torque(paper_scenario):
 
 
 def test_compensation_keeps_the_estimate_out_of_the_top_levels(paper_scenario):
-    controller = hqp.build_controller(paper_scenario)
+    controller = hqp.build_controller(paper_scenario, backend="python")
     q0, v0 = hqp.initial_state(paper_scenario)
     out = controller.compute(2.5, q0 + 0.05, v0)
     st = controller.state

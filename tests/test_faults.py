@@ -152,7 +152,7 @@ def _singular_cases():
 @pytest.mark.parametrize("case", list(_singular_cases()))
 def test_singular_configurations_give_finite_torques_within_limits(case, base, solver):
     s = scenario(PAPER if base == "paper" else IMPROVED, controller__solver=solver)
-    c = hqp.build_controller(s)
+    c = hqp.build_controller(s, backend="python")
     q = np.deg2rad(_singular_cases()[case])
     rng = np.random.default_rng(0)
     for v in (np.zeros(7), rng.normal(scale=0.3, size=7)):
@@ -185,7 +185,7 @@ def test_rcm_exactly_at_its_goal_gives_finite_torques(paper_robot, solver, formu
         scene__trocar=[float(x) for x in on_shaft],
         **{"controller__stack[1]__formulation": formulation},
     )
-    c = hqp.build_controller(s)
+    c = hqp.build_controller(s, backend="python")
     assert c.state.shaft.distance < 1e-12
     for v in (np.zeros(7), np.full(7, 0.2)):
         out = c.compute(0.5, q0, v)
@@ -209,6 +209,7 @@ def starved_cascade():
         IMPROVED,
         controller__solver="cascade_qp",
         controller__qp={"max_iter": 1, "eps_abs": 1e-9},
+        controller__backend="python",  # (the polish is switched off in Python: ``no_polish``)
         robot__torque_limits={"scale": 0.1},
     )
 

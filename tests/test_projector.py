@@ -19,7 +19,7 @@ def dynamics_of(state) -> Dynamics:
 def random_paper_ticks(scenario, count: int, seed: int):
     """(controller, output) at random states: q within limits, random q̇ and t."""
     rng = np.random.default_rng(seed)
-    controller = hqp.build_controller(scenario)
+    controller = hqp.build_controller(scenario, backend="python")
     robot = hqp.build_robot(scenario.robot)
     for _ in range(count):
         q = random_configuration(robot, rng)
@@ -110,7 +110,7 @@ class _T:
     ],
 )
 def test_finite_torques_at_singular_configurations(paper_scenario, q_deg):
-    controller = hqp.build_controller(paper_scenario)
+    controller = hqp.build_controller(paper_scenario, backend="python")
     out = controller.compute(1.0, np.deg2rad(q_deg), np.full(7, 0.2))
     assert np.all(np.isfinite(out.tau_c))
     st = controller.state

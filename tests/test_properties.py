@@ -115,7 +115,7 @@ def assert_strict_hierarchy(out, state, tol: float = 1e-8, floor: float = 0.0) -
 
 
 #: (solver, backend) pairs: the compiled tick covers the projector (hqp.compiled)
-SOLVER_BACKENDS = [("projector", "python"), ("projector", "compiled"), ("cascade_qp", "python")]
+SOLVER_BACKENDS = [(s, b) for s in ("projector", "cascade_qp") for b in ("python", "compiled")]
 
 
 @pytest.fixture(scope="module")
@@ -175,9 +175,12 @@ def test_projector_is_a_strict_hierarchy_on_random_stacks(paper_robot, backend, 
         np.testing.assert_allclose(N @ N, N, atol=1e-9 * (1 + np.linalg.norm(N)))
 
 
+@pytest.mark.parametrize("backend", ["python", "compiled"])
 @SETTINGS
 @given(stack=stacks, state=states, scale=st.floats(0.1, 1.0))
-def test_cascade_stays_within_limits_and_strict_on_random_stacks(paper_robot, stack, state, scale):
+def test_cascade_stays_within_limits_and_strict_on_random_stacks(
+    paper_robot, backend, stack, state, scale
+):
     """With limits that bind (down to 10 % of the data sheet's), τ + ĥ is within them without
     clipping, and the hierarchy is still strict.
 
@@ -185,7 +188,10 @@ def test_cascade_stays_within_limits_and_strict_on_random_stacks(paper_robot, st
     rank-deficient equality took 214 ProxSuite iterations, over the default max_iter = 200.
     Then that level and those below add nothing, which keeps both properties, and the
     message says so."""
-    c = hqp.build_controller(stack_scenario(stack, "cascade_qp", scale), robot=paper_robot)
+    c = hqp.build_controller(
+        stack_scenario(stack, "cascade_qp", scale), robot=paper_robot, backend=backend
+    )
+    assert c.backend == backend
     q, v, t = to_state(paper_robot, state)
     out = c.compute(t, q, v)
     raw = out.tau + out.h
@@ -195,7 +201,7 @@ def test_cascade_stays_within_limits_and_strict_on_random_stacks(paper_robot, st
     assert np.all(raw <= c.limits.upper + 1e-6 * span)
     # measured: up to 3e-6 m/s² where the box binds hard (25 % limits, level 1 saturated by
     # 200 N m), ~400 x eps_abs·σ₁: ProxSuite checks eps_abs on its preconditioned problem
-    assert_strict_hierarchy(out, c.state, floor=1e-5)
+    assert_strict_hierarchy(out, model_state(c, q, v), floor=1e-5)
     if not out.solution.ok:  # a saturated top level or a QP that did not converge: said so
         message = out.solution.message
         assert re.search(r"level 1 saturated|level \d+ not solved: ProxSuite \w+", message)

@@ -219,19 +219,26 @@ def _tick_histogram(ax: Axes, record: dict) -> None:
         ylabel="ticks",
         title=f"Controller.compute, {record['scenario']}",
     )
-    ax.legend()
+    from matplotlib import ticker
+
+    ax.xaxis.set_minor_formatter(ticker.NullFormatter())
+    ax.xaxis.set_major_formatter(ticker.ScalarFormatter())
+    ax.legend(fontsize="small")
 
 
 def _stage_breakdown(ax: Axes, record: dict) -> None:
-    """Stacked bars of each solver's stage medians."""
-    bottom = np.zeros(2)
+    """Each stage's median per solver and backend, side by side (log scale: the compiled ticks
+    are ten times shorter)."""
     names = list(record["tick_stages"])
-    for stage in ("update", "tasks", "solve", "other"):
-        values = np.array([record["tick_stages"][s][stage]["median"] for s in names])
-        ax.bar(names, values, bottom=bottom, label=stage)
-        bottom += values
-    ax.set(ylabel="median [us]", title="breakdown (medians, instrumented replay)")
-    ax.legend()
+    stages = ("update", "tasks", "solve", "other")
+    width = 0.8 / len(names)
+    for k, name in enumerate(names):
+        values = [max(record["tick_stages"][name][stage]["median"], 1e-3) for stage in stages]
+        offset = (k - (len(names) - 1) / 2) * width
+        ax.bar(np.arange(len(stages)) + offset, values, width, label=name)
+    ax.set_xticks(np.arange(len(stages)), stages)
+    ax.set(yscale="log", ylabel="median [us]", title="stages (C++: timed inside the tick)")
+    ax.legend(fontsize="small")
 
 
 def _qp_solve_times(ax: Axes, record: dict) -> None:
@@ -290,19 +297,30 @@ def format_report(record: dict) -> str:
         f"{record['warmup']} warm-up, states recorded with {record['recorded_with']}",
         f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average']}",
         "",
-        "per tick [us]       median      p95      max | medians: update  tasks  solve  other",
+        "per tick [us]             median      p95      max | medians: update  tasks  solve  other",
     ]
     for solver, e in record["tick_stages"].items():
         lines.append(
-            f"{solver:<16}{e['total']['median']:>10.1f}{e['total']['p95']:>9.1f}{e['total']['max']:>9.0f}"
+            f"{solver:<22}{e['total']['median']:>8.1f}{e['total']['p95']:>9.1f}{e['total']['max']:>9.0f}"
             f" |          {e['update']['median']:>6.1f} {e['tasks']['median']:>6.1f}"
             f" {e['solve']['median']:>6.1f} {e['other']['median']:>6.1f}"
         )
-    if "projector_compiled_tick_us_median" in record:
+    for short in ("projector", "cascade"):
+        if f"{short}_compiled_speedup" in record:
+            lines.append(
+                f"compiled {short}: {record[f'{short}_compiled_speedup']:.1f}x the Python tick's"
+                " median"
+            )
+    if "cascade_tick_us_worst" in record:
         lines.append(
-            f"{'projector, C++':<16}{record['projector_compiled_tick_us_median']:>10.1f}"
-            f"{record['projector_compiled_tick_us_p95']:>9.1f}        - | the whole tick compiled: "
-            f"{record['projector_compiled_speedup']:.1f}x the Python projector's median"
+            f"compiled cascade tail: p99 {record['cascade_tick_us_p99']:.1f} us, p99.9 "
+            f"{record['cascade_tick_us_p999']:.1f} us, "
+            f"worst {record['cascade_tick_us_worst']:.1f} us"
+        )
+    if record.get("floor_us_median") is not None:
+        lines.append(
+            f"floor: Pinocchio's computeAllTerms from C++ {record['floor_us_median']:.2f} us "
+            "(median, same states)"
         )
     coal_us = record["update_coal_us_median"]
     lines.append(

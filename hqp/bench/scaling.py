@@ -218,7 +218,7 @@ def scaling(scenario: Scenario, rec: Recording, options: BenchOptions) -> dict:
     for k, sc in level_stacks(scenario, options.levels).items():
         out["levels"][k] = {"stack": [f"{t.name} ({t.type})" for t in sc.controller.stack]}
         for solver in SOLVERS:
-            make = functools.partial(build_controller, sc, solver)
+            make = functools.partial(build_controller, sc, solver, backend="python")
             points["levels", k, solver] = Timing(make, rec, warmup, ticks)
     synthetic_warmup = 100
     for n in options.joints:

@@ -8,6 +8,7 @@
 #include <nanobind/stl/vector.h>
 
 #include <chrono>
+#include <pinocchio/algorithm/compute-all-terms.hpp>
 #include <pinocchio/serialization/model.hpp>
 
 #include "tick.hpp"
@@ -164,6 +165,24 @@ NB_MODULE(_core, m) {
                               int count) {
         const auto start = std::chrono::steady_clock::now();
         for (int i = 0; i < count; ++i) tick.compute(t, q, v);
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / count;
+      })
+      // the last tick's stages [ns]: update, tasks, solve, other (hqp bench)
+      .def_prop_ro("stage_ns", [](const Tick& tick) {
+        const auto& s = tick.stage_ns();
+        return Vec(Eigen::Map<const Vec>(s.data(), 4));
+      })
+      // the floor a tick is measured against: Pinocchio's computeAllTerms alone at (q, v), on a
+      // Data of its own, ``count`` times: seconds per call
+      .def("time_floor", [](const Tick& tick, const Eigen::Ref<const Vec>& q, const Eigen::Ref<const Vec>& v,
+                            int count) {
+        const pinocchio::Model& model = tick.state().model();
+        static thread_local std::unique_ptr<pinocchio::Data> data;
+        static thread_local const pinocchio::Model* owner = nullptr;
+        if (!data || owner != &model) data = std::make_unique<pinocchio::Data>(model), owner = &model;
+        const Vec qq = q, vv = v;
+        const auto start = std::chrono::steady_clock::now();
+        for (int i = 0; i < count; ++i) pinocchio::computeAllTerms(model, *data, qq, vv);
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / count;
       })
       .def_prop_ro("estimate", [](const Tick& tick) { return tick.external_estimate(); })

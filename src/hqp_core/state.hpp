@@ -109,6 +109,7 @@ class State {
   }
 
   int n() const { return n_; }
+  const pinocchio::Model& model() const { return model_; }
   const Vec& q() const { return q_; }
   const Vec& v() const { return v_; }
   const Mat& M() const { return M_; }

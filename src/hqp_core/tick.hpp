@@ -3,6 +3,8 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
+#include <chrono>
 #include <cmath>
 #include <memory>
 #include <tuple>
@@ -160,10 +162,14 @@ class Tick {
                const std::optional<Vec>& tau_ext = std::nullopt) {
     if (needs_measurement() && !(tau_ext && tau_ext->size() == q.size()))
       throw std::invalid_argument("this controller compensates a measured external torque: pass tau_ext");
+    using Clock = std::chrono::steady_clock;
+    const auto t0 = Clock::now();
     State& st = *state_;
     st.update(q, v);
+    const auto t1 = Clock::now();
     terms_.clear();
     for (auto& task : tasks_) terms_.push_back(task->compute(st, t));
+    const auto t2 = Clock::now();
     h_ = compensation();
     AugmentedJacobians rows(terms_, st.L(), rank_tol_, svds_, cascade_.has_value());
     if (external_) {
@@ -174,6 +180,7 @@ class Tick {
       }
       h_ += external_->torque(rows, st.M_inv());
     }
+    const auto t3 = Clock::now();
     if (cascade_) {
       const AccelerationBounds* bounds = acceleration_bounds();
       cascade_->solve(terms_, st.L(), st.M_inv(), h_, bounds, rows, cascade_result_);
@@ -186,12 +193,20 @@ class Tick {
       levels_ = std::move(result.levels);
       dropped_ = std::move(result.dropped);
     }
+    const auto t4 = Clock::now();
     const Vec raw = tau_ + h_;
     if (!raw.allFinite()) throw std::runtime_error("non-finite torque");
     tau_c_ = raw.cwiseMax(lower_).cwiseMin(upper_);
     clipped_ = ((tau_c_ - raw).cwiseAbs().array() > 1e-9).any();
     tau_c_previous_ = tau_c_;
+    const auto t5 = Clock::now();
+    auto ns = [](auto d) { return static_cast<double>(std::chrono::duration_cast<std::chrono::nanoseconds>(d).count()); };
+    stage_ns_ = {ns(t1 - t0), ns(t2 - t1), ns(t4 - t3), ns((t3 - t2) + (t5 - t4))};
   }
+
+  //! The last tick's stages [ns]: the state update, the tasks' terms, the solver, the rest (the
+  //! compensation, the row bases, the observer, the clip) - hqp bench's breakdown.
+  const std::array<double, 4>& stage_ns() const { return stage_ns_; }
 
   void reset() {
     for (auto& task : tasks_) task->reset();
@@ -262,6 +277,7 @@ class Tick {
   std::vector<int> dropped_;
   Vec tau_c_, tau_, h_;
   bool clipped_ = false;
+  std::array<double, 4> stage_ns_{};
 };
 
 }  // namespace hqp
