@@ -83,6 +83,10 @@ __all__ = ["PIN_FACTOR", "CascadeQPSolver", "LevelProblem", "level_problem"]
 PIN_FACTOR = 1e3
 #: Outer-iteration budget of the warm-started attempt before the cold retry (``_solve_level``).
 WARM_MAX_ITER = 20
+#: The cold solve runs in chunks of this many outer iterations, each followed by the polish,
+#: which certifies the optimum from ProxSuite's iterate as soon as its active set is right:
+#: ProxSuite's full budget (max_iter outer iterations) is spent only where that fails.
+COLD_CHUNK = 10
 #: Inner (Newton) iterations per outer one: with ProxSuite's default (1,500) one stalled warm
 #: start can run for very many Newton steps although ``max_iter`` (outer) is bounded.
 MAX_ITER_IN = 20
@@ -333,19 +337,26 @@ class CascadeQPSolver:
         qp = self._qp(i, problem)
         args = problem.qp_arrays()
         qp.settings.eps_abs = eps
-        its, status = 0, ""
-        for warm in (True, False) if self._warm[i] else (False,):
-            if warm:
+        its, status, tried_zero = 0, "", False
+        # the attempts: warm (where the last result converged), then cold in chunks of
+        # COLD_CHUNK outer iterations up to max_iter, each chunk resuming from the last
+        chunks = -(-self.max_iter // COLD_CHUNK)
+        attempts = (["warm"] if self._warm[i] else []) + ["cold"] + ["resume"] * (chunks - 1)
+        for attempt in attempts:
+            if attempt == "warm":
                 # the preconditioner of the previous tick is kept: the matrices change little
                 # from one tick to the next (bench/README.md)
                 qp.update(*args, update_preconditioner=False)
                 qp.settings.initial_guess = _IG.WARM_START_WITH_PREVIOUS_RESULT
                 qp.settings.max_iter = WARM_MAX_ITER
-            else:
+            elif attempt == "cold":
                 qp.cleanup()
                 qp.init(*args)
                 qp.settings.initial_guess = _IG.EQUALITY_CONSTRAINED_INITIAL_GUESS
-                qp.settings.max_iter = self.max_iter
+                qp.settings.max_iter = min(COLD_CHUNK, self.max_iter)
+            else:  # the cold solve goes on from where its last chunk stopped
+                qp.settings.initial_guess = _IG.WARM_START_WITH_PREVIOUS_RESULT
+                qp.settings.max_iter = COLD_CHUNK
             qp.solve()
             info, x = qp.results.info, qp.results.x
             its, status = its + int(info.iter), info.status.name
@@ -355,19 +366,20 @@ class CascadeQPSolver:
                 continue
             # the KKT point, where the active set settles: from a converged answer a refinement;
             # from a stalled one (its iteration budget spent) still the exact optimum, certified
-            # by the KKT conditions, so that the cold retry is needed only where that fails
+            # by the KKT conditions, so that ProxSuite goes on only where that fails
             exact = polish(args, problem.rank, x)
             if self._warm[i] or exact is not None:
                 delta, slack = problem.split(x if exact is None else exact)
                 return _LevelResult(delta, LevelStatus.SOLVED, its, *residuals, slack=slack)
-        if i > 0 and problem.slack is None:
-            # δ = 0 is feasible below level 1 (the rows are widened to contain it), and where the
-            # limits pin joints at zero it can be the only feasible point, the vertex ProxSuite
-            # stalls at: the polish from there
-            exact = polish(args, problem.rank, np.zeros(problem.n_var))
-            if exact is not None:
-                delta, slack = problem.split(exact)
-                return _LevelResult(delta, LevelStatus.SOLVED, its, *residuals, slack=slack)
+            if i > 0 and problem.slack is None and not tried_zero:
+                # δ = 0 is feasible below level 1 (the rows are widened to contain it), and
+                # where the limits pin joints at zero it can be the only feasible point, the
+                # vertex ProxSuite stalls at: the polish from there, once
+                tried_zero = True
+                exact = polish(args, problem.rank, np.zeros(problem.n_var))
+                if exact is not None:
+                    delta, slack = problem.split(exact)
+                    return _LevelResult(delta, LevelStatus.SOLVED, its, *residuals, slack=slack)
         note = not_converged_note(i, status, its)
         return _LevelResult(None, LevelStatus.NOT_CONVERGED, its, *residuals, note=note)
 

@@ -185,6 +185,7 @@ class Cascade {
   static constexpr double kPinFactor = 1e3;                // hqp.cascade.PIN_FACTOR
   static constexpr int kWarmMaxIter = 20;                  // hqp.cascade.WARM_MAX_ITER
   static constexpr int kMaxIterIn = 20;                    // hqp.cascade.MAX_ITER_IN
+  static constexpr int kColdChunk = 10;                    // hqp.cascade.COLD_CHUNK
   static constexpr double kSaturationTol = 1e-6;           // hqp.cascade.SATURATION_TOL
 
   Cascade(std::vector<int> dims, Vec lower, Vec upper, CascadeSettings settings)
@@ -467,25 +468,31 @@ class Cascade {
     LevelResult result;
     int its = 0;
     QPSolverOutput status = QPSolverOutput::PROXQP_NOT_RUN;
-    const bool warm_first = slot.warm;
-    for (int attempt = warm_first ? 0 : 1; attempt < 2; ++attempt) {
-      const bool warm = attempt == 0;
-      std::optional<dense::MatRef<double>> C;
-      std::optional<dense::VecRef<double>> l, u;
-      if (a.C.rows()) {
-        C.emplace(a.C);
-        l.emplace(a.l);
-        u.emplace(a.u);
-      }
-      if (warm) {
+    // the attempts (hqp.cascade._solve_level): warm where the last result converged, then cold
+    // in chunks of kColdChunk outer iterations up to max_iter, each resuming from the last
+    const int chunks = (settings_.max_iter + kColdChunk - 1) / kColdChunk;
+    const int first = slot.warm ? 0 : 1;
+    bool tried_zero = false;
+    std::optional<dense::MatRef<double>> C;
+    std::optional<dense::VecRef<double>> l, u;
+    if (a.C.rows()) {
+      C.emplace(a.C);
+      l.emplace(a.l);
+      u.emplace(a.u);
+    }
+    for (int attempt = first; attempt < 1 + chunks; ++attempt) {
+      if (attempt == 0) {  // warm: the preconditioner of the previous tick is kept
         qp.update(a.P, a.c, a.A, a.b, C, l, u, a.lb, a.ub, false);
         qp.settings.initial_guess = InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
         qp.settings.max_iter = kWarmMaxIter;
-      } else {
+      } else if (attempt == 1) {  // cold
         qp.cleanup();
         qp.init(a.P, a.c, a.A, a.b, C, l, u, a.lb, a.ub);
         qp.settings.initial_guess = InitialGuessStatus::EQUALITY_CONSTRAINED_INITIAL_GUESS;
-        qp.settings.max_iter = settings_.max_iter;
+        qp.settings.max_iter = std::min(kColdChunk, settings_.max_iter);
+      } else {  // the cold solve goes on from where its last chunk stopped
+        qp.settings.initial_guess = InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
+        qp.settings.max_iter = kColdChunk;
       }
       qp.solve();
       const auto& info = qp.results.info;
@@ -497,7 +504,7 @@ class Cascade {
       if (!qp.results.x.allFinite()) continue;
       // the KKT point, where the active set settles: from a converged answer a refinement; from
       // a stalled one still the exact optimum, certified by the KKT conditions
-      const std::optional<Vec> exact = polish(a, p.rank, qp.results.x);
+      std::optional<Vec> exact = polish(a, p.rank, qp.results.x);
       if (slot.warm || exact) {
         auto [delta, slack] = p.split(exact ? *exact : Vec(qp.results.x));
         result.delta = std::move(delta);
@@ -506,17 +513,18 @@ class Cascade {
         result.status = LevelStatus::solved;
         return result;
       }
-    }
-    if (i > 0 && !p.slack) {
-      // delta = 0 is feasible below level 1 and can be the only feasible point (joints pinned at
-      // zero), the vertex ProxSuite stalls at: the polish from there (hqp.cascade)
-      const std::optional<Vec> exact = polish(a, p.rank, Vec::Zero(p.n_var()));
-      if (exact) {
-        auto [delta, slack] = p.split(*exact);
-        result.delta = std::move(delta);
-        result.iterations = its;
-        result.status = LevelStatus::solved;
-        return result;
+      if (i > 0 && !p.slack && !tried_zero) {
+        // delta = 0 is feasible below level 1 and can be the only feasible point (joints pinned
+        // at zero), the vertex ProxSuite stalls at: the polish from there, once
+        tried_zero = true;
+        exact = polish(a, p.rank, Vec::Zero(p.n_var()));
+        if (exact) {
+          auto [delta, slack] = p.split(*exact);
+          result.delta = std::move(delta);
+          result.iterations = its;
+          result.status = LevelStatus::solved;
+          return result;
+        }
       }
     }
     result.iterations = its;

@@ -1,0 +1,115 @@
+"""The compiled cascade's worst case: every shipped scenario's controller (the cascade, compiled)
+at 30,000 valid states in five kinds of sequence, 6,000 each:
+
+- ``random``: q uniform in the joint ranges, |q̇| up to the velocity limits, t over the run;
+- ``singular``: random states with the wrist (A6 = 0) or the elbow (A4 = 0) straight and A2 = 0;
+- ``limits``: random states with two to four joints at the ends of their ranges;
+- ``start``: the scenario's initial state (D = 0 where the tool starts at the trocar),
+  perturbed by up to 0.05 rad and 0.5 rad/s;
+- ``jumps``: alternating between two fixed random states every tick (each tick a jump for the
+  warm starts).
+
+Prints a table per scenario (median, p99, p99.9 and worst tick [us]; ticks with a level left
+unsolved) and writes ``worst_case.csv`` next to the output it is given. Run:
+
+    python bench/worst_case.py [--out DIR] [--states N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+import hqp
+from hqp.bench.report import machine, versions
+from hqp.build import build_controller, build_robot, initial_state
+
+ROOT = Path(__file__).resolve().parents[1]
+KINDS = ("random", "singular", "limits", "start", "jumps")
+
+
+def states(kind: str, robot, scenario, rng: np.random.Generator, count: int):
+    """(t, q, q̇) of one kind of sequence (module docstring)."""
+    lo, hi, vmax = robot.q_lower, robot.q_upper, robot.velocity_limits
+    n = robot.nq
+    inside = 0.999  # (the measurement check refuses a state beyond the ranges)
+    fixed = [rng.uniform(lo, hi), rng.uniform(lo, hi)]
+    q0, _ = initial_state(scenario)
+    for k in range(count):
+        t = float(rng.uniform(0.0, scenario.simulation.duration))
+        q = rng.uniform(lo, hi)
+        v = rng.uniform(-inside, inside, n) * vmax
+        if kind == "singular":
+            q[1] = 0.0
+            q[5 if k % 2 else 3] = 0.0
+        elif kind == "limits":
+            for j in rng.choice(n, size=rng.integers(2, 5), replace=False):
+                q[j] = inside * (hi[j] if rng.random() < 0.5 else lo[j])
+        elif kind == "start":
+            q = np.clip(q0 + rng.uniform(-0.05, 0.05, n), lo, hi)
+            v = rng.uniform(-0.5, 0.5, n)
+        elif kind == "jumps":
+            q = fixed[k % 2]
+        yield t, q, v
+
+
+def measure(path: Path, count: int, seed: int) -> list[dict]:
+    scenario = hqp.load_scenario(path)
+    robot = build_robot(scenario.robot)
+    rows = []
+    for kind in KINDS:
+        controller = build_controller(scenario, "cascade_qp", robot=robot, backend="compiled")
+        if controller.backend != "compiled":
+            raise SystemExit(f"{path.name}: the cascade does not run compiled here")
+        rng = np.random.default_rng(seed)
+        tau_ext = np.zeros(robot.nq)
+        times, unsolved = np.empty(count), 0
+        for k, (t, q, v) in enumerate(states(kind, robot, scenario, rng, count)):
+            start = time.perf_counter_ns()
+            out = controller.compute(t, q, v, tau_ext)
+            times[k] = (time.perf_counter_ns() - start) / 1e3
+            unsolved += not out.solution.solved
+        rows.append({
+            "scenario": scenario.name, "kind": kind, "states": count,
+            "median_us": float(np.median(times)), "p99_us": float(np.percentile(times, 99)),
+            "p999_us": float(np.percentile(times, 99.9)), "worst_us": float(times.max()),
+            "unsolved_ticks": unsolved,
+        })  # fmt: skip
+    return rows
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(ROOT / "bench" / "results"))
+    parser.add_argument("--states", type=int, default=6000, help="per kind of sequence")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    m = machine()
+    print(f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average']}")
+    print(f"versions: {versions()}")
+    print(f"{'scenario':<16}{'kind':<10}{'median':>8}{'p99':>8}{'p99.9':>8}{'worst':>8}  unsolved")
+    rows = []
+    for path in sorted((ROOT / "configs").glob("*.yaml")):
+        for row in measure(path, args.states, args.seed):
+            rows.append(row)
+            print(
+                f"{row['scenario']:<16}{row['kind']:<10}{row['median_us']:>8.1f}"
+                f"{row['p99_us']:>8.1f}{row['p999_us']:>8.1f}{row['worst_us']:>8.1f}"
+                f"  {row['unsolved_ticks']}"
+            )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "worst_case.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"wrote {out / 'worst_case.csv'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
