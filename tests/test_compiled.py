@@ -185,7 +185,7 @@ CASCADE_VARIANTS = {
 def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
     """Each level is the KKT point of its QP in either backend (ProxSuite, then the polish), so
     they agree within 1e-9 wherever both solve every level. At these states (random q, |q̇| up
-    to the velocity limits: far harsher than a run's) a few levels stay unsolved (0-3 of 1,000
+    to the velocity limits: far harsher than a run's) a few levels stay unsolved (0-4 of 1,000
     states measured), in the one backend or the other: those states are counted, not compared.
     At an inequality level whose rows bind, only the split of τ between it and the levels below
     is loosely determined (see below): τ_c, τ and ĥ are compared, and each level's torque down
