@@ -5,9 +5,10 @@ torque is held (zero-order hold) over the ``substeps = control_period / timestep
 steps in between, as on a real robot's fieldbus. Where no obstacle's control changes over a
 hold (no collision under way), the substeps are one ``mj_step(model, data, substeps)`` call:
 the same steps, without a return to Python between them. Until the first obstacle is placed
-no contact is possible (the model's only collidable pairs are obstacle against robot, and an
-obstacle waits at ``PARKED``, out of reach; ``Plant`` checks both), and those steps skip
-MuJoCo's collision detection, which would find nothing: the same physics, ~20 % cheaper.
+no contact is possible (the model's only collidable pairs are an obstacle against something
+else, and an obstacle waits at ``PARKED``, out of reach; ``Plant`` checks both), and those
+steps skip MuJoCo's collision detection, which would find nothing: the same physics, ~2.5 µs
+of ~20 µs cheaper a tick.
 
 Collisions (``events``) are physical: a sphere of the operating room on a slide joint, driven
 by a position actuator — a spring of stiffness k [N/m] whose rest point moves along the approach
