@@ -254,6 +254,29 @@ def _scene_problems(scenario: Scenario, robot: RobotDescription) -> list[Problem
                     f"with one: {links}",
                 )
             )
-        if event.t_start >= scenario.simulation.duration:
+    problems += event_window_problems(scenario, scenario.simulation.duration)
+    return problems
+
+
+def event_window_problems(
+    scenario: Scenario, duration: float, key: str | None = None
+) -> list[Problem]:
+    """The collisions that would not start within a run of ``duration`` [s]: a problem for
+    each, at its ``events[i].t_start`` (the file's duration) or at ``key`` (an override such as
+    ``--duration``). The one rule for both: an event must start before the run ends."""
+    problems: list[Problem] = []
+    for i, event in enumerate(scenario.events):
+        if event.t_start < duration:
+            continue
+        if key is None:
             problems.append((f"events[{i}].t_start", "starts after the end of the simulation"))
+        else:
+            problems.append(
+                (
+                    key,
+                    f"{duration:g} s ends before events[{i}] ({event.name} on {event.link}) "
+                    f"starts at {event.t_start:g} s: give more than {event.t_start:g} s, or "
+                    "move the event in the file",
+                )
+            )
     return problems

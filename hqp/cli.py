@@ -1,7 +1,9 @@
 """The ``hqp`` command line: check, run, compare, bench, sweep.
 
-Exit status: 0 success, 1 a run that failed (diverged, solver failure), 2 bad input (a config
-that does not validate, a missing file); bad input never prints a traceback.
+Exit status: 0 success, 1 a run that failed (diverged, solver failure, outputs that could not
+be written), 2 bad input (a config that does not validate, a missing file, a --duration or --out
+that cannot be used; all found before anything runs), 130 interrupted; bad input never prints a
+traceback.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from collections.abc import Sequence
 
 from .errors import ConfigError, HqpError
 
+EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -37,27 +41,33 @@ def _run(args: argparse.Namespace) -> int:
     from .config import load_scenario
     from .run import format_summary, simulate, write_outputs
 
-    scenario = _with_backend(load_scenario(args.config), args.backend)
-    if args.duration is not None and args.duration <= 0:
-        raise ConfigError(args.config, [("--duration", "must be > 0 s")])
-    result = simulate(scenario, solver=args.solver, duration=args.duration, progress=not args.quiet)
-    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    scenario = _checked(_with_backend(load_scenario(args.config), args.backend), args)
+    out = _out(args, Path("runs") / scenario.name, "summary.json")
+    result = simulate(scenario, solver=args.solver, progress=not args.quiet)
     written = write_outputs(result, out, figures=not args.no_figures)
     print(format_summary(result.summary))
     print(f"wrote {out}/" + ", ".join(written))
+    if result.interrupted:
+        print(f"hqp run: {result.stop_reason}; the log holds the ticks before", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if not result.stable:
         print(f"hqp run: {result.stop_reason}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     return 0
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    import multiprocessing
     from pathlib import Path
 
     from .config import load_scenario
-    from .sweep import format_sweep_summary, run_sweep, write_sweep
+    from .sweep import check_arguments, format_sweep_summary, run_sweep, write_sweep
 
     scenario = _with_backend(load_scenario(args.config), args.backend)
+    check_arguments(args.runs, args.workers, args.seed)
+    local = min(args.workers or multiprocessing.cpu_count(), max(args.runs, 1))
+    scenario = _checked(scenario, args, copies=1 if args.dask else local)
+    out = _out(args, Path("runs") / f"{scenario.name}_sweep", "sweep.csv")
     result = run_sweep(
         scenario,
         args.runs,
@@ -69,39 +79,46 @@ def _sweep(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         source=args.config,
     )
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}_sweep"
     paths = write_sweep(result, out)
     print(format_sweep_summary(result.summary))
     print("wrote " + ", ".join(str(p) for p in paths))
     if result.interrupted:
-        print("hqp sweep: interrupted; the table holds the runs that finished", file=sys.stderr)
-        return 130
+        print(
+            f"hqp sweep: interrupted; the table and the summary hold the "
+            f"{result.summary['finished']} runs that finished, {result.summary['not_run']} did "
+            "not run",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     if result.summary["errors"]:
         print(
             f"hqp sweep: {result.summary['errors']} runs raised an error (stop_reason in "
             "sweep.csv)",
             file=sys.stderr,
         )
-        return 1
+        return EXIT_FAILED
     return 0
 
 
 def _compare(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from .compare import compare, format_compare, write_compare
+    from .compare import SOLVER_PAIR, compare, format_compare, write_compare
     from .config import load_scenario
+    from .outdir import prepare_out
 
-    scenario = _with_backend(load_scenario(args.config), args.backend)
-    report, runs = compare(scenario, duration=args.duration, progress=not args.quiet)
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}_compare"
+    scenario = _checked(_with_backend(load_scenario(args.config), args.backend), args)
+    out = _out(args, Path("runs") / f"{scenario.name}_compare", "compare.json")
+    for name in SOLVER_PAIR:  # (each solver's outputs go in a subfolder)
+        prepare_out(out / name)
+    report, runs = compare(scenario, progress=not args.quiet)
     written = write_compare(report, runs, out)
     print(format_compare(report))
     print(f"wrote {out}/" + ", ".join(written))
     unstable = [name for name, run in runs.items() if not run.stable]
     for name in unstable:
         print(f"hqp compare: {name}: {runs[name].stop_reason}", file=sys.stderr)
-    return 1 if unstable else 0
+    return EXIT_FAILED if unstable else 0
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -121,6 +138,35 @@ def _bench(args: argparse.Namespace) -> int:
         backend=args.backend or "compiled",
     )
     return main(options)
+
+
+def _checked(scenario, args: argparse.Namespace, copies: int = 1):
+    """``scenario`` to run for ``--duration`` (None: its own), before anything runs: refused
+    (``ConfigError``, exit 2) if that is not a finite number of seconds > 0, ends before a
+    collision starts (the file's rule) or needs a log larger than the memory allows (for
+    ``copies`` runs at once); a note on stderr for a collision the run ends during."""
+    from .run import check_log_memory, cut_event_notes, with_duration
+
+    scenario = with_duration(scenario, args.duration, args.config)
+    key = "simulation.duration" if args.duration is None else "--duration"
+    check_log_memory(scenario, args.config, key, copies)
+    for note in cut_event_notes(scenario):
+        print(f"hqp {args.command}: {note}", file=sys.stderr)
+    return scenario
+
+
+def _out(args: argparse.Namespace, default, marker: str):
+    """The output folder (``--out``, else ``default``), created and checked writable before
+    anything runs (``OutputError``, exit 2); a note when it holds an earlier run's ``marker``
+    file, which this run overwrites."""
+    from pathlib import Path
+
+    from .outdir import prepare_out
+
+    out = Path(args.out) if args.out else default
+    if prepare_out(out, marker):
+        print(f"hqp {args.command}: overwriting the earlier run in {out}/", file=sys.stderr)
+    return out
 
 
 def _with_backend(scenario, backend: str | None):
@@ -151,7 +197,12 @@ def _add_bench(sub) -> None:
     )
     default = " (default: %(default)s)"
     bench.add_argument("config", nargs="?", default="configs/paper.yaml", metavar="CONFIG")
-    bench.add_argument("--out", default="bench/results", metavar="DIR", help="folder" + default)
+    bench.add_argument(
+        "--out",
+        default="runs/bench",
+        metavar="DIR",
+        help="folder" + default + "; bench/results updates the record the README quotes",
+    )
     bench.add_argument("--ticks", type=int, default=5000, metavar="N", help="timed ticks" + default)
     bench.add_argument("--warmup", type=int, default=500, metavar="N", help="untimed" + default)
     bench.add_argument(
@@ -169,6 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hqp", description="Strict task hierarchies for torque-controlled surgical robot arms."
     )
+    parser.add_argument("--version", action="version", version=f"hqp {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     check = sub.add_parser("check", help="validate scenario files")
     check.add_argument("configs", nargs="+", metavar="CONFIG")
@@ -217,6 +269,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _version() -> str:
+    """The installed distribution's version (the package's own if it is not installed)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("hqp")
+    except metadata.PackageNotFoundError:
+        from . import __version__
+
+        return __version__
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -224,9 +288,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HqpError as error:
         print(f"hqp {args.command}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as error:  # (the outputs of a finished run that could not be written)
+        print(f"hqp {args.command}: {error}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        print(f"hqp {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

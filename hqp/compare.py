@@ -27,11 +27,14 @@ def _max_abs_diff(a: np.ndarray, b: np.ndarray) -> float | None:
 def compare(
     scenario: Scenario, duration: float | None = None, progress: bool = False
 ) -> tuple[dict, dict[str, RunResult]]:
-    """Run the projector and the cascade on ``scenario``; returns (compare.json data, runs)."""
-    runs = {
-        name: simulate(scenario, solver=name, duration=duration, progress=progress)
-        for name in SOLVER_PAIR
-    }
+    """Run the projector and the cascade on ``scenario``; returns (compare.json data, runs).
+    A KeyboardInterrupt during a run stops the comparison (raised again once the run has
+    stopped): the next solver does not start."""
+    runs = {}
+    for name in SOLVER_PAIR:
+        runs[name] = simulate(scenario, solver=name, duration=duration, progress=progress)
+        if runs[name].interrupted:
+            raise KeyboardInterrupt
     a, b = (runs[name].log for name in SOLVER_PAIR)
     tip_a = np.linalg.norm(a["tooltip_ref"] - a["tooltip"], axis=1)
     tip_b = np.linalg.norm(b["tooltip_ref"] - b["tooltip"], axis=1)

@@ -349,9 +349,15 @@ def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     source = str(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise ConfigError(source, [("", f"cannot read the file: {error.strerror}")]) from None
+    except UnicodeDecodeError as error:
+        message = (
+            f"not a YAML text file: byte 0x{error.object[error.start]:02x} at offset "
+            f"{error.start} is not UTF-8 (a binary file, or text in another encoding)"
+        )
+        raise ConfigError(source, [("", message)]) from None
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass
     except yaml.YAMLError as error:

@@ -4,6 +4,7 @@
     ├── ConfigError (ValueError)       a scenario that does not describe a valid scenario
     ├── TaskError (ValueError)         a task built or computed from bad inputs
     ├── SolverError (ValueError)       a solver built with bad arguments (sizes, limits, options)
+    ├── OutputError (ValueError)       an output folder a command cannot write into
     └── ControllerError (RuntimeError) the controller refuses to compute a torque this tick
         └── StateError                 a measurement it cannot use (wrong shape, not finite)
             └── MeasurementError       a measurement out of the joints' ranges
@@ -44,6 +45,10 @@ class TaskError(HqpError, ValueError):
 
 class SolverError(HqpError, ValueError):
     """A solver, or its torque limits, built with arguments it cannot work with."""
+
+
+class OutputError(HqpError, ValueError):
+    """An output folder (``--out``) that cannot be created or written into."""
 
 
 class ControllerError(HqpError, RuntimeError):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,9 +20,10 @@ import numpy as np
 from tqdm import tqdm
 
 from .build import build_controller, build_robot, initial_state
+from .checks import Problem, event_window_problems
 from .config import Scenario
 from .controller import Controller
-from .errors import HqpError
+from .errors import ConfigError, HqpError
 from .runlog import RunLog, segment_distance
 from .sim import Plant
 from .summary import (
@@ -35,11 +37,15 @@ from .summary import (
 
 __all__ = [
     "RunResult",
+    "check_log_memory",
     "cpu_model",
+    "cut_event_notes",
+    "duration_problems",
     "format_summary",
     "machine_description",
     "segment_distance",
     "simulate",
+    "with_duration",
     "write_outputs",
 ]
 
@@ -47,6 +53,9 @@ __all__ = [
 DIVERGENCE_VELOCITY_FACTOR = 10.0
 #: the progress bar moves by this many ticks at a time (a call per tick costs ~1 % of a tick)
 BAR_TICKS = 100
+#: the share of the memory available when a run starts that its log may take: a run that
+#: would need more is refused before it starts (``check_log_memory``)
+LOG_MEMORY_SHARE = 0.5
 #: MuJoCo's warnings after which it has reset the simulation to its initial state (a NaN or a
 #: huge value in qpos, qvel or qacc): the run has diverged, whatever the state looks like now
 _RESET_WARNINGS = {
@@ -71,7 +80,13 @@ class RunResult:
 
     @property
     def stable(self) -> bool:
+        """Whether the run completed (False if it diverged, stopped or was interrupted)."""
         return bool(self.summary["stable"])
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether a KeyboardInterrupt cut the run short (then ``stable`` is undecided)."""
+        return bool(self.summary.get("interrupted"))
 
 
 class _Noise:
@@ -187,6 +202,97 @@ def _quick_state_check(velocity_bound: np.ndarray):
     return check
 
 
+def duration_problems(
+    scenario: Scenario, duration: float, key: str = "--duration"
+) -> list[Problem]:
+    """What is wrong with running ``scenario`` for ``duration`` [s], given as ``key``: not a
+    finite number > 0, shorter than one control period, or ending before a collision starts
+    (the rule the file's ``simulation.duration`` follows: ``event_window_problems``)."""
+    period = scenario.simulation.control_period
+    if not (math.isfinite(duration) and duration > 0.0):
+        return [(key, f"must be a finite number of seconds > 0, got {duration:g}")]
+    if round(duration / period) < 1:
+        return [(key, f"{duration:g} s is shorter than one control period ({period:g} s)")]
+    return event_window_problems(scenario, duration, key)
+
+
+def with_duration(
+    scenario: Scenario, duration: float | None, source: str, key: str = "--duration"
+) -> Scenario:
+    """``scenario`` with ``simulation.duration`` set to ``duration`` [s] (None: unchanged),
+    checked by ``duration_problems``; raises ``ConfigError`` naming ``source`` and ``key``."""
+    if duration is None:
+        return scenario
+    problems = duration_problems(scenario, duration, key)
+    if problems:
+        raise ConfigError(source, problems)
+    simulation = scenario.simulation.model_copy(update={"duration": float(duration)})
+    return scenario.model_copy(update={"simulation": simulation})
+
+
+def cut_event_notes(scenario: Scenario) -> list[str]:
+    """A note for each collision that starts within ``simulation.duration`` but ends after it
+    (allowed, as in a file: the run ends during the contact)."""
+    duration = scenario.simulation.duration
+    return [
+        f"events[{i}] ({event.name} on {event.link}, {event.t_start:g}-{event.t_end:g} s) is cut "
+        f"short: the run ends at {duration:g} s, during the contact"
+        for i, event in enumerate(scenario.events)
+        if event.t_start < duration < event.t_end
+    ]
+
+
+def available_memory() -> int | None:
+    """The memory available for new allocations [bytes] (Linux's MemAvailable), or None."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def log_memory_problem(ticks: int, tick_bytes: int, period: float, copies: int = 1) -> str | None:
+    """Why ``copies`` logs (runs at once) of ``ticks`` ticks, ``tick_bytes`` each, do not fit in
+    ``LOG_MEMORY_SHARE`` of the available memory, saying how long a run may be; or None."""
+    available = available_memory()
+    need = ticks * tick_bytes * copies
+    if available is None or need <= LOG_MEMORY_SHARE * available:
+        return None
+    longest = LOG_MEMORY_SHARE * available / (tick_bytes * copies) * period
+    runs = f" ({copies} runs at once)" if copies > 1 else ""
+    return (
+        f"the log of {ticks:,} ticks would take {_gib(need)}{runs}, more than "
+        f"{LOG_MEMORY_SHARE:.0%} of the memory available ({_gib(available)}): at most "
+        f"{longest:,.0f} s on this machine"
+        if longest >= 100
+        else f"{longest:.3g} s on this machine"
+    )
+
+
+def _gib(size: float) -> str:
+    return f"{size / 2**30:,.1f} GiB"
+
+
+def check_log_memory(
+    scenario: Scenario, source: str, key: str = "simulation.duration", copies: int = 1
+) -> None:
+    """Refuse (``ConfigError`` at ``key`` of ``source``) a run of ``scenario`` whose log would
+    not fit in memory (``log_memory_problem``), before anything runs: the log is allocated
+    whole when a run starts. Builds the stack's tasks (for their sizes), not the plant."""
+    sim = scenario.simulation
+    controller = build_controller(scenario, backend="python")
+    tick_bytes = RunLog.tick_bytes(controller.state.n, controller.tasks)
+    problem = log_memory_problem(round(sim.duration / sim.control_period), tick_bytes,
+                                 sim.control_period, copies)  # fmt: skip
+    if problem:
+        raise ConfigError(source, [(key, problem)])
+
+
 def simulate(
     scenario: Scenario,
     solver: str | None = None,
@@ -202,6 +308,12 @@ def simulate(
     controller = build_controller(scenario, solver, robot)
     plant.reset(*initial_state(scenario))
     ticks = round(duration / sim.control_period)
+    problem = log_memory_problem(
+        ticks, RunLog.tick_bytes(robot.nq, controller.tasks), sim.control_period
+    )
+    if problem:  # (before anything runs; the CLI says so with the file's name first)
+        key = "simulation.duration" if duration == sim.duration else "duration"
+        raise ConfigError(scenario.name, [(key, problem)])
     trocar = None if scenario.scene.trocar is None else np.array(scenario.scene.trocar)
     log = RunLog(ticks, robot.nq, controller.tasks, trocar)
     name = controller.solver.name

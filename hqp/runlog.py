@@ -163,6 +163,16 @@ class RunLog:
         #: ticks completed: recorded, and the plant stepped with their torque (set by the loop)
         self.done = 0
 
+    @classmethod
+    def tick_bytes(cls, n: int, tasks: Sequence[Task]) -> int:
+        """The memory one tick of the log takes [bytes]: its rows, the task columns counted
+        twice (a compiled tick's ``_TermBuffer`` copies them once more)."""
+        row = cls(1, n, tasks, None)
+        own = [a for a in row.columns.values() if a.base is None]  # (``tooltip`` is a view)
+        task = sum(row.columns[f"{kind}_{t.name}"].nbytes for t in tasks for kind in
+                   ("reference", "value", "error"))  # fmt: skip
+        return row.points.nbytes + sum(a.nbytes for a in own) + task
+
     def record(
         self,
         k: int,

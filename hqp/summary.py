@@ -74,7 +74,9 @@ def summarize(
         "real_time_factor": (float(t.size) * scenario.simulation.control_period / wall)
         if wall > 0
         else None,
-        "stable": stop_reason == "completed",
+        # an interrupted run is neither: null, and ``interrupted`` says why
+        "stable": None if _interrupted(stop_reason) else stop_reason == "completed",
+        "interrupted": _interrupted(stop_reason),
         "stop_reason": stop_reason,
         "rcm_distance_max_m": _max(D),
         "rcm_distance_max_before_collision_m": None,
@@ -98,6 +100,11 @@ def summarize(
     if scenario.events:
         summary.update(_collision_numbers(scenario, log))
     return summary
+
+
+def _interrupted(stop_reason: str) -> bool:
+    """Whether a run with this stop reason was cut short by a KeyboardInterrupt."""
+    return stop_reason.startswith("interrupted")
 
 
 def _collision_numbers(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:

@@ -6,11 +6,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 import hqp
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+
+
+def without_events(config: Path, folder: Path) -> Path:
+    """A copy of the scenario file ``config`` in ``folder`` without its collisions: what a test
+    of the command line runs for less than a collision's start (the CLI refuses a --duration
+    that ends before one starts, as a file's simulation.duration)."""
+    data = yaml.safe_load(config.read_text())
+    data["events"] = []
+    path = folder / f"{config.stem}_no_events.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
 
 
 @pytest.fixture(scope="session")

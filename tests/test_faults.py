@@ -383,10 +383,10 @@ def test_an_interrupted_run_keeps_its_log(monkeypatch, tmp_path):
     config = _write(tmp_path, PAPER)
     out = tmp_path / "out"
     status = cli_main(["run", str(config), "--out", str(out), "--no-figures", "--quiet"])
-    assert status != 0
+    assert status == 130
     summary = json.loads((out / "summary.json").read_text())
     assert summary["stop_reason"] == "interrupted at t = 0.030 s"
-    assert summary["ticks"] == 30 and not summary["stable"]
+    assert summary["ticks"] == 30 and summary["interrupted"] and summary["stable"] is None
     assert np.load(out / "log.npz")["q"].shape == (30, 7)
 
 

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import CONFIGS, ROOT
+from conftest import CONFIGS, ROOT, without_events
 
 import hqp
 from hqp.run import simulate
@@ -126,7 +126,8 @@ def test_every_shipped_config_runs_shortened():
 
 def test_cli_run_writes_the_outputs(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "hqp.cli", "run", str(CONFIGS / "paper.yaml")]
+    config = without_events(CONFIGS / "paper.yaml", tmp_path)  # (0.3 s: before the collision)
+    cmd = [sys.executable, "-m", "hqp.cli", "run", str(config)]
     run = subprocess.run(
         [*cmd, "--out", str(out), "--duration", "0.3", "--quiet"],
         capture_output=True,

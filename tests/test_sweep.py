@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
-from conftest import CONFIGS, ROOT
+from conftest import CONFIGS, ROOT, without_events
 
 import hqp
 import hqp.run
@@ -141,7 +141,7 @@ def test_unknown_links_and_bad_counts_are_errors(improved):
         make_variants(improved, 1, seed=-1)
     with pytest.raises(SweepError, match="workers must be at least 1"):
         run_sweep(improved, 1, workers=0)
-    with pytest.raises(SweepError, match="duration must be > 0"):
+    with pytest.raises(SweepError, match="duration must be a finite number of seconds > 0"):
         run_sweep(improved, 1, duration=0.0)
 
 
@@ -309,7 +309,7 @@ def test_a_run_that_raises_is_a_row_not_a_crash(improved, monkeypatch, tmp_path,
     assert len(list(csv.DictReader((tmp_path / "sweep.csv").open()))) == 2
 
 
-def test_an_interrupted_sweep_keeps_the_runs_that_finished(improved, monkeypatch, tmp_path):
+def test_an_interrupted_sweep_keeps_the_runs_that_finished(improved, monkeypatch, tmp_path, capsys):
     real = hqp.sweep.run_variant
 
     def interrupted_at_run_2(variant, duration=None, solver=None):
@@ -335,7 +335,11 @@ def test_an_interrupted_sweep_keeps_the_runs_that_finished(improved, monkeypatch
     assert status == 130
     summary = json.loads((tmp_path / "sweep_summary.json").read_text())
     assert summary["interrupted"] and (summary["runs"], summary["finished"]) == (4, 2)
+    assert summary["not_run"] == 2 and summary["unstable"] == 0  # (the 2 not run are neither)
+    assert summary["share_stable"] == 1.0  # of the runs that finished
     assert len(list(csv.DictReader((tmp_path / "sweep.csv").open()))) == 2
+    err = capsys.readouterr().err
+    assert "the table and the summary hold the 2 runs that finished, 2 did not run" in err
 
 
 # -- the CLI --------------------------------------------------------------------------------
@@ -346,7 +350,7 @@ def test_cli_sweep_writes_the_table_and_prints_the_summary(tmp_path):
             "-m",
             "hqp.cli",
             "sweep",
-            str(IMPROVED_PATH),
+            str(without_events(IMPROVED_PATH, tmp_path)),  # (SHORT: before the collision)
             "--runs",
             "2",
             "--workers",
@@ -373,7 +377,7 @@ def test_cli_sweep_writes_the_table_and_prints_the_summary(tmp_path):
     [
         (["--runs", "0"], "--runs must be at least 1"),
         (["--runs", "2", "--workers", "0"], "--workers must be at least 1"),
-        (["--runs", "2", "--duration", "-1"], "--duration must be > 0 s"),
+        (["--runs", "2", "--duration", "-1"], "--duration: must be a finite number of seconds > 0"),
     ],
 )
 def test_cli_sweep_bad_arguments_exit_2(args, words, tmp_path, capsys):

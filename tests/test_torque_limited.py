@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import CONFIGS, ROOT
+from conftest import CONFIGS, ROOT, without_events
 
 import hqp
 from hqp.compare import compare
@@ -43,8 +43,8 @@ def test_the_cascade_keeps_the_rcm_where_the_clipped_projector_loses_it(limited)
 def test_cli_compare_writes_its_outputs(tmp_path):
     out = tmp_path / "cmp"
     run = subprocess.run(
-        [sys.executable, "-m", "hqp.cli", "compare", str(CONFIGS / "paper.yaml"), "--out", str(out),
-         "--duration", "1.0", "--quiet"],
+        [sys.executable, "-m", "hqp.cli", "compare", str(without_events(CONFIGS / "paper.yaml",
+         tmp_path)), "--out", str(out), "--duration", "1.0", "--quiet"],
         capture_output=True, text=True, cwd=ROOT,
     )  # fmt: skip
     assert run.returncode == 0, run.stderr

@@ -30,11 +30,13 @@ import numpy as np
 
 from ..build import build_controller
 from ..config import load_scenario
+from ..outdir import prepare_out
+from ..run import check_log_memory
 from ..solver import solver_class
 from .levelqp import capture_level_qps
 from .report import _git_commit, format_report, machine, versions, write_outputs
 from .scaling import scaling
-from .settings import SOLVERS, BenchError, BenchOptions, _progress
+from .settings import BACKEND_SETTINGS, SOLVERS, BenchError, BenchOptions, _progress
 from .shootout import _installed_backends, qp_shootout
 from .ticks import Replay, Timing, _stats, interleave, library_times, record_states
 
@@ -63,12 +65,27 @@ def run_benchmark(options: BenchOptions) -> dict:
     options.check()
     config = _resolve_config(options.config)
     scenario = load_scenario(config)
+    n_ticks = options.warmup + options.ticks
+    recording = scenario.simulation.model_copy(
+        update={"duration": n_ticks * scenario.simulation.control_period}
+    )
+    check_log_memory(
+        scenario.model_copy(update={"simulation": recording}), str(config), "--warmup + --ticks"
+    )
     installed = _installed_backends()
     backends = list(options.backends) if options.backends is not None else installed
     missing = [b for b in backends if b not in installed]
     if missing:
         raise BenchError(f"backends not installed: {missing}; installed: {installed}")
-    n_ticks = options.warmup + options.ticks
+    out = Path(options.out)  # checked before anything runs (written by ``main``)
+    if prepare_out(out, "bench.json"):
+        _progress(f"overwriting the earlier record in {out}/")
+    absent = [b for b in BACKEND_SETTINGS if b not in installed]
+    if options.backends is None and absent:
+        _progress(
+            f"QP shootout over the installed backends only; not installed: {', '.join(absent)} "
+            "(pip install 'hqp[bench]' for all of them)"
+        )
     _progress(f"recording {n_ticks} closed-loop ticks of {scenario.name}")
     rec = record_states(scenario, n_ticks)
     record: dict = {
@@ -102,6 +119,7 @@ def run_benchmark(options: BenchOptions) -> dict:
         _progress(f"QP shootout skipped: {reason}")
         shootout = {"skipped": reason, "backends": {}, "fastest_correct": None}
     shootout["skipped_ticks"] = skipped
+    shootout["backends_not_installed"] = absent
     record["qp"] = shootout
     record["fastest_correct_backend"] = shootout["fastest_correct"]
     record["scaling"] = scaling(scenario, rec, options)
@@ -240,8 +258,9 @@ def _floor(scenario, rec, options: BenchOptions) -> float | None:
 
 
 def main(options: BenchOptions) -> int:
-    record = run_benchmark(options)
+    """``hqp bench``: the measurements, the files and the printed report."""
     out = Path(options.out)
+    record = run_benchmark(options)
     files = write_outputs(record, out, options.plots)
     print(format_report(record))
     print("wrote " + ", ".join(str(f) for f in files))

@@ -10,7 +10,7 @@ import math
 import os
 import platform
 import subprocess
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -295,7 +295,7 @@ def format_report(record: dict) -> str:
     lines = [
         f"hqp bench: {record['scenario']} ({record['config']}), {record['ticks']} ticks after "
         f"{record['warmup']} warm-up, states recorded with {record['recorded_with']}",
-        f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average']}",
+        f"machine: {m['cpu']}, {m['cores']} cores; load average {_load(m['load_average'])}",
         "",
         "per tick [us]             median      p95      max | medians: update  tasks  solve  other",
     ]
@@ -355,6 +355,13 @@ def format_report(record: dict) -> str:
         f"{qp['fastest_correct']}"
     )
     return _scaling_lines(lines, record)
+
+
+def _load(load: Sequence[float] | None) -> str:
+    """The load average over 1, 5 and 15 min as text ("1.02, 0.87, 0.55 over 1, 5, 15 min")."""
+    if not load:
+        return "unknown"
+    return ", ".join(f"{x:.2f}" for x in load) + " over 1, 5, 15 min"
 
 
 def _scaling_lines(lines: list[str], record: dict) -> str:

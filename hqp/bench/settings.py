@@ -66,7 +66,8 @@ class BenchOptions:
     """What ``hqp bench`` measures; see ``hqp bench --help``."""
 
     config: str = "configs/paper.yaml"
-    out: str = "bench/results"
+    #: outside the tracked tree; ``--out bench/results`` updates the record the README quotes
+    out: str = "runs/bench"
     ticks: int = 5000
     warmup: int = 500
     scaling_ticks: int = 1000

@@ -32,7 +32,7 @@ runner reads them from here when a sweep runs.
 from __future__ import annotations
 
 from .report import RCM_THRESHOLD, format_sweep_summary, plot_sweep, summarize_sweep, write_sweep
-from .runner import DASK_CONNECT_TIMEOUT, SweepResult, run_sweep, run_variant
+from .runner import DASK_CONNECT_TIMEOUT, SweepResult, check_arguments, run_sweep, run_variant
 from .variants import (
     IK_ATTEMPTS,
     IK_MARGIN,
@@ -53,6 +53,7 @@ __all__ = [
     "SweepError",
     "SweepResult",
     "Variant",
+    "check_arguments",
     "format_sweep_summary",
     "make_variant",
     "make_variants",

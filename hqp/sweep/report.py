@@ -1,7 +1,9 @@
 """A sweep's table, its summary and its plot: ``sweep.csv``, ``sweep_summary.json``, ``sweep.png``.
 
-The summary's shares are of the runs asked for, its statistics (median, p95, max) of the stable
-runs only: an unstable run's numbers stop where it stopped.
+The summary's shares are of the runs that finished (all those asked for, unless the sweep was
+interrupted: then ``not_run`` counts the others, which count as neither stable nor unstable),
+its statistics (median, p95, max) of the stable runs only: an unstable run's numbers stop where
+it stopped.
 """
 
 from __future__ import annotations
@@ -56,8 +58,10 @@ def _stats(values: Iterable) -> dict | None:
 
 
 def summarize_sweep(rows: Sequence[dict], runs: int, threshold_m: float = RCM_THRESHOLD) -> dict:
-    """Shares and statistics over the runs. Shares are of the ``runs`` asked for; statistics
-    (median, p95, max) are over the stable runs (an unstable run's numbers stop at its end)."""
+    """Shares and statistics over the runs. Shares are of the runs that finished (``rows``; of
+    the ``runs`` asked for, the others are ``not_run``); statistics (median, p95, max) are over
+    the stable runs (an unstable run's numbers stop at its end)."""
+    finished = len(rows)
     stable = [r for r in rows if r["stable"]]
     within = [
         r
@@ -73,16 +77,17 @@ def summarize_sweep(rows: Sequence[dict], runs: int, threshold_m: float = RCM_TH
     ]
     return {
         "runs": runs,
-        "finished": len(rows),
+        "finished": finished,
+        "not_run": runs - finished,
         "stable": len(stable),
         "unstable": len(rows) - len(stable),
         "errors": sum(bool(r.get("error")) for r in rows),
         "rcm_threshold_m": threshold_m,
         "within_threshold_and_stable": len(within),
-        "share_within_threshold_and_stable": len(within) / runs if runs else None,
-        "share_stable": len(stable) / runs if runs else None,
+        "share_within_threshold_and_stable": _share(within, finished),
+        "share_stable": _share(stable, finished),
         "within_threshold_stable_and_in_range": len(in_range),
-        "share_within_threshold_stable_and_in_range": len(in_range) / runs if runs else None,
+        "share_within_threshold_stable_and_in_range": _share(in_range, finished),
         "joint_limit_excess_max_deg": _stats(r.get("joint_limit_excess_max_deg") for r in stable),
         "joint_velocity_ratio_max": _stats(r.get("joint_velocity_ratio_max") for r in stable),
         "rcm_distance_max_m": _stats(r["rcm_distance_max_m"] for r in stable),
@@ -97,20 +102,35 @@ def summarize_sweep(rows: Sequence[dict], runs: int, threshold_m: float = RCM_TH
     }
 
 
+def _share(subset: Sequence, finished: int) -> float | None:
+    """``len(subset)`` as a share of the ``finished`` runs; None if none finished."""
+    return len(subset) / finished if finished else None
+
+
+def _percent(share: float | None) -> str:
+    return "-" if share is None else f"{100 * share:.1f} %"
+
+
 def format_sweep_summary(summary: dict) -> str:
     """The printed summary: counts, the share within the RCM bound, statistics in mm."""
-    runs = summary["runs"]
+    runs, finished = summary["runs"], summary["finished"]
     thr_mm = 1e3 * summary["rcm_threshold_m"]
+    not_run = summary.get("not_run", runs - finished)
+    of = f"{finished} finished" if not_run else f"{runs}"
     lines = [
         f"sweep of {summary.get('scenario', '?')} [{summary.get('solver', '?')}]: "
-        f"{summary['finished']} of {runs} runs finished"
-        + (" (interrupted)" if summary.get("interrupted") else ""),
-        f"  stable: {summary['stable']} of {runs} ({100 * summary['share_stable']:.1f} %)",
-        f"  D <= {thr_mm:g} mm and stable: {summary['within_threshold_and_stable']} of {runs} "
-        f"({100 * summary['share_within_threshold_and_stable']:.1f} %)",
+        f"{finished} of {runs} runs finished"
+        + (
+            f" (interrupted: {not_run} not run, left out of the counts below)"
+            if summary.get("interrupted")
+            else ""
+        ),
+        f"  stable: {summary['stable']} of {of} ({_percent(summary['share_stable'])})",
+        f"  D <= {thr_mm:g} mm and stable: {summary['within_threshold_and_stable']} of {of} "
+        f"({_percent(summary['share_within_threshold_and_stable'])})",
         f"  ... and every joint within its range and velocity limit: "
-        f"{summary['within_threshold_stable_and_in_range']} of {runs} "
-        f"({100 * summary['share_within_threshold_stable_and_in_range']:.1f} %)",
+        f"{summary['within_threshold_stable_and_in_range']} of {of} "
+        f"({_percent(summary['share_within_threshold_stable_and_in_range'])})",
     ]
     for key, label, scale, unit in (
         ("rcm_distance_max_m", "D max", 1e3, "mm"),
@@ -148,7 +168,7 @@ def write_sweep(result: SweepResult, out: Path, plot: bool = True) -> list[Path]
         for row in result.rows:
             writer.writerow({k: "" if row.get(k) is None else row.get(k) for k in columns})
     paths[1].write_text(json.dumps(result.summary, indent=2) + "\n")
-    if plot:
+    if plot and result.rows:  # (nothing to plot when no run finished)
         paths.append(out / "sweep.png")
         plot_sweep(result, paths[-1])
     return paths
@@ -186,7 +206,7 @@ def plot_sweep(result: SweepResult, path: Path) -> None:
     axes[2].set_xlabel("run")
     share = summary["share_within_threshold_and_stable"]
     axes[0].set_title(
-        f"{summary.get('scenario', '')}: {summary['runs']} runs, "
+        f"{summary.get('scenario', '')}: {summary['finished']} of {summary['runs']} runs, "
         f"{100 * summary['share_stable']:.0f} % stable, "
         f"{100 * share:.0f} % with D <= {thr:g} mm and stable"
     )

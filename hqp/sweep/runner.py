@@ -70,6 +70,16 @@ def _was_interrupted(row: dict) -> bool:
 
 
 # -- the sweep ------------------------------------------------------------------------------
+def check_arguments(runs: int, workers: int | None, seed: int) -> None:
+    """Refuse (``SweepError``) a number of runs or workers below 1, or a negative seed."""
+    if runs < 1:
+        raise SweepError(f"--runs must be at least 1, got {runs}")
+    if workers is not None and workers < 1:
+        raise SweepError(f"--workers must be at least 1, got {workers}")
+    if seed < 0:
+        raise SweepError(f"--seed must be >= 0, got {seed}")
+
+
 def run_sweep(
     scenario: Scenario,
     runs: int,
@@ -87,20 +97,22 @@ def run_sweep(
 
     Args:
         workers: local processes (default: the number of CPUs); 1 runs in this process.
-        duration: override of ``simulation.duration`` [s] for every run.
+        duration: override of ``simulation.duration`` [s] for every run (as ``simulate``'s:
+            the CLI also refuses one that ends before a collision starts, and gives the
+            scenario with it, so that the variants' events are drawn within it).
         dask: a Dask scheduler address (or a ``distributed.Client``): run there instead.
         threshold_m: the bound on D [m] whose share the summary reports.
 
     A KeyboardInterrupt stops the sweep: the runs finished so far are returned with
-    ``interrupted`` set (the CLI writes them, then exits 130).
+    ``interrupted`` set, the summary over them (``not_run`` counts the others; the CLI writes
+    them, then exits 130).
 
     Local workers are spawned (fresh interpreters): a script that calls this with more than
     one worker needs the usual ``if __name__ == "__main__":`` guard.
     """
-    if workers is not None and workers < 1:
-        raise SweepError(f"--workers must be at least 1, got {workers}")
+    check_arguments(runs, workers, seed)
     if duration is not None and not (math.isfinite(duration) and duration > 0.0):
-        raise SweepError(f"--duration must be > 0 s, got {duration}")
+        raise SweepError(f"--duration must be a finite number of seconds > 0, got {duration}")
     perturbations = perturbations or Perturbations()
     variants = make_variants(scenario, runs, seed, perturbations, source)
     start = time.perf_counter()
