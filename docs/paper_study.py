@@ -2,8 +2,12 @@
 README's "Reproducing the paper" and "Going beyond the paper".
 
     python docs/paper_study.py            # writes docs/figures/*.png and docs/paper_study.json
+    python docs/paper_study.py variations # only the variations below, into paper_study.json
 
-Each number of the README's tables comes from docs/paper_study.json of the latest run.
+Each number of the README's tables comes from docs/paper_study.json of the latest run, and so do
+the numbers of the variations the README quotes beside them (``VARIATIONS``: the robot without
+its armature or its friction, the controller's model 10 % off with either external-torque
+estimate, the tip's feed-forward), under ``variations/...``.
 """
 
 from __future__ import annotations
@@ -81,7 +85,76 @@ def rcm_inertia_along(scenario, log) -> dict:
             "tip_induced_rcm_accel": coupling, "own_rcm_accel": own}  # fmt: skip
 
 
-def main() -> int:
+def _robot(**changes):
+    """A change of ``robot`` (a VARIATIONS entry)."""
+    return lambda scenario: scenario.model_copy(
+        update={"robot": scenario.robot.model_copy(update=changes)}
+    )
+
+
+def _model_error(mass_scale: float, estimator: str):
+    """The controller's masses scaled by ``mass_scale``, the external torque from ``estimator``."""
+
+    def change(scenario):
+        c = scenario.controller
+        error = c.model_error.model_copy(update={"mass_scale": mass_scale})
+        external = c.external_torque.model_copy(update={"estimator": estimator})
+        controller = c.model_copy(update={"model_error": error, "external_torque": external})
+        return scenario.model_copy(update={"controller": controller})
+
+    return change
+
+
+def _feedforward(scenario):
+    """The tool tip's impedance with the reference's acceleration fed forward."""
+    stack = [
+        t.model_copy(update={"feedforward": True}) if t.type == "cartesian_impedance" else t
+        for t in scenario.controller.stack
+    ]
+    controller = scenario.controller.model_copy(update={"stack": stack})
+    return scenario.model_copy(update={"controller": controller})
+
+
+#: the README's variations of the shipped configurations: key -> (config, change, duration [s])
+VARIATIONS = {
+    "variations/paper/no_armature_no_friction/6s": (
+        "paper", _robot(armature=0.0, joint_damping=0.0), 6.0),
+    "variations/paper_improved/no_armature/6s": ("paper_improved", _robot(armature=0.0), 6.0),
+    "variations/paper/no_friction/30s": ("paper", _robot(joint_damping=0.0), 30.0),
+    **{
+        f"variations/paper_improved/mass_scale_{scale:g}/{estimator}/6s": (
+            "paper_improved", _model_error(scale, estimator), 6.0)
+        for estimator in ("observer", "sensor")
+        for scale in (0.9, 1.1)
+    },
+    "variations/paper/feedforward/6s": ("paper", _feedforward, 6.0),
+    "variations/paper_improved/feedforward/6s": ("paper_improved", _feedforward, 6.0),
+}  # fmt: skip
+VARIATION_KEYS = ["stable", "stop_reason", "simulated_s", "rcm_distance_max_m",
+                  "tooltip_error_max_m"]  # fmt: skip
+
+
+def variations() -> dict:
+    """Each of ``VARIATIONS`` run: its summary's ``VARIATION_KEYS``."""
+    results = {}
+    for key, (config, change, duration) in VARIATIONS.items():
+        scenario = change(hqp.load_scenario(ROOT / "configs" / f"{config}.yaml"))
+        print(f"running {key}", file=sys.stderr, flush=True)
+        result = simulate(scenario, duration=duration)
+        results[key] = {k: result.summary[k] for k in VARIATION_KEYS}
+    return results
+
+
+def main(argv: list[str]) -> int:
+    if argv == ["variations"]:  # (the rest of the json as the last full run wrote it)
+        path = ROOT / "docs" / "paper_study.json"
+        results = json.loads(path.read_text()) | variations()
+        path.write_text(json.dumps(results, indent=2) + "\n")
+        print(json.dumps({k: v for k, v in results.items() if k in VARIATIONS}, indent=2))
+        return 0
+    if argv:
+        print("usage: python docs/paper_study.py [variations]", file=sys.stderr)
+        return 2
     FIGURES.mkdir(parents=True, exist_ok=True)
     results = {}
     runs = {}
@@ -166,10 +239,11 @@ def main() -> int:
                       "torque_saturation_fraction", "clipped_fraction", "solver_failures",
                       "tau_c_peak_nm", "rcm_distance_max_before_collision_m")
         }  # fmt: skip
+    results.update(variations())
     (ROOT / "docs" / "paper_study.json").write_text(json.dumps(results, indent=2) + "\n")
     print(json.dumps(results, indent=2))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))
