@@ -265,12 +265,11 @@ def log_memory_problem(ticks: int, tick_bytes: int, period: float, copies: int =
         return None
     longest = LOG_MEMORY_SHARE * available / (tick_bytes * copies) * period
     runs = f" ({copies} runs at once)" if copies > 1 else ""
+    most = f"{longest:,.0f}" if longest >= 100 else f"{longest:.3g}"
     return (
         f"the log of {ticks:,} ticks would take {_gib(need)}{runs}, more than "
         f"{LOG_MEMORY_SHARE:.0%} of the memory available ({_gib(available)}): at most "
-        f"{longest:,.0f} s on this machine"
-        if longest >= 100
-        else f"{longest:.3g} s on this machine"
+        f"{most} s on this machine"
     )
 
 

@@ -310,3 +310,13 @@ def test_the_summary_of_an_interrupted_run_is_not_unstable(paper_scenario, monke
     assert result.interrupted and not result.stable
     assert result.summary["stable"] is None and result.summary["interrupted"] is True
     assert json.loads(json.dumps(result.summary))["stop_reason"] == "interrupted at t = 0.010 s"
+
+
+def test_the_memory_refusal_reads_whole_for_short_and_long_limits(monkeypatch):
+    monkeypatch.setattr(hqp.run, "available_memory", lambda: 2**30)
+    assert hqp.run.log_memory_problem(100, 2**20, 1e-3) is None  # 100 MiB of 1 GiB
+    for tick_bytes, most in ((2**20, "0.256 s"), (2**10, "262 s")):
+        problem = hqp.run.log_memory_problem(10**7, tick_bytes, 1e-3, copies=2)
+        assert problem is not None and problem.startswith("the log of 10,000,000 ticks")
+        assert "(2 runs at once), more than 50% of the memory available (1.0 GiB)" in problem
+        assert problem.endswith(f"at most {most} on this machine"), problem
