@@ -211,7 +211,9 @@ def duration_problems(
     period = scenario.simulation.control_period
     if not (math.isfinite(duration) and duration > 0.0):
         return [(key, f"must be a finite number of seconds > 0, got {duration:g}")]
-    if round(duration / period) < 1:
+    if not math.isfinite(duration / period):
+        return [(key, f"{duration:g} s is more control periods ({period:g} s) than can be counted")]
+    if duration / period < 0.5:  # (rounds to no tick)
         return [(key, f"{duration:g} s is shorter than one control period ({period:g} s)")]
     return event_window_problems(scenario, duration, key)
 
@@ -256,9 +258,10 @@ def available_memory() -> int | None:
         return None
 
 
-def log_memory_problem(ticks: int, tick_bytes: int, period: float, copies: int = 1) -> str | None:
+def log_memory_problem(ticks: float, tick_bytes: int, period: float, copies: int = 1) -> str | None:
     """Why ``copies`` logs (runs at once) of ``ticks`` ticks, ``tick_bytes`` each, do not fit in
-    ``LOG_MEMORY_SHARE`` of the available memory, saying how long a run may be; or None."""
+    ``LOG_MEMORY_SHARE`` of the available memory, saying how long a run may be; or None.
+    ``ticks`` is the duration over the control period, not yet rounded (it may not fit an int)."""
     available = available_memory()
     need = ticks * tick_bytes * copies
     if available is None or need <= LOG_MEMORY_SHARE * available:
@@ -267,14 +270,18 @@ def log_memory_problem(ticks: int, tick_bytes: int, period: float, copies: int =
     runs = f" ({copies} runs at once)" if copies > 1 else ""
     most = f"{longest:,.0f}" if longest >= 100 else f"{longest:.3g}"
     return (
-        f"the log of {ticks:,} ticks would take {_gib(need)}{runs}, more than "
+        f"the log of {_count(ticks)} ticks would take {_gib(need)}{runs}, more than "
         f"{LOG_MEMORY_SHARE:.0%} of the memory available ({_gib(available)}): at most "
         f"{most} s on this machine"
     )
 
 
 def _gib(size: float) -> str:
-    return f"{size / 2**30:,.1f} GiB"
+    return f"{size / 2**30:,.1f} GiB" if size < 2**70 else f"{size / 2**30:.3g} GiB"
+
+
+def _count(ticks: float) -> str:
+    return f"{round(ticks):,}" if ticks < 1e15 else f"{ticks:.3g}"
 
 
 def check_log_memory(
@@ -286,7 +293,7 @@ def check_log_memory(
     sim = scenario.simulation
     controller = build_controller(scenario, backend="python")
     tick_bytes = RunLog.tick_bytes(controller.state.n, controller.tasks)
-    problem = log_memory_problem(round(sim.duration / sim.control_period), tick_bytes,
+    problem = log_memory_problem(sim.duration / sim.control_period, tick_bytes,
                                  sim.control_period, copies)  # fmt: skip
     if problem:
         raise ConfigError(source, [(key, problem)])
@@ -306,13 +313,14 @@ def simulate(
     plant = Plant(scenario, robot)
     controller = build_controller(scenario, solver, robot)
     plant.reset(*initial_state(scenario))
-    ticks = round(duration / sim.control_period)
     problem = log_memory_problem(
-        ticks, RunLog.tick_bytes(robot.nq, controller.tasks), sim.control_period
-    )
+        duration / sim.control_period, RunLog.tick_bytes(robot.nq, controller.tasks),
+        sim.control_period,
+    )  # fmt: skip
     if problem:  # (before anything runs; the CLI says so with the file's name first)
         key = "simulation.duration" if duration == sim.duration else "duration"
         raise ConfigError(scenario.name, [(key, problem)])
+    ticks = round(duration / sim.control_period)
     trocar = None if scenario.scene.trocar is None else np.array(scenario.scene.trocar)
     log = RunLog(ticks, robot.nq, controller.tasks, trocar)
     name = controller.solver.name

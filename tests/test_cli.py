@@ -97,6 +97,8 @@ def test_a_config_that_is_not_utf8_text_exits_2(tmp_path, capsys, no_run, conten
         ("0", "--duration: must be a finite number of seconds > 0, got 0"),
         ("1e-5", "--duration: 1e-05 s is shorter than one control period (0.001 s)"),
         ("1e7", "--duration: the log of 10,000,000,000 ticks would take"),
+        ("1e300", "--duration: the log of 1e+303 ticks would take"),
+        ("1e306", "--duration: 1e+306 s is more control periods (0.001 s) than can be counted"),
     ],
 )
 @pytest.mark.parametrize("command", list(COMMANDS))
