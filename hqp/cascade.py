@@ -42,6 +42,12 @@ Feasibility, whatever ĥ and the limits (``TorqueLimits`` ensures τ_min < τ_ma
   δ = 0, which meets every equality: levels 2… are feasible by construction. A saturated lower
   level is the designed behaviour: ``ok`` stays True.
 
+Each level that needs a QP (its unlimited optimum N_i g_i misses a limit) is solved cold by a
+dual active-set method (``hqp.active_set``: Goldfarb and Idnani's), which ends in a few steps at
+the exact optimum or proves the level's rows infeasible; ProxSuite solves the levels it cannot
+decide (a step budget spent, rows that miss only by rounding), warm-started from its previous
+result on the next tick where that converged, polished to the KKT point (``hqp.polish``).
+
 A level whose QP does not converge (``NOT_CONVERGED``), or whose J, F or acceleration is not
 finite (``INVALID_INPUT``), gets the fallback δ = 0 (at level 1: the point of the box nearest 0)
 and every level below is ``SKIPPED`` (δ = 0): the higher levels are kept, the command stays
@@ -58,6 +64,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from proxsuite import proxqp
 
+from .active_set import INFEASIBLE, SOLVED, dual_active_set
 from .errors import SolverError
 from .levels import (
     INFINITY,
@@ -130,6 +137,7 @@ class _LevelResult:
     note: str = ""
     slack: np.ndarray | None = None  # an inequality level's slack
     proxsuite_status: str = ""  # ProxSuite's last status, where not solved
+    infeasible: bool = False  # not solved: the active-set method proved the rows infeasible
 
 
 class CascadeQPSolver:
@@ -146,14 +154,16 @@ class CascadeQPSolver:
             it scales the primal test by ‖δ‖, no help at δ ≈ 0, the hard case. A fixed
             absolute tolerance hits the floor of double precision where ‖M⁻¹ g_i‖∞ is large.
         task_weight: μ of the ``task`` objective (``hqp.levels``), or None for ``torque``.
+        active_set: solve a cold level by the dual active-set method (``hqp.active_set``)
+            first, ProxSuite only where it cannot decide; False: ProxSuite alone.
 
     n, the number of joints, comes from ``limits``, else from the first tick. Level i's QP has
     n_eq = min(rows above it, n) ≥ rank B equality rows, fixed: rows beyond rank B are zero with
     zero right-hand side, which ProxQP's proximal steps absorb. A level's QP is reallocated
     only when its shape changes (joint limits or fixtures appear): its rows and variables are
-    fixed by the stack. ``Solution.iterations`` counts ProxSuite's Newton steps (``info.iter``)
-    of the tick, warm attempt and cold retry together: at most WARM_MAX_ITER·MAX_ITER_IN +
-    max_iter·MAX_ITER_IN per level.
+    fixed by the stack. ``Solution.iterations`` counts, per level, the active-set method's
+    steps and ProxSuite's Newton steps (``info.iter``) of the tick, warm attempt and cold retry
+    together: at most WARM_MAX_ITER·MAX_ITER_IN + max_iter·MAX_ITER_IN of ProxSuite's.
 
     ``recorder``: if set, called as ``recorder(i, problem, delta)`` after each level i whose
     QP was built this tick (``hqp bench`` rebuilds nothing: it records what the cascade solved).
@@ -171,6 +181,7 @@ class CascadeQPSolver:
         max_iter: int = 100,
         eps_abs: float = 1e-10,
         task_weight: float | None = None,
+        active_set: bool = True,
     ) -> None:
         self.dims = [int(m) for m in dims]
         if not self.dims or min(self.dims) < 1:
@@ -182,6 +193,7 @@ class CascadeQPSolver:
         self.limits, self.rank_tol = limits, rank_tol
         self.max_iter, self.eps_abs = int(max_iter), float(eps_abs)
         self.task_weight = task_weight
+        self.active_set = active_set
         self.n: int | None = None if limits is None else limits.lower.size
         self.recorder: Callable[[int, LevelProblem, np.ndarray], None] | None = None
         self._qps: list[proxqp.dense.QP | None] = [None] * len(self.dims)
@@ -326,11 +338,37 @@ class CascadeQPSolver:
             result.status, result.note = _saturation(i, problem, result, lo, hi)
         return result
 
+    def _active_set(
+        self, i: int, problem: LevelProblem, args: tuple, may_be_infeasible: bool
+    ) -> _LevelResult | None:
+        """Level i's QP by the dual active-set method (``hqp.active_set``), which ends at the
+        exact optimum (its KKT point to rounding, as the polish's is): the result, or None where ProxSuite's cold solve is to go on (the method could not decide,
+        or, where the rows cannot be infeasible, found them so: rounding). Rows it proves
+        infeasible give an unsolved result marked ``infeasible``."""
+        status, x, steps = dual_active_set(args, problem.rank)
+        self._warm[i] = False  # (ProxSuite's last result is stale)
+        if status == INFEASIBLE and may_be_infeasible:
+            note = infeasible_note(i, steps)
+            return _LevelResult(None, LevelStatus.NOT_CONVERGED, steps, note=note, infeasible=True)
+        if status != SOLVED or x is None:
+            return None
+        if problem.slack is not None:
+            # an inequality level's slack form, whose P is ill-conditioned (μ M⁻¹ beside the
+            # rows' inertia): the polish makes its active rows hold to rounding, as the
+            # backends' agreement needs (elsewhere the method's answer is that to rounding
+            # already, and the polish would cost more than the solve)
+            exact = polish(args, problem.rank, x)
+            x = x if exact is None else exact
+        delta, slack = problem.split(x)
+        return _LevelResult(delta, LevelStatus.SOLVED, steps, slack=slack)
+
     def _solve_maybe_infeasible(self, i: int, problem: LevelProblem, eps: float) -> _LevelResult:
         """Level i's QP where its rows C may be infeasible: FIRST_CHUNKS of the cold solve,
         then, if that failed, the rest of it only where the rows' least violation says they can
         hold (the failed result, with the Newton steps of all attempts, otherwise)."""
         first = self._solve_level(i, problem, eps, budget=FIRST_CHUNKS)
+        if first.infeasible:
+            return first  # (proved by the active-set method)
         if first.delta is not None or -(-self.max_iter // COLD_CHUNK) <= FIRST_CHUNKS:
             return first  # (solved, or nothing left to resume)
         infeasible, steps = self._rows_infeasible(i, problem, eps)
@@ -428,10 +466,18 @@ class CascadeQPSolver:
         if resume:
             attempts = ["resume"] * max(chunks - FIRST_CHUNKS, 0)
         else:
-            attempts = (["warm"] if self._warm[i] else []) + ["cold"] + ["resume"] * (chunks - 1)
+            # (with the active-set method the cold solve comes first: it is cheaper than
+            # ProxSuite's warm start, a few steps where the state moved little)
+            warm = self._warm[i] and not self.active_set
+            attempts = (["warm"] if warm else []) + ["cold"] + ["resume"] * (chunks - 1)
             if budget is not None:
-                attempts = attempts[: int(self._warm[i]) + budget]
+                attempts = attempts[: int(warm) + budget]
         for attempt in attempts:
+            if attempt == "cold" and self.active_set:
+                found = self._active_set(i, problem, args, budget is not None)
+                if found is not None:
+                    found.iterations += its
+                    return found
             if attempt == "warm":
                 # the preconditioner of the previous tick is kept: the matrices change little
                 # from one tick to the next (bench/README.md)
@@ -526,6 +572,10 @@ def invalid_note(i: int) -> str:
 
 def not_converged_note(i: int, status: str, iterations: int) -> str:
     return f"level {i + 1} not solved: ProxSuite {status} after {iterations} it"
+
+
+def infeasible_note(i: int, steps: int) -> str:
+    return f"level {i + 1} not solved: its rows cannot all hold (active set, {steps} steps)"
 
 
 def missed_bound_note(i: int, slack: float) -> str:

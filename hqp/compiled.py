@@ -245,7 +245,8 @@ class CompiledTick:
         solver = controller.solver
         if isinstance(solver, CascadeQPSolver):
             self.tick.set_cascade(
-                solver.rank_tol, solver.max_iter, solver.eps_abs, solver.task_weight
+                solver.rank_tol, solver.max_iter, solver.eps_abs, solver.task_weight,
+                solver.active_set,
             )
             if controller.joint_limits is not None:
                 jl = controller.joint_limits
@@ -396,6 +397,8 @@ class CompiledTick:
             return cascade.missed_bound_note(i, value)
         if kind == 5:
             return cascade.widened_note(value)
+        if kind == 7:
+            return cascade.infeasible_note(i, int(value))
         return cascade.INVALID_DYNAMICS_NOTE
 
     @property

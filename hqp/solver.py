@@ -144,7 +144,8 @@ class Solution:
         tau: (n,) task torque τ of eq. (3) [N m] (compensation not included).
         levels: per level, the torque δ_i it adds (τ = Σ δ_i) [N m].
         status: per level, a ``LevelStatus``.
-        iterations: per level, the QP's Newton steps (0 for a closed-form level).
+        iterations: per level, the QP's iterations: active-set steps and Newton steps (0 for
+            a closed-form level).
         primal_residuals: per level, the QP's primal residual [N m] (0 for a closed form).
         dual_residuals: per level, the QP's dual residual [rad/s²] (0 for a closed form).
         rank_dropped: per level, how many rows of the augmented Jacobian above it were

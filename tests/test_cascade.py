@@ -454,11 +454,12 @@ def test_non_finite_dynamics_give_zero_torque_and_say_so():
 def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within_limits(
     monkeypatch,
 ):
-    # one ProxSuite iteration, and no polish to certify its answer or rescue it
+    # ProxSuite alone (no active-set solve first), one iteration, and no polish to certify its
+    # answer or rescue it
     monkeypatch.setattr("hqp.cascade.polish", lambda arrays, rank, x: None)
     failures = 0
     for dims, terms, dyn, limits in binding_problems(405, 60):
-        sol = CascadeQPSolver(dims, limits, max_iter=1).solve(terms, dyn)
+        sol = CascadeQPSolver(dims, limits, max_iter=1, active_set=False).solve(terms, dyn)
         assert np.all(np.isfinite(sol.tau))
         tau_c = sol.tau + dyn.h
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
@@ -527,11 +528,13 @@ def test_warm_start_is_used_on_a_slowly_varying_sequence():
     rng = np.random.default_rng(500)
     dims = [3, 1, 7]
     ticks, limits = varying_sequence(rng, dims, 300, speed=1.0, bind=0.7)
-    warm_solver = CascadeQPSolver(dims, limits)
+    # (ProxSuite alone: with the active-set method first, ProxSuite only finishes what that
+    # cannot decide, and cold)
+    warm_solver = CascadeQPSolver(dims, limits, active_set=False)
     warm, cold, bound = [], [], 0
     for k, (terms, dyn) in enumerate(ticks):
         sol = warm_solver.solve(terms, dyn)
-        fresh = CascadeQPSolver(dims, limits).solve(terms, dyn)  # cold: a new solver
+        fresh = CascadeQPSolver(dims, limits, active_set=False).solve(terms, dyn)  # a new one
         assert "not solved" not in sol.message, sol.message
         assert np.linalg.norm(sol.tau - fresh.tau) <= 1e-6 * max(np.linalg.norm(fresh.tau), 1)
         bound += "saturated" in sol.message
@@ -597,7 +600,8 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
     lateral.yaml: joints near their limits at speed), the rows' least violation says so after
     the first chunk of the cold solve and the level widens at once: the same torques, statuses
     and messages as when every chunk is spent first (FIRST_CHUNKS beyond the budget is the
-    behaviour without the check), in a fraction of the Newton steps."""
+    behaviour without the check), in a fraction of the Newton steps. (ProxSuite alone: the
+    active-set method, which comes first otherwise, proves such rows infeasible itself.)"""
     from pathlib import Path
 
     import hqp.cascade as cascade
@@ -610,6 +614,7 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
 
     def run():
         controller = hqp.build_controller(scenario, "cascade_qp", robot=robot, backend="python")
+        controller.solver.active_set = False
         rng = np.random.default_rng(3)
         samples = states("random", robot, scenario, rng, 12)
         return [controller.compute(t, q, v, np.zeros(robot.nq)) for t, q, v in samples]

@@ -169,9 +169,10 @@ NB_MODULE(_core, m) {
       })
       // the cascade of ProxSuite QPs in place of the projector (call after the last task)
       .def("set_cascade", [](Tick& tick, double rank_tol, int max_iter, double eps_abs,
-                             std::optional<double> task_weight) {
-        tick.set_cascade(CascadeSettings{rank_tol, max_iter, eps_abs, task_weight});
-      }, nb::arg("rank_tol"), nb::arg("max_iter"), nb::arg("eps_abs"), nb::arg("task_weight").none())
+                             std::optional<double> task_weight, bool active_set) {
+        tick.set_cascade(CascadeSettings{rank_tol, max_iter, eps_abs, task_weight, active_set});
+      }, nb::arg("rank_tol"), nb::arg("max_iter"), nb::arg("eps_abs"), nb::arg("task_weight").none(),
+         nb::arg("active_set") = true)
       .def("set_joint_limits", [](Tick& tick, const DynVec& q_lower, const DynVec& q_upper, const DynVec& velocity,
                                   const DynVec& deceleration, double period) {
         tick.set_joint_limits(JointLimits(vec(q_lower, "q_lower"), vec(q_upper, "q_upper"), vec(velocity, "velocity"),

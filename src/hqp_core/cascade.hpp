@@ -14,6 +14,7 @@
 #include <tuple>
 #include <vector>
 
+#include "active_set.hpp"
 #include "joint_limits.hpp"
 #include "polish.hpp"
 #include "projector.hpp"
@@ -33,6 +34,7 @@ enum class Note : int {
   missed_bound = 4,      // value: the largest slack
   widened = 5,           // value: how far the joint rows widened [rad/s^2]
   invalid_dynamics = 6,  // non-finite M^-1, its factor or h
+  infeasible = 7,        // value: the active-set steps that proved the rows infeasible
 };
 
 struct LevelResult {
@@ -43,6 +45,7 @@ struct LevelResult {
   Note note = Note::none;
   double note_value = 0.0;
   std::optional<Vec> slack;
+  bool infeasible = false;  // not solved: the active-set method proved the rows infeasible
 };
 
 //! One level's QP (hqp.levels.LevelProblem).
@@ -167,6 +170,7 @@ struct CascadeSettings {
   int max_iter = 100;
   double eps_abs = 1e-10;
   std::optional<double> task_weight;  // mu of the task objective; nullopt: the torque objective
+  bool active_set = true;  // a cold level by the dual active-set method first (hqp.active_set)
 };
 
 struct CascadeResult {
@@ -464,6 +468,7 @@ class Cascade {
   //! (hqp.cascade._solve_maybe_infeasible).
   LevelResult solve_maybe_infeasible(size_t i, const LevelProblem& p, double eps) {
     LevelResult first = solve_qp(i, p, eps, kFirstChunks);
+    if (first.infeasible) return first;  // (proved by the active-set method)
     const int chunks = (settings_.max_iter + kColdChunk - 1) / kColdChunk;
     if (first.delta || chunks <= kFirstChunks) return first;  // (solved, or nothing to resume)
     const auto [infeasible, steps] = rows_infeasible(i, p, eps);
@@ -576,7 +581,8 @@ class Cascade {
     // in chunks of kColdChunk outer iterations up to max_iter, each resuming from the last
     const int chunks = (settings_.max_iter + kColdChunk - 1) / kColdChunk;
     // attempt 0 warm, 1 cold, 2... the chunks resumed
-    int first = slot.warm ? 0 : 1, end = 1 + chunks;
+    // (with the active-set method the cold solve comes first: cheaper than ProxSuite's warm start)
+    int first = slot.warm && !settings_.active_set ? 0 : 1, end = 1 + chunks;
     if (resume) first = 1 + kFirstChunks;
     else if (budget) end = std::min(end, 1 + *budget);
     bool tried_zero = resume;
@@ -601,6 +607,13 @@ class Cascade {
         qp.settings.initial_guess = InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
         qp.settings.max_iter = kWarmMaxIter;
       } else if (attempt == 1) {  // cold
+        if (settings_.active_set) {
+          std::optional<LevelResult> found = by_active_set(slot, p, budget.has_value());
+          if (found) {
+            found->iterations += its;
+            return *found;
+          }
+        }
         qp.cleanup();
         qp.init(a.P, a.c, a.A, a.b, C, l, u, a.lb, a.ub);
         qp.settings.initial_guess = InitialGuessStatus::EQUALITY_CONSTRAINED_INITIAL_GUESS;
@@ -649,6 +662,32 @@ class Cascade {
     return result;
   }
 
+  //! The level's QP (slot.arrays) by the dual active-set method (exact); nullopt where
+  //! ProxSuite's cold solve is to go on (hqp.cascade._active_set).
+  std::optional<LevelResult> by_active_set(Slot& slot, const LevelProblem& p, bool may_be_infeasible) {
+    const auto [status, steps] = active_set_.solve(slot.arrays, p.rank, x_);
+    slot.warm = false;  // (ProxSuite's last result is stale)
+    LevelResult result;
+    result.iterations = steps;
+    if (status == active_set::Status::infeasible && may_be_infeasible) {
+      result.status = LevelStatus::not_converged;
+      result.note = Note::infeasible;
+      result.note_value = static_cast<double>(steps);
+      result.infeasible = true;
+      return result;
+    }
+    if (status != active_set::Status::solved) return std::nullopt;
+    if (p.slack) {  // the slack form's ill-conditioned P: polished (hqp.cascade._active_set)
+      const std::optional<Vec> exact = polish(slot.arrays, p.rank, x_);
+      if (exact) x_ = *exact;
+    }
+    auto [delta, slack] = p.split(x_);
+    result.delta = std::move(delta);
+    if (p.slack) result.slack = std::move(slack);
+    result.status = LevelStatus::solved;
+    return result;
+  }
+
   std::vector<int> dims_;
   std::vector<bool> inequality_;
   std::optional<std::pair<Eigen::Index, bool>> prepared_;  // (n, joint limits) prepare allocated for
@@ -658,6 +697,8 @@ class Cascade {
   std::vector<std::pair<Mat, Vec>> inequalities_;  // (K, required) of the inequality levels above
   std::vector<LevelProblem> problems_;  // each level's QP, rebuilt in place every tick
   LevelProblem scratch_;                // a level's hard or widened form
+  active_set::DualActiveSet active_set_;
+  Vec x_;  // the active-set method's answer
   Mat H_;
   Vec lo_, hi_;
 };

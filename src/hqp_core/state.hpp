@@ -55,6 +55,7 @@ class FixedVector {
     if (size_ == N) throw std::length_error("FixedVector: more than its capacity");
     items_[size_++] = value;
   }
+  void pop_back() { --size_; }
   void clear() { size_ = 0; }
   size_t size() const { return size_; }
   bool empty() const { return size_ == 0; }

@@ -1,0 +1,184 @@
+"""A dual active-set solve of one level QP (Goldfarb and Idnani 1983, "A numerically stable dual
+method for solving strictly convex quadratic programs", Mathematical Programming 27), the
+cascade's cold solve (``hqp.cascade``).
+
+    min ½ xᵀ P x + cᵀ x   s.t.  A x = b (its first ``rank`` rows independent),
+                                l ≤ C x ≤ u,  lb ≤ x ≤ ub
+
+P must be positive definite (each level's is: M⁻¹, or M⁻¹ plus a task term, or block-diagonal
+with the slack's task inertia). The method starts at the unconstrained minimum, meets the
+equalities, then adds the most violated inequality row at a time, dropping rows whose
+multipliers would change sign, so that every iterate is dual feasible: it ends after finitely
+many steps at the optimum, or at a row it cannot meet with the rows already active, which proves
+the rows infeasible. That is what a cold level needs and ProxSuite's proximal method cannot
+give: on these QPs (7 to 14 variables) a cold solve takes a few active-set steps where ProxSuite
+took 50-450 Newton steps, and infeasible rows are found as such instead of by spending its
+whole iteration budget (bench/README.md).
+
+The factorisation is the paper's: J = L⁻ᵀ Q with P = L Lᵀ and R upper triangular, such that
+the first q columns of J map the q active rows onto R; adding or dropping a row updates J and
+R by Givens rotations. The C++ twin is ``src/hqp_core/active_set.hpp``, step by step the same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .levels import INFINITY
+
+SOLVED, INFEASIBLE, FAILED = "solved", "infeasible", "failed"
+
+#: an inequality row counts as violated where it misses its bound by more than this fraction of
+#: (1 + |bound| + the size of the row's terms): the polish (``hqp.polish``) takes the point
+#: to its own, tighter tolerance afterwards
+VIOLATION_TOL = 1e-10
+#: a row is taken as dependent on the active rows where the part of it outside their span, in
+#: P's metric, is below this fraction of the whole (sin² of the angle between them)
+DEPENDENCE_TOL = 1e-14
+#: a row the method cannot add proves infeasibility only where it is violated by more than this
+#: fraction of (1 + |bound| + the size of its terms); below, it is undecided (``FAILED``)
+INFEASIBILITY_TOL = 1e-9
+#: a bound at or beyond this magnitude is no bound (``hqp.levels.INFINITY``)
+FAR = 0.5 * INFINITY
+
+
+def dual_active_set(arrays: tuple, rank: int) -> tuple[str, np.ndarray | None, int]:
+    """(status, x, steps) for the QP of ``arrays`` (``LevelProblem.qp_arrays``: P, c, A, b, C,
+    l, u[, lb, ub]) whose first ``rank`` rows of A are independent: status ``SOLVED`` with the
+    optimum x, ``INFEASIBLE`` (x None) where the rows cannot all hold, ``FAILED`` (x None) where
+    the method cannot decide (P not positive definite, dependent equalities, a step budget
+    spent, or a row it cannot add that is violated only by rounding). ``steps``: the active-set
+    steps taken (each a row added or dropped)."""
+    P, c, A, b, C, l, u, *box = arrays
+    N = P.shape[0]
+    normals, bounds = inequality_rows(C, l, u, box, N)
+    try:
+        L = np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        return FAILED, None, 0
+    J = np.linalg.inv(L).T  # (N, N) L⁻ᵀ, then J Q
+    R = np.zeros((N, N))
+    mult = np.zeros(N)  # the active rows' multipliers, in the order they were added
+    active: list[int] = []  # the active inequality rows (the equalities come first in R)
+    x = -J @ (J.T @ c)  # the unconstrained minimum
+    q = 0
+    for k in range(rank):  # the equalities, each with a full step; never dropped
+        n = A[k]
+        d = J.T @ n
+        z = J[:, q:] @ d[q:]
+        r = _back_substitute(R, d, q)
+        nz = float(z @ n)
+        if not nz > DEPENDENCE_TOL * float(d @ d):
+            return FAILED, None, 0
+        t = (b[k] - n @ x) / nz
+        x = x + t * z
+        mult[:q] -= t * r
+        q = _add(J, R, d, q)
+        mult[q - 1] = t
+    steps, budget = 0, 4 * (bounds.size + N) + 10
+    size = 1.0 + np.abs(bounds)
+    while True:
+        scale = size + np.abs(normals) @ np.abs(x)
+        violation = (normals @ x - bounds) / scale
+        violation[active] = np.inf
+        p = int(np.argmin(violation)) if violation.size else -1
+        if p < 0 or violation[p] >= -VIOLATION_TOL:
+            return SOLVED, x, steps
+        n, added = normals[p], 0.0
+        while True:  # add row p, dropping the rows whose multipliers would change sign
+            steps += 1
+            if steps > budget:
+                return FAILED, None, steps
+            d = J.T @ n
+            z = J[:, q:] @ d[q:]
+            r = _back_substitute(R, d, q)
+            t1, drop = np.inf, -1  # the partial step: the first active inequality to leave
+            for j in range(rank, q):
+                if r[j] > 0.0 and mult[j] / r[j] < t1:
+                    t1, drop = mult[j] / r[j], j
+            nz = float(z @ n)
+            full = nz > DEPENDENCE_TOL * float(d @ d)
+            if not full and drop < 0:
+                missed = (bounds[p] - n @ x) / (size[p] + np.abs(n) @ np.abs(x))
+                return (INFEASIBLE if missed > INFEASIBILITY_TOL else FAILED), None, steps
+            t2 = (bounds[p] - n @ x) / nz if full else np.inf
+            t = min(t1, t2)
+            if full:
+                x = x + t * z
+            mult[:q] -= t * r
+            added += t
+            if full and t2 <= t1:
+                q = _add(J, R, d, q)
+                mult[q - 1] = added
+                active.append(p)
+                break
+            q = _drop(J, R, mult, active, drop - rank, rank, q)
+
+
+def inequality_rows(C, l, u, box: list, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every finite bound as a row nᵀ x ≥ f: C's lower bounds, C's upper ones (negated), then
+    the box's (the infinite ones, ``FAR``, left out)."""
+    rows, values = [np.zeros((0, N))], [np.zeros(0)]
+    if C is not None and C.shape[0]:
+        lower, upper = l > -FAR, u < FAR
+        rows += [C[lower], -C[upper]]
+        values += [l[lower], -u[upper]]
+    if box:
+        eye = np.eye(N)
+        lower, upper = box[0] > -FAR, box[1] < FAR
+        rows += [eye[lower], -eye[upper]]
+        values += [box[0][lower], -box[1][upper]]
+    return np.vstack(rows), np.concatenate(values)
+
+
+def _back_substitute(R: np.ndarray, d: np.ndarray, q: int) -> np.ndarray:
+    """R[:q, :q]⁻¹ d[:q] (R upper triangular)."""
+    r = np.zeros(q)
+    for j in range(q - 1, -1, -1):
+        r[j] = (d[j] - R[j, j + 1 : q] @ r[j + 1 :]) / R[j, j]
+    return r
+
+
+def _rotation(a: float, b: float) -> tuple[float, float, float]:
+    """(h, c, s) with [c s; −s c] (a, b) = (h, 0)."""
+    h = float(np.hypot(a, b))
+    return (h, 1.0, 0.0) if h == 0.0 else (h, a / h, b / h)
+
+
+def _rotate_columns(J: np.ndarray, j: int, k: int, c: float, s: float) -> None:
+    """J's columns j, k ← c J_j + s J_k, −s J_j + c J_k."""
+    first = J[:, j].copy()
+    J[:, j] = c * first + s * J[:, k]
+    J[:, k] = c * J[:, k] - s * first
+
+
+def _add(J: np.ndarray, R: np.ndarray, d: np.ndarray, q: int) -> int:
+    """Row with d = Jᵀ n made active: d[q+1:] rotated into d[q] (and J with it), d[:q+1]
+    becomes R's column q. Returns the new q."""
+    d = d.copy()
+    for j in range(d.size - 1, q, -1):
+        h, c, s = _rotation(d[j - 1], d[j])
+        d[j - 1], d[j] = h, 0.0
+        _rotate_columns(J, j - 1, j, c, s)
+    R[: q + 1, q] = d[: q + 1]
+    return q + 1
+
+
+def _drop(J, R, mult, active: list[int], k: int, rank: int, q: int) -> int:
+    """The k-th active inequality (column rank + k of R) made inactive: its column removed and
+    R made triangular again by rotations of its rows (and J's columns). Returns the new q."""
+    j0 = rank + k
+    R[:, j0 : q - 1] = R[:, j0 + 1 : q]
+    R[:, q - 1] = 0.0
+    mult[j0 : q - 1] = mult[j0 + 1 : q]
+    mult[q - 1] = 0.0
+    del active[k]
+    for j in range(j0, q - 1):
+        h, c, s = _rotation(R[j, j], R[j + 1, j])
+        top = R[j, j:q].copy()
+        R[j, j:q] = c * top + s * R[j + 1, j:q]
+        R[j + 1, j:q] = c * R[j + 1, j:q] - s * top
+        R[j + 1, j] = 0.0
+        R[j, j] = h
+        _rotate_columns(J, j, j + 1, c, s)
+    return q - 1

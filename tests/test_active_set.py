@@ -1,0 +1,127 @@
+"""The dual active-set solve (hqp.active_set): the exact optimum of random level-shaped QPs,
+checked by its KKT conditions independently of the method; infeasible rows proved so where an
+independent least-violation solve finds them infeasible, and never where it does not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from hqp.active_set import FAILED, INFEASIBLE, SOLVED, dual_active_set, inequality_rows
+from hqp.levels import INFINITY
+
+
+def random_qp(rng: np.random.Generator, infeasible: bool = False) -> tuple[tuple, int]:
+    """A QP shaped like a level's: P positive definite (condition up to 1e5, as M⁻¹), a few
+    independent equalities through 0, two-sided and one-sided rows, a box around 0 with a
+    pinned variable now and then; ``infeasible``: rows pushed away from 0."""
+    N = int(rng.integers(3, 12))
+    me = int(rng.integers(0, N - 1))
+    k = int(rng.integers(0, 2 * N))
+    Q, _ = np.linalg.qr(rng.normal(size=(N, N)))
+    P = Q @ np.diag(np.logspace(0, rng.uniform(0, 5), N)) @ Q.T
+    c = rng.normal(size=N) * 10.0
+    A = rng.normal(size=(me, N))
+    C = rng.normal(size=(k, N))
+    l, u = -rng.uniform(0, 2, k), rng.uniform(0, 2, k)
+    u[: k // 3] = INFINITY  # one-sided rows
+    if infeasible:
+        l = l + rng.uniform(2, 6)
+    lb, ub = -rng.uniform(0.1, 2, N), rng.uniform(0.1, 2, N)
+    if rng.random() < 0.2:
+        lb[0] = ub[0] = 0.0
+    return (P, c, A, np.zeros(me), C, l, u, lb, ub), me
+
+
+def kkt_residual(arrays: tuple, x: np.ndarray) -> tuple[float, float]:
+    """(the largest violation of a constraint, the KKT stationarity residual with the best
+    multipliers of the right signs on the rows active at x), by bounded least squares."""
+    from scipy.optimize import lsq_linear
+
+    P, c, A, b, C, l, u, lb, ub = arrays
+    G, f = inequality_rows(C, l, u, [lb, ub], P.shape[0])  # G x ≥ f
+    violation = max(np.max(f - G @ x, initial=0.0), np.abs(A @ x - b).max(initial=0.0))
+    active = np.abs(G @ x - f) <= 1e-9 * (1.0 + np.abs(f))
+    E = np.vstack([A, G[active]])
+    lower = np.concatenate([np.full(A.shape[0], -np.inf), np.zeros(int(active.sum()))])
+    gradient = P @ x + c  # = Eᵀ y with y ≥ 0 on the active inequalities
+    if E.shape[0] == 0:
+        return violation, float(np.abs(gradient).max())
+    fit = lsq_linear(E.T, gradient, bounds=(lower, np.full(E.shape[0], np.inf)))
+    return violation, float(np.abs(E.T @ fit.x - gradient).max())
+
+
+def rows_feasible(arrays: tuple) -> bool:
+    """Whether the constraints have a point, by an LP (an independent method)."""
+    P, c, A, b, C, l, u, lb, ub = arrays
+    G, f = inequality_rows(C, l, u, [], P.shape[0])
+    result = linprog(
+        np.zeros(P.shape[0]), A_ub=-G if G.size else None, b_ub=-f if G.size else None,
+        A_eq=A if A.size else None, b_eq=b if A.size else None, bounds=list(zip(lb, ub)),
+        method="highs",
+    )  # fmt: skip
+    return result.status == 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_solution_is_the_kkt_point(seed):
+    rng = np.random.default_rng(seed)
+    solved = 0
+    for _ in range(150):
+        arrays, rank = random_qp(rng)
+        status, x, steps = dual_active_set(arrays, rank)
+        assert status in (SOLVED, INFEASIBLE, FAILED)
+        if status != SOLVED:
+            continue
+        solved += 1
+        assert x is not None and steps >= 0
+        scale = 1.0 + np.abs(arrays[1]).max() + np.abs(arrays[0] @ x).max()
+        violation, stationarity = kkt_residual(arrays, x)
+        assert violation <= 1e-9 * (1.0 + np.abs(x).max())
+        assert stationarity <= 1e-8 * scale
+    assert solved >= 100
+
+
+def test_infeasible_only_where_no_point_exists():
+    rng = np.random.default_rng(7)
+    proved = 0
+    for k in range(300):
+        arrays, rank = random_qp(rng, infeasible=k % 2 == 0)
+        status, x, _ = dual_active_set(arrays, rank)
+        feasible = rows_feasible(arrays)
+        if status == INFEASIBLE:
+            proved += 1
+            assert not feasible
+        elif status == SOLVED:
+            assert feasible
+    assert proved >= 50
+
+
+def test_it_refuses_what_it_cannot_solve():
+    P = np.diag([1.0, -1.0])  # not positive definite
+    arrays = (P, np.zeros(2), np.zeros((0, 2)), np.zeros(0), None, None, None)
+    assert dual_active_set(arrays, 0) == (FAILED, None, 0)
+    P = np.eye(2)
+    A = np.array([[1.0, 0.0], [2.0, 0.0]])  # dependent equalities
+    arrays = (P, np.zeros(2), A, np.zeros(2), None, None, None)
+    assert dual_active_set(arrays, 2)[0] == FAILED
+
+
+def test_without_constraints_it_is_the_unconstrained_minimum():
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(5, 5))
+    P, c = X @ X.T + np.eye(5), rng.normal(size=5)
+    arrays = (P, c, np.zeros((0, 5)), np.zeros(0), None, None, None)
+    status, x, steps = dual_active_set(arrays, 0)
+    assert status == SOLVED and steps == 0
+    np.testing.assert_allclose(x, np.linalg.solve(P, -c), rtol=1e-12, atol=1e-12)
+
+
+def test_a_box_alone_gives_the_clipped_minimum_of_a_diagonal_objective():
+    P, c = np.diag([1.0, 2.0, 4.0]), np.array([-3.0, 1.0, -0.2])
+    lb, ub = np.array([-1.0, -0.25, -1.0]), np.array([1.0, 1.0, 1.0])
+    arrays = (P, c, np.zeros((0, 3)), np.zeros(0), None, None, None, lb, ub)
+    status, x, steps = dual_active_set(arrays, 0)
+    assert status == SOLVED and steps == 2
+    np.testing.assert_allclose(x, np.clip(-c / np.diag(P), lb, ub), atol=1e-15)
