@@ -342,9 +342,10 @@ class CascadeQPSolver:
         self, i: int, problem: LevelProblem, args: tuple, may_be_infeasible: bool
     ) -> _LevelResult | None:
         """Level i's QP by the dual active-set method (``hqp.active_set``), which ends at the
-        exact optimum (its KKT point to rounding, as the polish's is): the result, or None where ProxSuite's cold solve is to go on (the method could not decide,
-        or, where the rows cannot be infeasible, found them so: rounding). Rows it proves
-        infeasible give an unsolved result marked ``infeasible``."""
+        exact optimum (its KKT point to rounding, as the polish's is): the result, or None
+        where ProxSuite's cold solve is to go on (the method could not decide, or found rows
+        infeasible that cannot be: rounding). Rows it proves infeasible, where they can be,
+        give an unsolved result marked ``infeasible``."""
         status, x, steps = dual_active_set(args, problem.rank)
         self._warm[i] = False  # (ProxSuite's last result is stale)
         if status == INFEASIBLE and may_be_infeasible:

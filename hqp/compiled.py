@@ -245,7 +245,10 @@ class CompiledTick:
         solver = controller.solver
         if isinstance(solver, CascadeQPSolver):
             self.tick.set_cascade(
-                solver.rank_tol, solver.max_iter, solver.eps_abs, solver.task_weight,
+                solver.rank_tol,
+                solver.max_iter,
+                solver.eps_abs,
+                solver.task_weight,
                 solver.active_set,
             )
             if controller.joint_limits is not None:

@@ -54,12 +54,12 @@ def kkt_residual(arrays: tuple, x: np.ndarray) -> tuple[float, float]:
 
 def rows_feasible(arrays: tuple) -> bool:
     """Whether the constraints have a point, by an LP (an independent method)."""
-    P, c, A, b, C, l, u, lb, ub = arrays
+    P, _, A, b, C, l, u, lb, ub = arrays
     G, f = inequality_rows(C, l, u, [], P.shape[0])
     result = linprog(
         np.zeros(P.shape[0]), A_ub=-G if G.size else None, b_ub=-f if G.size else None,
-        A_eq=A if A.size else None, b_eq=b if A.size else None, bounds=list(zip(lb, ub)),
-        method="highs",
+        A_eq=A if A.size else None, b_eq=b if A.size else None,
+        bounds=list(zip(lb, ub, strict=True)), method="highs",
     )  # fmt: skip
     return result.status == 0
 
@@ -88,7 +88,7 @@ def test_infeasible_only_where_no_point_exists():
     proved = 0
     for k in range(300):
         arrays, rank = random_qp(rng, infeasible=k % 2 == 0)
-        status, x, _ = dual_active_set(arrays, rank)
+        status, _, _ = dual_active_set(arrays, rank)
         feasible = rows_feasible(arrays)
         if status == INFEASIBLE:
             proved += 1
