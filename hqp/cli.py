@@ -1,4 +1,4 @@
-"""The ``hqp`` command line: check, run, compare, bench, sweep.
+"""The ``hqp`` command line: check, run, compare, view, bench, sweep.
 
 Exit status: 0 success, 1 a run that failed (diverged, solver failure), 2 bad input (a config
 that does not validate, a missing file); bad input never prints a traceback.
@@ -40,11 +40,19 @@ def _run(args: argparse.Namespace) -> int:
     scenario = _with_backend(load_scenario(args.config), args.backend)
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(args.config, [("--duration", "must be > 0 s")])
-    result = simulate(scenario, solver=args.solver, duration=args.duration, progress=not args.quiet)
     out = Path(args.out) if args.out else Path("runs") / scenario.name
+    recorder = _recorder(args, out, out / "video.mp4")
+    result = simulate(
+        scenario, solver=args.solver, duration=args.duration, progress=not args.quiet,
+        sink=recorder,
+    )  # fmt: skip
+    if recorder is not None:
+        result.summary.update(_render_numbers(recorder))
     written = write_outputs(result, out, figures=not args.no_figures)
     print(format_summary(result.summary))
     print(f"wrote {out}/" + ", ".join(written))
+    if recorder is not None:
+        print(_render_report(recorder, result))
     if not result.stable:
         print(f"hqp run: {result.stop_reason}", file=sys.stderr)
         return 1
@@ -93,15 +101,174 @@ def _compare(args: argparse.Namespace) -> int:
     from .config import load_scenario
 
     scenario = _with_backend(load_scenario(args.config), args.backend)
-    report, runs = compare(scenario, duration=args.duration, progress=not args.quiet)
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}_compare"
+    recorders = {}
+    if args.video is not None or args.stills:
+        from .compare import SOLVER_PAIR
+
+        recorders = {
+            name: _recorder(args, out / name, out / name / "video.mp4", label=name)
+            for name in SOLVER_PAIR
+        }
+    report, runs = compare(
+        scenario, duration=args.duration, progress=not args.quiet, sinks=recorders
+    )
     written = write_compare(report, runs, out)
     print(format_compare(report))
     print(f"wrote {out}/" + ", ".join(written))
+    if args.video is not None:
+        from .render import side_by_side
+
+        both = Path(args.video) if args.video else out / "compare.mp4"
+        frames = side_by_side([out / name / "video.mp4" for name in recorders], both, args.fps)
+        print(f"video: {both}: {' | '.join(recorders)} side by side, {frames} frames")
     unstable = [name for name, run in runs.items() if not run.stable]
     for name in unstable:
         print(f"hqp compare: {name}: {runs[name].stop_reason}", file=sys.stderr)
     return 1 if unstable else 0
+
+
+def _view(args: argparse.Namespace) -> int:
+    from .config import load_scenario
+    from .render import LiveView, display_problem
+    from .run import format_summary, simulate
+
+    problem = display_problem()
+    if problem is not None:
+        print(f"hqp view: no viewer: {problem}; `hqp run --video` renders without one",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
+    scenario = _with_backend(load_scenario(args.config), args.backend)
+    view = LiveView(args.camera)
+    try:
+        result = simulate(scenario, solver=args.solver, duration=args.duration, sink=view)
+        print(format_summary(result.summary))
+        print(f"hqp view: {result.stop_reason}; close the window to exit")
+        view.wait()
+    finally:
+        view.shut()
+    return 0 if result.stable else 1
+
+
+def _recorder(args: argparse.Namespace, out, default_video, label: str | None = None):
+    """The ``Recorder`` of ``--video`` and ``--stills`` (None without either); checks the
+    video extra first, so that a missing one stops the command before the run."""
+    if args.video is None and not args.stills:
+        return None
+    from pathlib import Path
+
+    from .render import Recorder, VideoOptions, require_video
+
+    video = None
+    if args.video is not None:
+        require_video()
+        video = Path(args.video) if args.video and label is None else default_video
+    options = VideoOptions(
+        path=video, fps=args.fps, size=args.resolution, camera=args.camera,
+        stills=args.stills or (), stills_dir=out, label=label,
+    )  # fmt: skip
+    return Recorder(options)
+
+
+def _render_numbers(recorder) -> dict:
+    """The summary's record of the rendering: frames, stills and wall time [s]."""
+    return {
+        "video_frames": recorder.frames,
+        "video_stills": len(recorder.stills),
+        "render_time_s": recorder.seconds,
+        "render_startup_s": recorder.startup,
+    }
+
+
+def _render_report(recorder, result) -> str:
+    """One line: what was rendered, in how long, against the run's wall time."""
+    options, s = recorder.options, result.summary
+    width, height = options.size
+    parts = []
+    if options.path is not None:
+        parts.append(f"{options.path}: {recorder.frames} frames at {options.fps:g} fps")
+    if recorder.stills:
+        parts.append("stills " + ", ".join(str(p) for p in recorder.stills))
+    frames = recorder.seconds - recorder.startup
+    per = f", {1e3 * frames / recorder.rendered:.1f} ms a frame" if recorder.rendered else ""
+    return (
+        f"video: {'; '.join(parts) or 'nothing rendered'} ({width}x{height}); rendering "
+        f"{recorder.seconds:.2f} s (start {recorder.startup:.2f} s{per}) of the run's "
+        f"{s['wall_time_s']:.2f} s wall time for {s['simulated_s']:.2f} s simulated"
+    )
+
+
+def _add_video(parser, default: str) -> None:
+    """--video [FILE], --fps, --resolution, --camera, --stills."""
+    from .render import DEFAULT_FPS, DEFAULT_SIZE
+
+    video = parser.add_argument_group("video (pip install 'hqp[video]'; headless: MUJOCO_GL=egl)")
+    video.add_argument(
+        "--video", nargs="?", const="", metavar="FILE", help=f"write an MP4 (default: {default})"
+    )
+    video.add_argument(
+        "--fps", type=_positive_float, default=DEFAULT_FPS, metavar="N",
+        help="frames per simulated second (default: %(default)g)",
+    )  # fmt: skip
+    video.add_argument(
+        "--resolution", type=_resolution, default=DEFAULT_SIZE, metavar="WxH",
+        help=f"frame size in pixels (default: {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})",
+    )  # fmt: skip
+    _add_camera(video)
+    video.add_argument(
+        "--stills", type=_times, metavar="T,...",
+        help="also write PNG stills at these times [s] (still_<T>s.png in the output folder)",
+    )  # fmt: skip
+
+
+def _add_camera(parser) -> None:
+    from .render import CAMERAS
+
+    parser.add_argument(
+        "--camera", type=_camera, default="overview", metavar="VIEW",
+        help=f"{', '.join(CAMERAS)} (default: %(default)s), AZIMUTH,ELEVATION,DISTANCE "
+        "(deg, deg, m; looking at the trocar) or name:CAMERA (one of the model's)",
+    )  # fmt: skip
+
+
+def _argument(parse):
+    """An argparse type from a parser of ``hqp.render`` that raises ValueError."""
+
+    def convert(text: str):
+        try:
+            return parse(text)
+        except ValueError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+
+    return convert
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    from .render import parse_resolution
+
+    return _argument(parse_resolution)(text)
+
+
+def _camera(text: str):
+    from .render import parse_camera
+
+    return _argument(parse_camera)(text)
+
+
+def _times(text: str) -> tuple[float, ...]:
+    from .render import parse_times
+
+    return _argument(parse_times)(text)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return value
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -184,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-figures", action="store_true", help="write summary and log only")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_backend(run, "override controller.backend (where the tick runs)")
+    _add_video(run, "video.mp4 in the output folder")
     run.set_defaults(func=_run)
 
     comp = sub.add_parser("compare", help="run the projector and the cascade QP on one scenario")
@@ -192,7 +360,18 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--duration", type=float, metavar="S", help="override simulation.duration")
     comp.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_backend(comp, "override controller.backend (where the tick runs)")
+    _add_video(comp, "compare.mp4 in the output folder: both solvers side by side")
     comp.set_defaults(func=_compare)
+
+    view = sub.add_parser(
+        "view", help="run a scenario live in MuJoCo's interactive viewer (needs a display)"
+    )
+    view.add_argument("config", metavar="CONFIG")
+    view.add_argument("--solver", type=_solver_name, help="override controller.solver")
+    view.add_argument("--duration", type=float, metavar="S", help="override simulation.duration")
+    _add_camera(view)
+    _add_backend(view, "override controller.backend (where the tick runs)")
+    view.set_defaults(func=_view)
 
     sweep = sub.add_parser(
         "sweep", help="run N randomized variants of a scenario in parallel (robustness)"

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import Scenario
-from .run import RunResult, simulate, write_outputs
+from .run import FrameSink, RunResult, simulate, write_outputs
 from .solver import SOLVERS
 
 #: the paper's projector and the cascaded QP: the first two solvers of the registry
@@ -25,11 +25,18 @@ def _max_abs_diff(a: np.ndarray, b: np.ndarray) -> float | None:
 
 
 def compare(
-    scenario: Scenario, duration: float | None = None, progress: bool = False
+    scenario: Scenario,
+    duration: float | None = None,
+    progress: bool = False,
+    sinks: dict[str, FrameSink] | None = None,
 ) -> tuple[dict, dict[str, RunResult]]:
-    """Run the projector and the cascade on ``scenario``; returns (compare.json data, runs)."""
+    """Run the projector and the cascade on ``scenario``; returns (compare.json data, runs).
+    ``sinks`` watch the runs, by solver name (a video of each: ``hqp.render.Recorder``)."""
+    sinks = sinks or {}
     runs = {
-        name: simulate(scenario, solver=name, duration=duration, progress=progress)
+        name: simulate(
+            scenario, solver=name, duration=duration, progress=progress, sink=sinks.get(name)
+        )
         for name in SOLVER_PAIR
     }
     a, b = (runs[name].log for name in SOLVER_PAIR)

@@ -13,6 +13,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 import mujoco
 import numpy as np
@@ -33,7 +34,11 @@ from .summary import (
     torque_limit_numbers,
 )
 
+if TYPE_CHECKING:
+    from .controller import ControlOutput
+
 __all__ = [
+    "FrameSink",
     "RunResult",
     "cpu_model",
     "format_summary",
@@ -72,6 +77,28 @@ class RunResult:
     @property
     def stable(self) -> bool:
         return bool(self.summary["stable"])
+
+
+class FrameSink(Protocol):
+    """What watches a run at chosen ticks (``hqp.render``'s video recorder and live viewer).
+
+    ``start`` is called once the plant is at its initial state, before the first tick, and
+    returns the first tick to be called at; the sink is then called at that tick (after the
+    controller's output is logged, before the plant steps with it: the plant is at time t) and
+    returns the next one (a tick beyond the run: no more calls). ``close`` ends it, also when
+    the run stopped early. The loop costs one integer comparison a tick more with a sink."""
+
+    def start(self, plant: Plant, controller: Controller, scenario: Scenario, ticks: int) -> int:
+        """Set up on the plant at t = 0; the first tick to be called at."""
+        ...
+
+    def __call__(self, k: int, t: float, out: ControlOutput) -> int:
+        """Tick k at time t [s] with the controller's output; the next tick to be called at."""
+        ...
+
+    def close(self) -> None:
+        """The run is over (completed or not)."""
+        ...
 
 
 class _Noise:
@@ -115,15 +142,21 @@ def _reset_divergence(plant: Plant, t: float) -> str | None:
 
 
 def _loop(
-    plant: Plant, controller: Controller, log: RunLog, scenario: Scenario, ticks: int, bar
+    plant: Plant,
+    controller: Controller,
+    log: RunLog,
+    scenario: Scenario,
+    ticks: int,
+    bar,
+    sink: FrameSink | None = None,
 ) -> str:
     """Run ``ticks`` control ticks, recording each in ``log``; the stop reason.
 
     Per tick, in order: the divergence checks on the plant's state, the controller's tick on
-    it, the log, the physics steps. The plant's state is read straight into the log's rows,
-    which are the arrays the controller receives; the divergence checks run as a cheap test
-    that is sufficient for "not diverged" (``_quick_state_check``), the exact ones (and their
-    messages) only where it fails.
+    it, the log, the sink (at the ticks it asks for), the physics steps. The plant's state is
+    read straight into the log's rows, which are the arrays the controller receives; the
+    divergence checks run as a cheap test that is sufficient for "not diverged"
+    (``_quick_state_check``), the exact ones (and their messages) only where it fails.
     """
     period, substeps = scenario.simulation.control_period, scenario.simulation.substeps
     velocity_bound = DIVERGENCE_VELOCITY_FACTOR * plant.robot.velocity_limits
@@ -138,6 +171,7 @@ def _loop(
     pair = sites[flange : tip + 1] if tip == flange + 1 else None  # (both in one view)
     compute, step, record = controller.compute, plant.step, log.record_output
     Q, V, TAU_EXT, POINTS = log.q, log.qdot, log.tau_ext, log.points
+    next_frame = -1 if sink is None else sink.start(plant, controller, scenario, ticks)
     try:
         for k in range(ticks):
             t = k * period
@@ -161,6 +195,8 @@ def _loop(
             else:
                 POINTS[k] = sites[flange], sites[tip]
             record(k, t, out)
+            if k == next_frame and sink is not None:
+                next_frame = sink(k, t, out)
             step(out.tau_c, substeps, t)
             log.done = k + 1
             if not log.done % BAR_TICKS:
@@ -192,9 +228,12 @@ def simulate(
     solver: str | None = None,
     duration: float | None = None,
     progress: bool = False,
+    sink: FrameSink | None = None,
 ) -> RunResult:
     """Simulate ``scenario`` in MuJoCo with its controller (``solver`` overrides the config's);
-    ``duration`` [s] overrides ``simulation.duration``."""
+    ``duration`` [s] overrides ``simulation.duration``. ``sink`` watches the run (a video, a
+    live view: ``hqp.render``); it is closed when the run ends, however it ends, and its time
+    is part of ``wall_time_s``."""
     sim = scenario.simulation
     duration = sim.duration if duration is None else duration
     robot = build_robot(scenario.robot)
@@ -207,9 +246,13 @@ def simulate(
     name = controller.solver.name
     desc = f"{scenario.name} [{name}]"
     start = time.perf_counter()
-    with tqdm(total=ticks, desc=desc, unit="tick", disable=not progress, mininterval=0.5,
-              leave=False) as bar:  # fmt: skip
-        stop_reason = _loop(plant, controller, log, scenario, ticks, bar)
+    try:
+        with tqdm(total=ticks, desc=desc, unit="tick", disable=not progress, mininterval=0.5,
+                  leave=False) as bar:  # fmt: skip
+            stop_reason = _loop(plant, controller, log, scenario, ticks, bar, sink)
+    finally:
+        if sink is not None:
+            sink.close()
     wall = time.perf_counter() - start
     arrays = log.arrays()
     steps = log.done * sim.substeps
