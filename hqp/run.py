@@ -73,6 +73,8 @@ class RunResult:
     task_names: list[str] = field(default_factory=list)
     fixtures: list[str] = field(default_factory=list)  # the inequality tasks among them
     joint_names: list[str] = field(default_factory=list)  # the robot's, in the order of q
+    #: the controller's torque box on τ_c [N m], (lower, upper), or None
+    torque_limits: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def stable(self) -> bool:
@@ -270,9 +272,10 @@ def simulate(
         "scenario" if scenario.robot.joint_damping is not None else "robot model"
     )
     fixtures = [task.name for task in controller.tasks if task.is_inequality]
+    limits = (controller.limits.lower.copy(), controller.limits.upper.copy())
     return RunResult(
         scenario.name, name, arrays, summary, stop_reason, controller.task_names, fixtures,
-        list(robot.joint_names),
+        list(robot.joint_names), limits,
     )  # fmt: skip
 
 

@@ -155,11 +155,15 @@ def write_sweep(result: SweepResult, out: Path, plot: bool = True) -> list[Path]
 
 
 def plot_sweep(result: SweepResult, path: Path) -> None:
-    """D max and the tool-tip error over the runs, unstable runs marked, and stability."""
+    """D max and the tool-tip error over the runs (unstable runs marked, the RCM bound drawn
+    and kept in view), and a strip of each run's outcome, every part labelled; the runs on
+    the x axis are integers."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+    from matplotlib.ticker import MaxNLocator
 
     rows, summary = result.rows, result.summary
     run = np.array([r["run"] for r in rows], dtype=int)
@@ -169,27 +173,46 @@ def plot_sweep(result: SweepResult, path: Path) -> None:
         return np.array([np.nan if r[key] is None else scale * r[key] for r in rows], dtype=float)
 
     D, tip = column("rcm_distance_max_m", 1e3), column("tooltip_error_max_m", 1e3)
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True, height_ratios=[3, 3, 1])
-    for ax, y, label in ((axes[0], D, "D max [mm]"), (axes[1], tip, "tool-tip error max [mm]")):
-        ax.plot(run[stable], y[stable], "o", ms=3, color="tab:blue", label="stable")
-        if np.any(~stable):
-            ax.plot(run[~stable], y[~stable], "x", ms=5, color="tab:red", label="unstable")
-        ax.set_ylabel(label)
-        ax.set_ylim(bottom=0)
-        ax.grid(alpha=0.3)
     thr = 1e3 * summary["rcm_threshold_m"]
-    axes[0].axhline(thr, color="tab:red", lw=0.8, ls=":", label=f"{thr:g} mm")
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[2].bar(run, np.ones_like(run), color=np.where(stable, "tab:green", "tab:red"), width=1.0)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True, height_ratios=[3, 3, 1],
+                             layout="constrained")  # fmt: skip
+    panels = ((axes[0], D, "D max [mm]", thr), (axes[1], tip, "tool-tip error max [mm]", 0.0))
+    for ax, y, label, floor in panels:
+        ax.plot(run[stable], y[stable], "o", ms=3, color="tab:blue", label="stable run")
+        if np.any(~stable):
+            ax.plot(run[~stable], y[~stable], "x", ms=5, color="tab:red", label="unstable run")
+        finite = y[np.isfinite(y)]
+        top = max(float(finite.max()) if finite.size else 0.0, floor)
+        ax.set_ylim(0.0, 1.12 * top if top > 0 else 1.0)  # (the bound's line in view)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].axhline(thr, color="tab:red", lw=0.8, ls=":", label=f"{thr:g} mm (the bound)")
+    for ax in axes[:2]:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    within = stable & np.isfinite(D) & (D <= thr)
+    outcomes = (
+        (within, "tab:green", f"stable, D <= {thr:g} mm"),
+        (stable & ~within, "tab:orange", f"stable, D > {thr:g} mm"),
+        (~stable, "tab:red", "unstable"),
+    )
+    for mask, colour, _ in outcomes:
+        if np.any(mask):
+            axes[2].bar(run[mask], np.ones(int(mask.sum())), color=colour, width=1.0)
     axes[2].set_yticks([])
-    axes[2].set_ylabel("stable")
-    axes[2].set_xlabel("run")
+    axes[2].set_ylabel("outcome")
+    axes[2].legend(
+        handles=[Patch(color=c, label=text) for _, c, text in outcomes],
+        fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+    )  # fmt: skip
+    axes[2].set_xlabel("run (the variant's number, as in sweep.csv)")
+    axes[2].xaxis.set_major_locator(MaxNLocator(integer=True))
+    if run.size:
+        axes[2].set_xlim(run.min() - 0.5, run.max() + 0.5)
     share = summary["share_within_threshold_and_stable"]
     axes[0].set_title(
-        f"{summary.get('scenario', '')}: {summary['runs']} runs, "
+        f"{summary.get('scenario', '')} [{summary.get('solver', '?')}]: {summary['runs']} runs, "
         f"{100 * summary['share_stable']:.0f} % stable, "
         f"{100 * share:.0f} % with D <= {thr:g} mm and stable"
     )
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
