@@ -431,11 +431,14 @@ def _renderer(model, size: tuple[int, int]):
     model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
     try:
-        return mujoco.Renderer(model, height=height, width=width)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (GLFW's own warnings: the error says it all)
+            return mujoco.Renderer(model, height=height, width=width)
     except Exception as error:
-        backend = os.environ.get("MUJOCO_GL") or "default (glfw)"
+        backend = os.environ.get("MUJOCO_GL")
+        backend = f"MUJOCO_GL={backend}" if backend else "MUJOCO_GL unset (GLFW)"
         raise RenderError(
-            f"the offscreen renderer cannot start with MUJOCO_GL={backend}: "
+            f"the offscreen renderer cannot start with {backend}: "
             f"{_first_line(error)} (headless, set MUJOCO_GL=egl or osmesa)"
         ) from None
 

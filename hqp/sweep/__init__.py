@@ -31,7 +31,14 @@ runner reads them from here when a sweep runs.
 
 from __future__ import annotations
 
-from .report import RCM_THRESHOLD, format_sweep_summary, plot_sweep, summarize_sweep, write_sweep
+from .report import (
+    RCM_THRESHOLD,
+    format_sweep_summary,
+    plot_sweep,
+    summarize_sweep,
+    sweep_figure,
+    write_sweep,
+)
 from .runner import DASK_CONNECT_TIMEOUT, SweepResult, run_sweep, run_variant
 from .variants import (
     IK_ATTEMPTS,
@@ -61,5 +68,6 @@ __all__ = [
     "run_variant",
     "shifted_start",
     "summarize_sweep",
+    "sweep_figure",
     "write_sweep",
 ]

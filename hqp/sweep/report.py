@@ -155,9 +155,18 @@ def write_sweep(result: SweepResult, out: Path, plot: bool = True) -> list[Path]
 
 
 def plot_sweep(result: SweepResult, path: Path) -> None:
+    """``sweep_figure`` of the sweep, saved as ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = sweep_figure(result)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def sweep_figure(result: SweepResult):
     """D max and the tool-tip error over the runs (unstable runs marked, the RCM bound drawn
     and kept in view), and a strip of each run's outcome, every part labelled; the runs on
-    the x axis are integers."""
+    the x axis are integers. The matplotlib Figure (the caller closes it)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -214,5 +223,4 @@ def plot_sweep(result: SweepResult, path: Path) -> None:
         f"{100 * summary['share_stable']:.0f} % stable, "
         f"{100 * share:.0f} % with D <= {thr:g} mm and stable"
     )
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig
