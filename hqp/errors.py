@@ -4,9 +4,10 @@
     ├── ConfigError (ValueError)       a scenario that does not describe a valid scenario
     ├── TaskError (ValueError)         a task built or computed from bad inputs
     ├── SolverError (ValueError)       a solver built with bad arguments (sizes, limits, options)
-    └── ControllerError (RuntimeError) the controller refuses to compute a torque this tick
-        └── StateError                 a measurement it cannot use (wrong shape, not finite)
-            └── MeasurementError       a measurement out of the joints' ranges
+    ├── ControllerError (RuntimeError) the controller refuses to compute a torque this tick
+    │   └── StateError                 a measurement it cannot use (wrong shape, not finite)
+    │       └── MeasurementError       a measurement out of the joints' ranges
+    └── RenderError                    a video, a still or the live view that cannot be made
 
 ``SweepError`` and ``BenchError`` (``hqp.sweep``, ``hqp.bench``) derive from ``HqpError`` too.
 The robot loader's ``robots.RobotError`` stays outside (``robots`` imports nothing of ``hqp``);
@@ -44,6 +45,12 @@ class TaskError(HqpError, ValueError):
 
 class SolverError(HqpError, ValueError):
     """A solver, or its torque limits, built with arguments it cannot work with."""
+
+
+class RenderError(HqpError):
+    """A video, a still or the live view that cannot be made (``hqp.render``: what is
+    missing, and why). Raised from a run's frame sink, it ends the run: it is not the
+    controller's refusal of a tick."""
 
 
 class ControllerError(HqpError, RuntimeError):

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import math
 import os
+import queue
+import threading
 import time
 import warnings
 from collections.abc import Sequence
@@ -33,7 +35,7 @@ import numpy as np
 
 from tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
 
-from .errors import HqpError
+from .errors import RenderError
 from .runlog import QUANTITY_COLUMNS, segment_distance
 
 if TYPE_CHECKING:
@@ -77,10 +79,6 @@ TIP_RGBA = (0.95, 0.15, 0.15, 1.0)
 FIXTURE_RGBA = (1.0, 0.55, 0.1, 0.3)
 FIXTURE_ACTIVE_RGBA = (0.95, 0.1, 0.1, 0.5)
 FLOOR_RGBA = (0.72, 0.74, 0.78, 1.0)
-
-
-class RenderError(HqpError):
-    """A video, a still or the live view that cannot be made (what is missing, and why)."""
 
 
 # -- options --------------------------------------------------------------------------------
@@ -421,6 +419,67 @@ class _Overlay:
 
 
 # -- the offscreen recorder -----------------------------------------------------------------
+#: the frames an encoder holds before ``send`` waits for ffmpeg
+ENCODER_QUEUE = 8
+
+
+def _ffmpeg_writer(path: Path, size: tuple[int, int], fps: float):
+    """imageio-ffmpeg's frame writer to an H.264 MP4 (started: ffmpeg is running)."""
+    import imageio_ffmpeg
+
+    writer = imageio_ffmpeg.write_frames(
+        str(path), size, fps=fps, codec="libx264", macro_block_size=2,
+        ffmpeg_log_level="error", output_params=["-preset", "veryfast", "-crf", "23"],
+    )  # fmt: skip
+    try:
+        writer.send(None)  # (starts ffmpeg)
+    except (OSError, RuntimeError) as error:
+        raise RenderError(f"video: ffmpeg did not start: {_first_line(error)}") from None
+    return writer
+
+
+class _Encoder:
+    """Frames to ffmpeg from a thread of their own, so that the run does not wait while
+    ffmpeg takes a frame (a write to its pipe blocks while it encodes: 2.5 ms of the 10-12 ms
+    a 640x480 frame costs here in all); ``send`` waits only with ``ENCODER_QUEUE`` frames
+    pending. An error of ffmpeg's is a RenderError at the next ``send`` or at ``close``."""
+
+    def __init__(self, path: Path, size: tuple[int, int], fps: float) -> None:
+        self._writer = _ffmpeg_writer(path, size, fps)
+        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(ENCODER_QUEUE)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._drain, name="hqp-video", daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> None:
+        while (frame := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._writer.send(frame)
+                except Exception as error:  # (reported by send or close)
+                    self._error = error
+
+    def _raise(self, what: str) -> None:
+        if self._error is not None:
+            raise RenderError(f"video: ffmpeg {what}: {_first_line(self._error)}") from None
+
+    def send(self, frame: np.ndarray) -> None:
+        """Queue a frame (height, width, 3) uint8; the encoder owns it from now on."""
+        self._raise("stopped")
+        self._queue.put(np.ascontiguousarray(frame))
+
+    def close(self) -> None:
+        """Encode what is queued and finish the file."""
+        self._queue.put(None)
+        self._thread.join()
+        if self._error is None:
+            try:
+                self._writer.close()
+            except (OSError, RuntimeError) as error:
+                self._error = error
+        self._raise("failed")
+
+
 def _renderer(model, size: tuple[int, int]):
     """MuJoCo's offscreen renderer for frames of ``size`` (width, height), without
     multisampling (MuJoCo's default of 4 samples costs 5x the frame in a software OpenGL such
@@ -487,25 +546,10 @@ class Recorder:
         self.seconds += self.startup
         return self._schedule[0] if self._schedule else ticks
 
-    def _open_writer(self, path: Path):
+    def _open_writer(self, path: Path) -> _Encoder:
         require_video()
-        import imageio_ffmpeg
-
         path.parent.mkdir(parents=True, exist_ok=True)
-        writer = imageio_ffmpeg.write_frames(
-            str(path),
-            self.options.size,
-            fps=self.options.fps,
-            codec="libx264",
-            macro_block_size=2,
-            ffmpeg_log_level="error",
-            output_params=["-preset", "veryfast", "-crf", "23"],
-        )
-        try:
-            writer.send(None)  # (starts ffmpeg)
-        except (OSError, RuntimeError) as error:
-            raise RenderError(f"video: ffmpeg did not start: {_first_line(error)}") from None
-        return writer
+        return _Encoder(path, self.options.size, self.options.fps)
 
     def render(self, t: float, out: ControlOutput | None) -> np.ndarray:
         """The frame of the plant now (time t [s], the tick's output ``out``), overlay drawn."""
@@ -521,10 +565,7 @@ class Recorder:
         frame = self.render(t, out)
         self.rendered += 1
         if k in self._video_ticks and self._writer is not None:
-            try:
-                self._writer.send(np.ascontiguousarray(frame))
-            except (OSError, RuntimeError) as error:
-                raise RenderError(f"video: ffmpeg stopped: {_first_line(error)}") from None
+            self._writer.send(frame)
             self.frames += 1
         for still in self._still_ticks.get(k, []):
             self._write_still(frame, still)
@@ -544,15 +585,14 @@ class Recorder:
     def close(self) -> None:
         begin = time.perf_counter()
         writer, self._writer = self._writer, None
-        if writer is not None:
-            try:
-                writer.close()
-            except (OSError, RuntimeError) as error:
-                raise RenderError(f"video: ffmpeg failed: {_first_line(error)}") from None
         renderer, self._renderer = self._renderer, None
-        if renderer is not None:
-            renderer.close()
-        self.seconds += time.perf_counter() - begin
+        try:
+            if writer is not None:
+                writer.close()
+        finally:
+            if renderer is not None:
+                renderer.close()
+            self.seconds += time.perf_counter() - begin
 
 
 def side_by_side(paths: Sequence[Path], out: Path, fps: float = DEFAULT_FPS) -> int:
@@ -566,11 +606,7 @@ def side_by_side(paths: Sequence[Path], out: Path, fps: float = DEFAULT_FPS) -> 
     height = max(h for _, h in sizes)
     width = sum(w for w, _ in sizes)
     last: list[np.ndarray | None] = [None] * len(paths)
-    writer = imageio_ffmpeg.write_frames(
-        str(out), (width, height), fps=fps, codec="libx264", macro_block_size=2,
-        ffmpeg_log_level="error", output_params=["-preset", "veryfast", "-crf", "23"],
-    )  # fmt: skip
-    writer.send(None)
+    writer = _ffmpeg_writer(out, (width, height), fps)
     frames = 0
     try:
         while True:

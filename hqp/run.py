@@ -22,7 +22,7 @@ from tqdm import tqdm
 from .build import build_controller, build_robot, initial_state
 from .config import Scenario
 from .controller import Controller
-from .errors import HqpError
+from .errors import HqpError, RenderError
 from .runlog import RunLog, segment_distance
 from .sim import Plant
 from .summary import (
@@ -204,6 +204,8 @@ def _loop(
             if not log.done % BAR_TICKS:
                 bar.update(BAR_TICKS)
         return _reset_divergence(plant, ticks * period) or "completed"
+    except RenderError:
+        raise  # (the sink's, not the controller's: the run cannot go on as asked)
     except HqpError as error:
         return f"controller stopped at t = {log.done * period:.3f} s: {error}"
     except KeyboardInterrupt:

@@ -175,3 +175,27 @@ def test_hqp_view_with_a_display_it_cannot_open_exits_2(monkeypatch, capsys):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert cli_main(["view", str(PAPER)]) == 2
     assert "GLFW cannot open the display (DISPLAY=:97)" in one_error_line(capsys)
+
+
+def test_an_encoder_that_fails_mid_run_is_one_line_and_exit_2(
+    renderer_works, monkeypatch, tmp_path, capsys
+):
+    class Failing:
+        def __init__(self) -> None:
+            self.sent = 0
+
+        def send(self, frame) -> None:
+            self.sent += 1
+            if self.sent > 3:
+                raise BrokenPipeError("ffmpeg exited: disk full")
+
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(render, "_ffmpeg_writer", lambda *args: Failing())
+    args = ["run", str(PAPER), "--duration", "0.5", "--quiet", "--video", *SMALL]
+    assert cli_main([*args, "--out", str(tmp_path)]) == 2
+    err = one_error_line(capsys)
+    # (at the next frame, or at the end if the run got there first)
+    assert err.startswith("hqp run: video: ffmpeg") and err.endswith("ffmpeg exited: disk full")
+    assert "controller stopped" not in err
