@@ -37,6 +37,7 @@ from tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
 
 from .errors import RenderError
 from .runlog import QUANTITY_COLUMNS, segment_distance
+from .sim import OBSTACLE_RGBA
 
 if TYPE_CHECKING:
     from .config import Scenario
@@ -74,7 +75,7 @@ PATH_SAMPLES = 120
 _GEOM = mujoco.mjtGeom
 TROCAR_RGBA = (0.15, 0.55, 1.0, 0.55)
 PATH_RGBA = (1.0, 0.8, 0.1, 0.9)
-REFERENCE_RGBA = (1.0, 0.8, 0.1, 1.0)
+REFERENCE_RGBA = (1.0, 0.8, 0.1, 0.45)
 TIP_RGBA = (0.95, 0.15, 0.15, 1.0)
 FIXTURE_RGBA = (1.0, 0.55, 0.1, 0.3)
 FIXTURE_ACTIVE_RGBA = (0.95, 0.1, 0.1, 0.5)
@@ -86,14 +87,17 @@ FLOOR_RGBA = (0.72, 0.74, 0.78, 1.0)
 class CameraView:
     """A free camera looking at the trocar (or, without one, the tool tip at t = 0) from
     ``azimuth`` and ``elevation`` [deg] at ``distance`` [m], its target moved ``toward_base``
-    of the way to the robot's base and ``lift`` [m] up (so that the arm is in view); or the
-    model's camera ``name``."""
+    of the way to the robot's base, ``lift`` [m] up (so that the arm is in view) and
+    ``inward`` [m] along the tool's initial axis (into the body: where the tip works); or the
+    model's camera ``name``. ``floor``: draw a floor under the robot's base."""
 
     azimuth: float = 0.0
     elevation: float = 0.0
     distance: float = 1.0
     toward_base: float = 0.0
     lift: float = 0.0
+    inward: float = 0.0
+    floor: bool = True
     name: str | None = None
 
 
@@ -102,7 +106,7 @@ CAMERAS = {
     "overview": CameraView(
         azimuth=20.0, elevation=-15.0, distance=1.7, toward_base=0.45, lift=0.12
     ),
-    "closeup": CameraView(azimuth=20.0, elevation=-15.0, distance=0.35),
+    "closeup": CameraView(azimuth=0.0, elevation=-15.0, distance=0.3, inward=0.03, floor=False),
 }
 
 
@@ -266,6 +270,7 @@ class Markers:
         #: where a camera looks: the trocar (else the tool tip at t = 0), and the robot's base
         self.target = tip0 if self.trocar is None else self.trocar
         self.base = np.array(scenario.robot.base.position, dtype=float)
+        self.tool_radius = float(scenario.robot.tool.radius)  # [m] (the tip's marker is larger)
         quantity = QUANTITY_COLUMNS["tooltip_ref"]
         tasks = list(controller.tasks)
         self.tip_task = next((i for i, t in enumerate(tasks) if t.quantity == quantity), None)
@@ -324,12 +329,13 @@ class Markers:
         if self.path is not None:
             for a, b in zip(self.path[:-1], self.path[1:], strict=True):
                 _add_line(scene, a, b, 3.0, PATH_RGBA)
-        reference = self.reference(out)
-        if reference is not None:
-            _add_geom(scene, _GEOM.mjGEOM_SPHERE, (0.004, 0, 0), reference, np.eye(3),
-                      REFERENCE_RGBA)  # fmt: skip
         tip = self.plant.data.site_xpos[self._tip]
-        _add_geom(scene, _GEOM.mjGEOM_SPHERE, (0.003, 0, 0), tip, np.eye(3), TIP_RGBA)
+        _add_geom(scene, _GEOM.mjGEOM_SPHERE, (1.4 * self.tool_radius, 0, 0), tip, np.eye(3),
+                  TIP_RGBA)  # fmt: skip
+        reference = self.reference(out)
+        if reference is not None:  # (a halo about the tip where it tracks)
+            _add_geom(scene, _GEOM.mjGEOM_SPHERE, (2.0 * self.tool_radius, 0, 0), reference,
+                      np.eye(3), REFERENCE_RGBA)  # fmt: skip
         for fixture in self.fixtures:
             active = out is not None and float(out.terms[fixture.index].value[0]) < fixture.margin
             kind = _GEOM.mjGEOM_BOX if fixture.kind == "plane" else _GEOM.mjGEOM_SPHERE
@@ -366,6 +372,20 @@ class Markers:
                 lines.append(f"fixture {name}: h = {1e3 * h:.2f} mm ({state})")
         return lines
 
+    def key(self) -> list[tuple[str, tuple[float, ...]]]:
+        """What the markers' colours mean, those in this scene only: (name, RGBA)."""
+        entries: list[tuple[str, tuple[float, ...]]] = []
+        if self.trocar is not None:
+            entries.append(("trocar", TROCAR_RGBA))
+        if self.path is not None:
+            entries.append(("tip reference", PATH_RGBA))
+        entries.append(("tool tip", TIP_RGBA))
+        if self.events:
+            entries.append(("obstacle", OBSTACLE_RGBA))
+        if self.fixtures:
+            entries += [("fixture", FIXTURE_RGBA), ("fixture, active", FIXTURE_ACTIVE_RGBA)]
+        return entries
+
     def aim(self, camera, view: CameraView) -> None:
         """Point ``camera`` (an ``MjvCamera``) as ``view`` says."""
         if view.name is not None:
@@ -381,6 +401,7 @@ class Markers:
             return
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         camera.lookat[:] = self.target + view.toward_base * (self.base - self.target)
+        camera.lookat[:] += view.inward * self.axis
         camera.lookat[2] += view.lift
         camera.azimuth, camera.elevation = view.azimuth, view.elevation
         camera.distance = view.distance
@@ -389,14 +410,19 @@ class Markers:
 # -- the overlay ----------------------------------------------------------------------------
 class _Overlay:
     """Text drawn onto a frame (MuJoCo's Python renderer has no text overlay): white on a
-    darkened box in the top left corner, the font's size a 30th of the frame's height. Only
-    the box goes through Pillow (a whole frame's round trip costs more than the drawing)."""
+    darkened box in the top left corner, the font's size a 30th of the frame's height; and a
+    key to the markers' colours in the bottom left corner, drawn once and blended into each
+    frame. Only the boxes go through Pillow (a whole frame's round trip costs more than the
+    drawing)."""
 
-    def __init__(self, height: int) -> None:
+    def __init__(self, height: int, key: Sequence[tuple[str, tuple[float, ...]]] = ()) -> None:
         from PIL import ImageFont
 
         self.size = max(11, height // 30)
         self.font = ImageFont.load_default(size=self.size)
+        self.small = ImageFont.load_default(size=max(9, round(0.8 * self.size)))
+        self.key = list(key)
+        self._key: tuple[np.ndarray, np.ndarray] | None = None  # (RGB, alpha), once drawn
 
     def __call__(self, frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:
         from PIL import Image, ImageDraw
@@ -415,7 +441,53 @@ class _Overlay:
             (pad, pad), text, font=self.font, fill=(255, 255, 255), spacing=pad // 2
         )
         frame[box] = np.asarray(image)
+        if self.key:
+            self._blend_key(frame)
         return frame
+
+    def _blend_key(self, frame: np.ndarray) -> None:
+        height, width = frame.shape[:2]
+        if self._key is None:
+            self._key = self._draw_key(width - self.size)
+        rgb, alpha = self._key
+        h, w = min(rgb.shape[0], height), min(rgb.shape[1], width)
+        y, x = height - h - self.size // 2, self.size // 2
+        if y < 0:
+            return
+        region = frame[y : y + h, x : x + w].astype(np.float32)
+        a = alpha[:h, :w, None]
+        frame[y : y + h, x : x + w] = (0.35 * region * (1 - a) + rgb[:h, :w] * a).astype(np.uint8)
+
+    def _draw_key(self, width: int) -> tuple[np.ndarray, np.ndarray]:
+        """The key's patch: each entry a square in its colour and its name, wrapped to
+        ``width`` pixels; (RGB float, alpha 0-1 of the ink; the rest darkens the frame)."""
+        from PIL import Image, ImageDraw
+
+        pad, square = self.size // 3, round(0.7 * self.size)
+        probe = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+        rows: list[list[tuple[str, tuple[float, ...], int]]] = [[]]
+        used = pad
+        for label, rgba in self.key:
+            w = square + pad + round(probe.textlength(label, font=self.small)) + 2 * pad
+            if rows[-1] and used + w > width:
+                rows.append([])
+                used = pad
+            rows[-1].append((label, rgba, w))
+            used += w
+        line = self.size + pad
+        size = (max(sum(w for *_, w in row) for row in rows) + pad, len(rows) * line + pad)
+        image = Image.new("RGBA", size, (0, 0, 0, 0))
+        draw = ImageDraw.Draw(image)
+        for r, row in enumerate(rows):
+            x, y = pad, pad + r * line
+            for label, rgba, w in row:
+                colour = tuple(round(255 * c) for c in rgba[:3])
+                draw.rectangle((x, y + 2, x + square, y + 2 + square), fill=(*colour, 255))
+                draw.text((x + square + pad, y), label, font=self.small,
+                          fill=(255, 255, 255, 255))  # fmt: skip
+                x += w
+        array = np.asarray(image).astype(np.float32)
+        return array[..., :3], array[..., 3] / 255.0
 
 
 # -- the offscreen recorder -----------------------------------------------------------------
@@ -539,7 +611,7 @@ class Recorder:
         self._renderer = _renderer(plant.model, options.size)
         self._camera = mujoco.MjvCamera()
         self.markers.aim(self._camera, options.camera)
-        self._overlay = _Overlay(options.size[1])
+        self._overlay = _Overlay(options.size[1], self.markers.key())
         if options.path is not None:
             self._writer = self._open_writer(options.path)
         self.startup = time.perf_counter() - begin
@@ -555,7 +627,8 @@ class Recorder:
         """The frame of the plant now (time t [s], the tick's output ``out``), overlay drawn."""
         renderer = self._renderer
         renderer.update_scene(self.markers.plant.data, self._camera)
-        self.markers.add_floor(renderer.scene)
+        if self.options.camera.floor:
+            self.markers.add_floor(renderer.scene)
         self.markers.add(renderer.scene, out)
         frame = renderer.render()
         return self._overlay(frame, self.markers.text(t, out, self.options.label))

@@ -33,6 +33,7 @@ from robots import RobotDescription
 from .config import CollisionEvent, Scenario
 
 OBSTACLE_MASS = 0.5  # [kg], the moving part of the environment
+OBSTACLE_RGBA = (0.2, 0.8, 0.2, 0.6)  # how pictures show it (``hqp.render``)
 APPROACH_GAP = 0.0005  # [m], clearance between obstacle and link when the obstacle is placed
 RETREAT = 0.05  # [m], how far the obstacle withdraws after the contact
 #: [m] where an obstacle waits until its event places it, out of the robot's reach
@@ -133,7 +134,7 @@ class Plant:
                 mass=OBSTACLE_MASS,
                 contype=0,
                 conaffinity=1,
-                rgba=[0.2, 0.8, 0.2, 0.6],
+                rgba=list(OBSTACLE_RGBA),
             )
             act = spec.add_actuator(name=f"{name}_spring", target=f"{name}_slide")
             act.trntype = mujoco.mjtTrn.mjTRN_JOINT
