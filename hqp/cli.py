@@ -147,7 +147,8 @@ def _view(args: argparse.Namespace) -> int:
         view.wait()
     finally:
         view.shut()
-    return 0 if result.stable else 1
+    closed = result.stop_reason.startswith("interrupted")  # (the window closed: a normal end)
+    return 0 if result.stable or closed else 1
 
 
 def _recorder(args: argparse.Namespace, out, default_video, label: str | None = None):

@@ -199,3 +199,67 @@ def test_an_encoder_that_fails_mid_run_is_one_line_and_exit_2(
     # (at the next frame, or at the end if the run got there first)
     assert err.startswith("hqp run: video: ffmpeg") and err.endswith("ffmpeg exited: disk full")
     assert "controller stopped" not in err
+
+
+class FakeViewer:
+    """What ``hqp view`` uses of ``mujoco.viewer.launch_passive``'s handle; it closes itself
+    after ``frames`` syncs."""
+
+    def __init__(self, model, frames: int) -> None:
+        import contextlib
+
+        self.cam = mujoco.MjvCamera()
+        self.user_scn = mujoco.MjvScene(model, maxgeom=1000)
+        self.syncs, self.texts, self.frames, self.closed = 0, [], frames, False
+        self.lock = contextlib.nullcontext
+
+    def is_running(self) -> bool:
+        return self.syncs < self.frames and not self.closed
+
+    def sync(self) -> None:
+        self.syncs += 1
+
+    def set_texts(self, texts) -> None:
+        self.texts.append(texts)
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_hqp_view_paces_the_run_and_draws_the_markers(monkeypatch, capsys):
+    import time
+
+    import mujoco.viewer
+
+    viewers = []
+
+    def launch(model, data, **kwargs):
+        viewers.append(FakeViewer(model, frames=1000))
+        return viewers[-1]
+
+    monkeypatch.setattr(render, "display_problem", lambda: None)
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", launch)
+    monkeypatch.setattr(render.LiveView, "wait", lambda self: None)
+    begin = time.perf_counter()
+    assert cli_main(["view", str(PAPER), "--duration", "0.25"]) == 0
+    assert time.perf_counter() - begin >= 0.24  # real time
+    (viewer,) = viewers
+    assert viewer.closed
+    assert viewer.syncs == len(range(0, 250, round(1000 / render.VIEW_FPS)))
+    assert viewer.user_scn.ngeom > 10  # the trocar, the path, the tip, the reference
+    assert viewer.cam.type == mujoco.mjtCamera.mjCAMERA_FREE
+    np.testing.assert_allclose(viewer.cam.lookat[:2], [0.0, 0.5 + 0.45 * (0.0 - 0.5)])
+    assert "paper [projector]" in viewer.texts[-1][2] and "D = " in viewer.texts[-1][2]
+    assert "hqp view: completed" in capsys.readouterr().out
+
+
+def test_closing_the_viewer_stops_the_run(monkeypatch, capsys):
+    import mujoco.viewer
+
+    monkeypatch.setattr(render, "display_problem", lambda: None)
+    monkeypatch.setattr(
+        mujoco.viewer, "launch_passive", lambda model, data, **kwargs: FakeViewer(model, 3)
+    )
+    monkeypatch.setattr(render.LiveView, "wait", lambda self: None)
+    assert cli_main(["view", str(PAPER), "--duration", "5"]) == 0
+    assert "hqp view: interrupted at t = 0.0" in capsys.readouterr().out
