@@ -600,6 +600,11 @@ class Recorder:
     def start(self, plant: Plant, controller: Controller, scenario: Scenario, ticks: int) -> int:
         begin = time.perf_counter()
         options, period = self.options, scenario.simulation.control_period
+        if options.path is not None and options.fps * period > 1.0 + 1e-9:
+            raise RenderError(
+                f"video: {options.fps:g} fps is more than one frame a control tick (at most "
+                f"{1.0 / period:g} fps with a control period of {period:g} s)"
+            )
         self._ticks = ticks
         if options.path is not None:
             self._video_ticks = set(frame_ticks(ticks, period, options.fps))

@@ -155,6 +155,12 @@ def test_bad_video_options_exit_2(option, words, capsys):
     assert words in capsys.readouterr().err
 
 
+def test_more_frames_than_ticks_is_one_line_and_exit_2(tmp_path, capsys):
+    args = ["run", str(PAPER), "--quiet", "--video", "--fps", "2000", "--out", str(tmp_path)]
+    assert cli_main(args) == 2
+    assert "at most 1000 fps with a control period of 0.001 s" in one_error_line(capsys)
+
+
 def test_an_unknown_model_camera_is_one_line_and_exit_2(renderer_works, tmp_path, capsys):
     args = ["run", str(PAPER), "--quiet", "--stills", "0", "--camera", "name:top"]
     assert cli_main([*args, "--out", str(tmp_path)]) == 2
