@@ -139,6 +139,8 @@ def _view(args: argparse.Namespace) -> int:
               file=sys.stderr)  # fmt: skip
         return EXIT_BAD_INPUT
     scenario = _with_backend(load_scenario(args.config), args.backend)
+    if args.duration is not None and args.duration <= 0:
+        raise ConfigError(args.config, [("--duration", "must be > 0 s")])
     view = LiveView(args.camera)
     try:
         result = simulate(scenario, solver=args.solver, duration=args.duration, sink=view)

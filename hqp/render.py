@@ -608,6 +608,12 @@ class Recorder:
         self._ticks = ticks
         if options.path is not None:
             self._video_ticks = set(frame_ticks(ticks, period, options.fps))
+        late = [t for t in options.stills if t > ticks * period + 1e-9]
+        if late:
+            raise RenderError(
+                f"stills at {', '.join(f'{t:g}' for t in late)} s: after the run's end "
+                f"({ticks * period:g} s)"
+            )
         for t in options.stills:
             k = min(round(t / period), ticks - 1)
             self._still_ticks.setdefault(k, []).append(t)

@@ -161,6 +161,12 @@ def test_more_frames_than_ticks_is_one_line_and_exit_2(tmp_path, capsys):
     assert "at most 1000 fps with a control period of 0.001 s" in one_error_line(capsys)
 
 
+def test_a_still_after_the_runs_end_is_one_line_and_exit_2(tmp_path, capsys):
+    args = ["run", str(PAPER), "--quiet", "--duration", "0.5", "--stills", "0.2,7"]
+    assert cli_main([*args, "--out", str(tmp_path)]) == 2
+    assert "stills at 7 s: after the run's end (0.5 s)" in one_error_line(capsys)
+
+
 def test_an_unknown_model_camera_is_one_line_and_exit_2(renderer_works, tmp_path, capsys):
     args = ["run", str(PAPER), "--quiet", "--stills", "0", "--camera", "name:top"]
     assert cli_main([*args, "--out", str(tmp_path)]) == 2
