@@ -175,6 +175,9 @@ def torque_figure(runs, windows, path: Path) -> None:
     ]
     if limits is not None:
         handles.append(Line2D([], [], color="tab:red", lw=0.8, ls="--", label="limit (±)"))
+    handles += [
+        h for h in axes[0, 0].get_legend_handles_labels()[0] if h.get_label() == "collision"
+    ]
     _legend_outside(axes[0, 0], handles=handles)
     axes[-1, 0].set_xlabel("time [s]")
     _save(fig, path)
