@@ -116,6 +116,8 @@ def _compare(args: argparse.Namespace) -> int:
     written = write_compare(report, runs, out)
     print(format_compare(report))
     print(f"wrote {out}/" + ", ".join(written))
+    for name, recorder in recorders.items():
+        print(f"{name}: {_render_report(recorder, runs[name])}")
     if args.video is not None:
         from .render import side_by_side
 
