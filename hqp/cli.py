@@ -47,12 +47,12 @@ def _run(args: argparse.Namespace) -> int:
         sink=recorder,
     )  # fmt: skip
     if recorder is not None:
-        result.summary.update(_render_numbers(recorder))
+        result.summary.update(recorder.numbers())
     written = write_outputs(result, out, figures=not args.no_figures)
     print(format_summary(result.summary))
     print(f"wrote {out}/" + ", ".join(written))
     if recorder is not None:
-        print(_render_report(recorder, result))
+        print(recorder.report(result.summary))
     if not result.stable:
         print(f"hqp run: {result.stop_reason}", file=sys.stderr)
         return 1
@@ -117,7 +117,7 @@ def _compare(args: argparse.Namespace) -> int:
     print(format_compare(report))
     print(f"wrote {out}/" + ", ".join(written))
     for name, recorder in recorders.items():
-        print(f"{name}: {_render_report(recorder, runs[name])}")
+        print(f"{name}: {recorder.report(runs[name].summary)}")
     if args.video is not None:
         from .render import side_by_side
 
@@ -175,34 +175,6 @@ def _recorder(args: argparse.Namespace, out, default_video, label: str | None = 
     return Recorder(options)
 
 
-def _render_numbers(recorder) -> dict:
-    """The summary's record of the rendering: frames, stills and wall time [s]."""
-    return {
-        "video_frames": recorder.frames,
-        "video_stills": len(recorder.stills),
-        "render_time_s": recorder.seconds,
-        "render_startup_s": recorder.startup,
-    }
-
-
-def _render_report(recorder, result) -> str:
-    """One line: what was rendered, in how long, against the run's wall time."""
-    options, s = recorder.options, result.summary
-    width, height = options.size
-    parts = []
-    if options.path is not None:
-        parts.append(f"{options.path}: {recorder.frames} frames at {options.fps:g} fps")
-    if recorder.stills:
-        parts.append("stills " + ", ".join(str(p) for p in recorder.stills))
-    frames = recorder.seconds - recorder.startup
-    per = f", {1e3 * frames / recorder.rendered:.1f} ms a frame" if recorder.rendered else ""
-    return (
-        f"video: {'; '.join(parts) or 'nothing rendered'} ({width}x{height}); rendering "
-        f"{recorder.seconds:.2f} s (start {recorder.startup:.2f} s{per}) of the run's "
-        f"{s['wall_time_s']:.2f} s wall time for {s['simulated_s']:.2f} s simulated"
-    )
-
-
 def _add_video(parser, default: str) -> None:
     """--video [FILE], --fps, --resolution, --camera, --stills."""
     from .render import DEFAULT_FPS, DEFAULT_SIZE
@@ -239,7 +211,7 @@ def _add_camera(parser) -> None:
 def _argument(parse):
     """An argparse type from a parser of ``hqp.render`` that raises ValueError."""
 
-    def convert(text: str):
+    def convert(text: str):  # (argparse shows an ArgumentTypeError's message, not a ValueError's)
         try:
             return parse(text)
         except ValueError as error:

@@ -657,6 +657,33 @@ class Recorder:
         self.seconds += time.perf_counter() - begin
         return self._schedule[self._next] if self._next < len(self._schedule) else self._ticks
 
+    def numbers(self) -> dict:
+        """The summary's record of the rendering: frames, stills and wall time [s]."""
+        return {
+            "video_frames": self.frames,
+            "video_stills": len(self.stills),
+            "render_time_s": self.seconds,
+            "render_startup_s": self.startup,
+        }
+
+    def report(self, summary: dict) -> str:
+        """One line: what was rendered, in how long, against the run's wall time (``summary``:
+        the run's)."""
+        options = self.options
+        width, height = options.size
+        parts = []
+        if options.path is not None:
+            parts.append(f"{options.path}: {self.frames} frames at {options.fps:g} fps")
+        if self.stills:
+            parts.append("stills " + ", ".join(str(p) for p in self.stills))
+        frames = self.seconds - self.startup
+        per = f", {1e3 * frames / self.rendered:.1f} ms a frame" if self.rendered else ""
+        return (
+            f"video: {'; '.join(parts) or 'nothing rendered'} ({width}x{height}); rendering "
+            f"{self.seconds:.2f} s (start {self.startup:.2f} s{per}) of the run's "
+            f"{summary['wall_time_s']:.2f} s wall time for {summary['simulated_s']:.2f} s simulated"
+        )
+
     def _write_still(self, frame: np.ndarray, t: float) -> None:
         from PIL import Image
 
