@@ -275,3 +275,18 @@ def test_closing_the_viewer_stops_the_run(monkeypatch, capsys):
     monkeypatch.setattr(render.LiveView, "wait", lambda self: None)
     assert cli_main(["view", str(PAPER), "--duration", "5"]) == 0
     assert "hqp view: interrupted at t = 0.0" in capsys.readouterr().out
+
+
+def test_side_by_side_holds_the_shorter_videos_last_frame(tmp_path):
+    paths = []
+    for n, shade in ((5, 60), (3, 200)):
+        path = tmp_path / f"{n}.mp4"
+        writer = render._ffmpeg_writer(path, (32, 16), 30.0)
+        for _ in range(n):
+            writer.send(np.full((16, 32, 3), shade, dtype=np.uint8))
+        writer.close()
+        paths.append(path)
+    assert render.side_by_side(paths, tmp_path / "both.mp4") == 5
+    frames = decode(tmp_path / "both.mp4").astype(int)
+    assert frames.shape == (5, 16, 64, 3)
+    assert abs(frames[-1, :, :32].mean() - 60) < 8 and abs(frames[-1, :, 32:].mean() - 200) < 8
