@@ -5,9 +5,10 @@
     ├── TaskError (ValueError)         a task built or computed from bad inputs
     ├── SolverError (ValueError)       a solver built with bad arguments (sizes, limits, options)
     ├── OutputError (ValueError)       an output folder a command cannot write into
-    └── ControllerError (RuntimeError) the controller refuses to compute a torque this tick
-        └── StateError                 a measurement it cannot use (wrong shape, not finite)
-            └── MeasurementError       a measurement out of the joints' ranges
+    ├── ControllerError (RuntimeError) the controller refuses to compute a torque this tick
+    │   └── StateError                 a measurement it cannot use (wrong shape, not finite)
+    │       └── MeasurementError       a measurement out of the joints' ranges
+    └── RenderError                    a video, a still or the live view that cannot be made
 
 ``SweepError`` and ``BenchError`` (``hqp.sweep``, ``hqp.bench``) derive from ``HqpError`` too.
 The robot loader's ``robots.RobotError`` stays outside (``robots`` imports nothing of ``hqp``);
@@ -49,6 +50,12 @@ class SolverError(HqpError, ValueError):
 
 class OutputError(HqpError, ValueError):
     """An output folder (``--out``) that cannot be created or written into."""
+
+
+class RenderError(HqpError):
+    """A video, a still or the live view that cannot be made (``hqp.render``: what is
+    missing, and why). Raised from a run's frame sink, it ends the run: it is not the
+    controller's refusal of a tick."""
 
 
 class ControllerError(HqpError, RuntimeError):

@@ -14,6 +14,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 import mujoco
 import numpy as np
@@ -23,7 +24,7 @@ from .build import build_controller, build_robot, initial_state
 from .checks import Problem, event_window_problems
 from .config import Scenario
 from .controller import Controller
-from .errors import ConfigError, HqpError
+from .errors import ConfigError, HqpError, RenderError
 from .runlog import RunLog, segment_distance
 from .sim import Plant
 from .summary import (
@@ -35,7 +36,11 @@ from .summary import (
     torque_limit_numbers,
 )
 
+if TYPE_CHECKING:
+    from .controller import ControlOutput
+
 __all__ = [
+    "FrameSink",
     "RunResult",
     "check_log_memory",
     "cpu_model",
@@ -77,6 +82,8 @@ class RunResult:
     task_names: list[str] = field(default_factory=list)
     fixtures: list[str] = field(default_factory=list)  # the inequality tasks among them
     joint_names: list[str] = field(default_factory=list)  # the robot's, in the order of q
+    #: the controller's torque box on τ_c [N m], (lower, upper), or None
+    torque_limits: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def stable(self) -> bool:
@@ -87,6 +94,28 @@ class RunResult:
     def interrupted(self) -> bool:
         """Whether a KeyboardInterrupt cut the run short (then ``stable`` is undecided)."""
         return bool(self.summary.get("interrupted"))
+
+
+class FrameSink(Protocol):
+    """What watches a run at chosen ticks (``hqp.render``'s video recorder and live viewer).
+
+    ``start`` is called once the plant is at its initial state, before the first tick, and
+    returns the first tick to be called at; the sink is then called at that tick (after the
+    controller's output is logged, before the plant steps with it: the plant is at time t) and
+    returns the next one (a tick beyond the run: no more calls). ``close`` ends it, also when
+    the run stopped early. The loop costs one integer comparison a tick more with a sink."""
+
+    def start(self, plant: Plant, controller: Controller, scenario: Scenario, ticks: int) -> int:
+        """Set up on the plant at t = 0; the first tick to be called at."""
+        ...
+
+    def __call__(self, k: int, t: float, out: ControlOutput) -> int:
+        """Tick k at time t [s] with the controller's output; the next tick to be called at."""
+        ...
+
+    def close(self) -> None:
+        """The run is over (completed or not)."""
+        ...
 
 
 class _Noise:
@@ -130,15 +159,21 @@ def _reset_divergence(plant: Plant, t: float) -> str | None:
 
 
 def _loop(
-    plant: Plant, controller: Controller, log: RunLog, scenario: Scenario, ticks: int, bar
+    plant: Plant,
+    controller: Controller,
+    log: RunLog,
+    scenario: Scenario,
+    ticks: int,
+    bar,
+    sink: FrameSink | None = None,
 ) -> str:
     """Run ``ticks`` control ticks, recording each in ``log``; the stop reason.
 
     Per tick, in order: the divergence checks on the plant's state, the controller's tick on
-    it, the log, the physics steps. The plant's state is read straight into the log's rows,
-    which are the arrays the controller receives; the divergence checks run as a cheap test
-    that is sufficient for "not diverged" (``_quick_state_check``), the exact ones (and their
-    messages) only where it fails.
+    it, the log, the sink (at the ticks it asks for), the physics steps. The plant's state is
+    read straight into the log's rows, which are the arrays the controller receives; the
+    divergence checks run as a cheap test that is sufficient for "not diverged"
+    (``_quick_state_check``), the exact ones (and their messages) only where it fails.
     """
     period, substeps = scenario.simulation.control_period, scenario.simulation.substeps
     velocity_bound = DIVERGENCE_VELOCITY_FACTOR * plant.robot.velocity_limits
@@ -153,6 +188,7 @@ def _loop(
     pair = sites[flange : tip + 1] if tip == flange + 1 else None  # (both in one view)
     compute, step, record = controller.compute, plant.step, log.record_output
     Q, V, TAU_EXT, POINTS = log.q, log.qdot, log.tau_ext, log.points
+    next_frame = -1 if sink is None else sink.start(plant, controller, scenario, ticks)
     try:
         for k in range(ticks):
             t = k * period
@@ -176,11 +212,15 @@ def _loop(
             else:
                 POINTS[k] = sites[flange], sites[tip]
             record(k, t, out)
+            if k == next_frame and sink is not None:
+                next_frame = sink(k, t, out)
             step(out.tau_c, substeps, t)
             log.done = k + 1
             if not log.done % BAR_TICKS:
                 bar.update(BAR_TICKS)
         return _reset_divergence(plant, ticks * period) or "completed"
+    except RenderError:
+        raise  # (the sink's, not the controller's: the run cannot go on as asked)
     except HqpError as error:
         return f"controller stopped at t = {log.done * period:.3f} s: {error}"
     except KeyboardInterrupt:
@@ -304,9 +344,12 @@ def simulate(
     solver: str | None = None,
     duration: float | None = None,
     progress: bool = False,
+    sink: FrameSink | None = None,
 ) -> RunResult:
     """Simulate ``scenario`` in MuJoCo with its controller (``solver`` overrides the config's);
-    ``duration`` [s] overrides ``simulation.duration``."""
+    ``duration`` [s] overrides ``simulation.duration``. ``sink`` watches the run (a video, a
+    live view: ``hqp.render``); it is closed when the run ends, however it ends, and its time
+    is part of ``wall_time_s``."""
     sim = scenario.simulation
     duration = sim.duration if duration is None else duration
     robot = build_robot(scenario.robot)
@@ -326,9 +369,13 @@ def simulate(
     name = controller.solver.name
     desc = f"{scenario.name} [{name}]"
     start = time.perf_counter()
-    with tqdm(total=ticks, desc=desc, unit="tick", disable=not progress, mininterval=0.5,
-              leave=False) as bar:  # fmt: skip
-        stop_reason = _loop(plant, controller, log, scenario, ticks, bar)
+    try:
+        with tqdm(total=ticks, desc=desc, unit="tick", disable=not progress, mininterval=0.5,
+                  leave=False) as bar:  # fmt: skip
+            stop_reason = _loop(plant, controller, log, scenario, ticks, bar, sink)
+    finally:
+        if sink is not None:
+            sink.close()
     wall = time.perf_counter() - start
     arrays = log.arrays()
     steps = log.done * sim.substeps
@@ -346,9 +393,10 @@ def simulate(
         "scenario" if scenario.robot.joint_damping is not None else "robot model"
     )
     fixtures = [task.name for task in controller.tasks if task.is_inequality]
+    limits = (controller.limits.lower.copy(), controller.limits.upper.copy())
     return RunResult(
         scenario.name, name, arrays, summary, stop_reason, controller.task_names, fixtures,
-        list(robot.joint_names),
+        list(robot.joint_names), limits,
     )  # fmt: skip
 
 
