@@ -10,6 +10,13 @@ at 30,000 valid states in five kinds of sequence, 6,000 each:
 - ``jumps``: alternating between two fixed random states every tick (each tick a jump for the
   warm starts).
 
+Times are the C++ tick's own (the sum of its stages, timed inside C++: what a 1 kHz loop in C++
+would see) and, beside them, the call from Python (``Controller.compute``: the tick plus the
+Python wrapper and the level messages). A shared machine's scheduler adds its own stalls to any
+single tick (the steal time of a virtual machine: up to milliseconds); so the 20 slowest states
+of each kind are timed again, five times each from the state before them, and the slowest of
+their best times is reported as ``retimed_worst_us``: the worst the tick itself costs.
+
 Prints a table per scenario (median, p99, p99.9 and worst tick [us]; ticks with a level left
 unsolved) and writes ``worst_case.csv`` next to the output it is given. Run:
 
@@ -31,6 +38,8 @@ from hqp.build import build_controller, build_robot, initial_state
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = ("random", "singular", "limits", "start", "jumps")
+#: how many of each kind's slowest states are timed again (module docstring)
+RETIMED = 20
 
 
 def states(kind: str, robot, scenario, rng: np.random.Generator, count: int):
@@ -70,19 +79,36 @@ def measure(path: Path, count: int, seed: int) -> list[dict]:
             raise SystemExit(f"{path.name}: the cascade does not run compiled here")
         rng = np.random.default_rng(seed)
         tau_ext = np.zeros(robot.nq)
-        times, unsolved = np.empty(count), 0
-        for k, (t, q, v) in enumerate(states(kind, robot, scenario, rng, count)):
+        sequence = list(states(kind, robot, scenario, rng, count))
+        tick, call, unsolved = np.empty(count), np.empty(count), 0
+        for k, (t, q, v) in enumerate(sequence):
             start = time.perf_counter_ns()
             out = controller.compute(t, q, v, tau_ext)
-            times[k] = (time.perf_counter_ns() - start) / 1e3
+            call[k] = (time.perf_counter_ns() - start) / 1e3
+            tick[k] = tick_us(controller)
             unsolved += not out.solution.solved
+        retimed = 0.0
+        for k in np.argsort(tick)[-RETIMED:]:
+            best = np.inf
+            for _ in range(5):
+                if k:  # (from the state before it, as in the sequence)
+                    controller.compute(*sequence[k - 1], tau_ext)
+                controller.compute(*sequence[k], tau_ext)
+                best = min(best, tick_us(controller))
+            retimed = max(retimed, best)
         rows.append({
             "scenario": scenario.name, "kind": kind, "states": count,
-            "median_us": float(np.median(times)), "p99_us": float(np.percentile(times, 99)),
-            "p999_us": float(np.percentile(times, 99.9)), "worst_us": float(times.max()),
-            "unsolved_ticks": unsolved,
+            "median_us": float(np.median(tick)), "p99_us": float(np.percentile(tick, 99)),
+            "p999_us": float(np.percentile(tick, 99.9)), "worst_us": float(tick.max()),
+            "retimed_worst_us": float(retimed), "call_median_us": float(np.median(call)),
+            "call_worst_us": float(call.max()), "unsolved_ticks": unsolved,
         })  # fmt: skip
     return rows
+
+
+def tick_us(controller) -> float:
+    """The last tick's time inside C++ [us] (the sum of its stages)."""
+    return float(sum(controller.compiled.tick.stage_ns)) / 1e3
 
 
 def main() -> int:
@@ -94,7 +120,10 @@ def main() -> int:
     m = machine()
     print(f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average']}")
     print(f"versions: {versions()}")
-    print(f"{'scenario':<16}{'kind':<10}{'median':>8}{'p99':>8}{'p99.9':>8}{'worst':>8}  unsolved")
+    print(
+        f"{'scenario':<16}{'kind':<10}{'median':>8}{'p99':>8}{'p99.9':>8}{'worst':>8}"
+        f"{'retimed':>9}{'call':>8}  unsolved   (tick inside C++ [us]; call: from Python)"
+    )
     rows = []
     for path in sorted((ROOT / "configs").glob("*.yaml")):
         for row in measure(path, args.states, args.seed):
@@ -102,6 +131,7 @@ def main() -> int:
             print(
                 f"{row['scenario']:<16}{row['kind']:<10}{row['median_us']:>8.1f}"
                 f"{row['p99_us']:>8.1f}{row['p999_us']:>8.1f}{row['worst_us']:>8.1f}"
+                f"{row['retimed_worst_us']:>9.1f}{row['call_median_us']:>8.1f}"
                 f"  {row['unsolved_ticks']}"
             )
     out = Path(args.out)

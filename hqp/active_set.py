@@ -22,6 +22,8 @@ R by Givens rotations. The C++ twin is ``src/hqp_core/active_set.hpp``, step by 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from .levels import INFINITY
@@ -31,32 +33,85 @@ SOLVED, INFEASIBLE, FAILED = "solved", "infeasible", "failed"
 #: an inequality row counts as violated where it misses its bound by more than this fraction of
 #: (1 + |bound| + the size of the row's terms): the polish (``hqp.polish``) takes the point
 #: to its own, tighter tolerance afterwards
-VIOLATION_TOL = 1e-10
+VIOLATION_TOL = 1e-12
 #: a row is taken as dependent on the active rows where the part of it outside their span, in
 #: P's metric, is below this fraction of the whole (sin² of the angle between them)
 DEPENDENCE_TOL = 1e-14
 #: a row the method cannot add proves infeasibility only where it is violated by more than this
-#: fraction of (1 + |bound| + the size of its terms); below, it is undecided (``FAILED``)
+#: fraction of (1 + |bound| + the size of its terms); below, the row is held to that tolerance
+#: already (a lower level's rows widened to contain δ = 0, the levels above accurate to rounding:
+#: its feasible set can be that one point) and is left out
 INFEASIBILITY_TOL = 1e-9
+#: a row left out must be met to this fraction of (1 + |bound| + the size of its terms) at the
+#: end. Where the rows are known to have a point (``feasible``: a lower level, whose rows are
+#: widened to contain δ = 0), a row the method cannot add is left out however much it misses:
+#: that is the rounding of a degenerate vertex (measured: rows missed by 1e-9 to 1e-8 at
+#: vertices whose multipliers are 1e7 times the objective's scale, lateral.yaml's random states)
+HELD_TOL = 1e-6
+#: how many times the solve may start again without a row it left out (``dual_active_set``)
+MAX_RESTARTS = 3
 #: a bound at or beyond this magnitude is no bound (``hqp.levels.INFINITY``)
 FAR = 0.5 * INFINITY
 
 
-def dual_active_set(arrays: tuple, rank: int) -> tuple[str, np.ndarray | None, int]:
-    """(status, x, steps) for the QP of ``arrays`` (``LevelProblem.qp_arrays``: P, c, A, b, C,
+class Result(NamedTuple):
+    """What ``dual_active_set`` found."""
+
+    status: str  # SOLVED, INFEASIBLE or FAILED
+    x: np.ndarray | None  # the optimum, where SOLVED
+    steps: int  # the active-set steps taken (each a row added or dropped)
+    active: np.ndarray  # the active rows, as rows of [C; I] (``hqp.polish.two_sided_rows``)
+    sides: np.ndarray  # +1 where an active row is at its upper bound, −1 at its lower one
+
+
+def dual_active_set(arrays: tuple, rank: int, feasible: bool = False) -> Result:
+    """(status, x, steps, active rows and their sides) for the QP of ``arrays`` (``LevelProblem.qp_arrays``: P, c, A, b, C,
     l, u[, lb, ub]) whose first ``rank`` rows of A are independent: status ``SOLVED`` with the
     optimum x, ``INFEASIBLE`` (x None) where the rows cannot all hold, ``FAILED`` (x None) where
     the method cannot decide (P not positive definite, dependent equalities, a step budget
-    spent, or a row it cannot add that is violated only by rounding). ``steps``: the active-set
-    steps taken (each a row added or dropped)."""
+    spent). ``steps``: the active-set steps taken (each a row added or dropped). ``feasible``:
+    the rows are known to have a point (never ``INFEASIBLE``; HELD_TOL).
+
+    A row that cannot be added but is met to INFEASIBILITY_TOL is left out; where partial
+    steps towards it had already moved the iterate, the solve starts again without it (at most
+    MAX_RESTARTS times), and it must still be met to HELD_TOL at the end."""
     P, c, A, b, C, l, u, *box = arrays
     N = P.shape[0]
     normals, bounds = inequality_rows(C, l, u, box, N)
+    origin, origin_side = row_origins(C, l, u, box, N)
+    none = np.zeros(0, dtype=int)
     try:
         L = np.linalg.cholesky(P)
     except np.linalg.LinAlgError:
-        return FAILED, None, 0
-    J = np.linalg.inv(L).T  # (N, N) L⁻ᵀ, then J Q
+        return Result(FAILED, None, 0, none, none)
+    Linv_t = np.linalg.inv(L).T  # (N, N) L⁻ᵀ
+    held: list[int] = []  # rows met to INFEASIBILITY_TOL that cannot be added: left out
+    total = 0
+    for _ in range(MAX_RESTARTS + 1):
+        status, x, steps, restart, active = _solve(
+            Linv_t, c, A, b, rank, normals, bounds, held, feasible
+        )
+        total += steps
+        if not restart:
+            if status == SOLVED and held and x is not None:
+                missed = (bounds[held] - normals[held] @ x) / (
+                    1.0 + np.abs(bounds[held]) + np.abs(normals[held]) @ np.abs(x)
+                )
+                if missed.max() > HELD_TOL:
+                    return Result(FAILED, None, total, none, none)
+            if status != SOLVED:
+                return Result(status, None, total, none, none)
+            rows = np.array(active, dtype=int)
+            return Result(status, x, total, origin[rows], origin_side[rows])
+    return Result(FAILED, None, total, none, none)
+
+
+def _solve(Linv_t, c, A, b, rank, normals, bounds, held, feasible):
+    """(status, x, steps, restart, active rows) of one pass of the method (``dual_active_set``),
+    ``held`` rows left out; ``restart``: a row was added to ``held`` after partial steps
+    towards it."""
+    N = Linv_t.shape[0]
+    J = Linv_t.copy()  # L⁻ᵀ, then J Q
     R = np.zeros((N, N))
     mult = np.zeros(N)  # the active rows' multipliers, in the order they were added
     active: list[int] = []  # the active inequality rows (the equalities come first in R)
@@ -69,7 +124,7 @@ def dual_active_set(arrays: tuple, rank: int) -> tuple[str, np.ndarray | None, i
         r = _back_substitute(R, d, q)
         nz = float(z @ n)
         if not nz > DEPENDENCE_TOL * float(d @ d):
-            return FAILED, None, 0
+            return FAILED, None, 0, False, active
         t = (b[k] - n @ x) / nz
         x = x + t * z
         mult[:q] -= t * r
@@ -81,14 +136,15 @@ def dual_active_set(arrays: tuple, rank: int) -> tuple[str, np.ndarray | None, i
         scale = size + np.abs(normals) @ np.abs(x)
         violation = (normals @ x - bounds) / scale
         violation[active] = np.inf
+        violation[held] = np.inf
         p = int(np.argmin(violation)) if violation.size else -1
         if p < 0 or violation[p] >= -VIOLATION_TOL:
-            return SOLVED, x, steps
+            return SOLVED, x, steps, False, active
         n, added = normals[p], 0.0
         while True:  # add row p, dropping the rows whose multipliers would change sign
             steps += 1
             if steps > budget:
-                return FAILED, None, steps
+                return FAILED, None, steps, False, active
             d = J.T @ n
             z = J[:, q:] @ d[q:]
             r = _back_substitute(R, d, q)
@@ -100,7 +156,12 @@ def dual_active_set(arrays: tuple, rank: int) -> tuple[str, np.ndarray | None, i
             full = nz > DEPENDENCE_TOL * float(d @ d)
             if not full and drop < 0:
                 missed = (bounds[p] - n @ x) / (size[p] + np.abs(n) @ np.abs(x))
-                return (INFEASIBLE if missed > INFEASIBILITY_TOL else FAILED), None, steps
+                if missed > INFEASIBILITY_TOL and not feasible:
+                    return INFEASIBLE, None, steps, False, active
+                held.append(p)
+                if added > 0.0:  # (partial steps towards it moved x: start again without it)
+                    return FAILED, None, steps, True, active
+                break
             t2 = (bounds[p] - n @ x) / nz if full else np.inf
             t = min(t1, t2)
             if full:
@@ -129,6 +190,22 @@ def inequality_rows(C, l, u, box: list, N: int) -> tuple[np.ndarray, np.ndarray]
         rows += [eye[lower], -eye[upper]]
         values += [box[0][lower], -box[1][upper]]
     return np.vstack(rows), np.concatenate(values)
+
+
+def row_origins(C, l, u, box: list, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each row of ``inequality_rows``, in its order: its row of [C; I] (C's rows, then
+    the box's), and +1 where it is that row's upper bound, −1 its lower one."""
+    k = 0 if C is None else C.shape[0]
+    index, side = [np.zeros(0, dtype=int)], [np.zeros(0, dtype=int)]
+    if k:
+        for mask, s in ((l > -FAR, -1), (u < FAR, 1)):
+            index.append(np.flatnonzero(mask))
+            side.append(np.full(int(mask.sum()), s))
+    if box:
+        for mask, s in ((box[0] > -FAR, -1), (box[1] < FAR, 1)):
+            index.append(k + np.flatnonzero(mask))
+            side.append(np.full(int(mask.sum()), s))
+    return np.concatenate(index), np.concatenate(side)
 
 
 def _back_substitute(R: np.ndarray, d: np.ndarray, q: int) -> np.ndarray:

@@ -76,7 +76,7 @@ from .levels import (
     stacked_rows,
 )
 from .linalg import DEFAULT_RANK_TOL, AugmentedJacobians
-from .polish import polish
+from .polish import polish, refine
 from .solver import Dynamics, LevelStatus, Solution, Term, TorqueLimits
 
 if TYPE_CHECKING:
@@ -346,21 +346,24 @@ class CascadeQPSolver:
         where ProxSuite's cold solve is to go on (the method could not decide, or found rows
         infeasible that cannot be: rounding). Rows it proves infeasible, where they can be,
         give an unsolved result marked ``infeasible``."""
-        status, x, steps = dual_active_set(args, problem.rank)
+        # (rows that cannot be infeasible: a lower level's, widened to contain δ = 0; level 1's
+        # widened; a slack form)
+        status, x, steps, active, sides = dual_active_set(
+            args, problem.rank, feasible=not may_be_infeasible
+        )
         self._warm[i] = False  # (ProxSuite's last result is stale)
         if status == INFEASIBLE and may_be_infeasible:
             note = infeasible_note(i, steps)
             return _LevelResult(None, LevelStatus.NOT_CONVERGED, steps, note=note, infeasible=True)
         if status != SOLVED or x is None:
             return None
-        if problem.slack is not None:
-            # an inequality level's slack form, whose P is ill-conditioned (μ M⁻¹ beside the
-            # rows' inertia): the polish makes its active rows hold to rounding, as the
-            # backends' agreement needs (elsewhere the method's answer is that to rounding
-            # already, and the polish would cost more than the solve)
-            exact = polish(args, problem.rank, x)
-            x = x if exact is None else exact
-        delta, slack = problem.split(x)
+        # one KKT solve on the method's active set: its active box rows exact, its other active
+        # rows to rounding, as the polish leaves them (the method's own iterate carries the
+        # rounding of its updates, up to 1e-9 relative where a level's P or rows are
+        # ill-conditioned: the slack form's μ M⁻¹ beside the rows' inertia, near-dependent
+        # rows below binding limits), so that both backends agree to rounding
+        exact = refine(args, problem.rank, active, sides)
+        delta, slack = problem.split(x if exact is None else exact)
         return _LevelResult(delta, LevelStatus.SOLVED, steps, slack=slack)
 
     def _solve_maybe_infeasible(self, i: int, problem: LevelProblem, eps: float) -> _LevelResult:

@@ -45,18 +45,9 @@ def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
     None where the active set does not settle (module docstring)."""
     P, c, A, b, C, l, u, *box = arrays
     N = P.shape[0]
-    rows, low, high = [], [], []  # every inequality as a row with its two bounds
-    if C is not None and C.shape[0]:
-        rows.append(C)
-        low.append(l)
-        high.append(u)
-    if box:
-        rows.append(np.eye(N))
-        low.append(box[0])
-        high.append(box[1])
-    if not rows:
+    G, lo, hi = two_sided_rows(C, l, u, box, N)
+    if not G.shape[0]:
         return None
-    G, lo, hi = np.vstack(rows), np.concatenate(low), np.concatenate(high)
     E0, e0 = A[:rank], b[:rank]
     fixed = lo == hi  # a pinned variable or row: always active, its multiplier of either sign
     # the active set: +1 at the upper bound, −1 at the lower one, 0 free
@@ -103,6 +94,63 @@ def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
             continue
         return x_new
     return None
+
+
+def refine(arrays: tuple, rank: int, active: np.ndarray, sides: np.ndarray) -> np.ndarray | None:
+    """The KKT point of the QP of ``arrays`` with the rows ``active`` of [C; I] held at their
+    bounds (``sides``: +1 the upper, −1 the lower one) as equalities, for an active set known
+    to be right and independent (``hqp.active_set``'s): the active box rows fix their variables
+    exactly, as in the polish; the other active rows E x = e are met by a QR factorisation of
+    Eᵀ, and the objective minimised over E's null space. None where the rows are dependent or
+    the reduced objective is not positive definite."""
+    P, c, A, b, C, l, u, *box = arrays
+    N = P.shape[0]
+    k = 0 if C is None else C.shape[0]
+    x, free = np.zeros(N), np.ones(N, dtype=bool)
+    rows, values = [A[:rank]], [b[:rank]]
+    for r, s in zip(active, sides, strict=True):
+        if r >= k:  # a box row
+            x[r - k] = box[1][r - k] if s > 0 else box[0][r - k]
+            free[r - k] = False
+        else:
+            rows.append(C[r][None])
+            values.append(np.array([u[r] if s > 0 else l[r]]))
+    E = np.vstack(rows)
+    e = np.concatenate(values) - E[:, ~free] @ x[~free]
+    Ef, Pf = E[:, free], P[np.ix_(free, free)]
+    cf = c[free] + P[np.ix_(free, ~free)] @ x[~free]
+    m, nf = Ef.shape
+    if m > nf:
+        return None
+    Q, R = np.linalg.qr(Ef.T, mode="complete")  # Efᵀ = Q [R₁; 0]
+    d = np.abs(np.diag(R[:m]))
+    if m and not d.min() > RANK_TOL * d.max():
+        return None
+    xf = Q[:, :m] @ np.linalg.solve(R[:m].T, e)  # E_f x_f = R₁ᵀ Q₁ᵀ x_f = e
+    Z = Q[:, m:]
+    if Z.shape[1]:
+        try:
+            L = np.linalg.cholesky(Z.T @ Pf @ Z)
+        except np.linalg.LinAlgError:
+            return None
+        w = np.linalg.solve(L.T, np.linalg.solve(L, -(Z.T @ (Pf @ xf + cf))))
+        xf = xf + Z @ w
+    x[free] = xf
+    return x
+
+
+def two_sided_rows(C, l, u, box: list, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(G, lo, hi): every inequality as a row with its two bounds, C's then the box's."""
+    rows, low, high = [np.zeros((0, N))], [np.zeros(0)], [np.zeros(0)]
+    if C is not None and C.shape[0]:
+        rows.append(C)
+        low.append(l)
+        high.append(u)
+    if box:
+        rows.append(np.eye(N))
+        low.append(box[0])
+        high.append(box[1])
+    return np.vstack(rows), np.concatenate(low), np.concatenate(high)
 
 
 def _kkt(P, c, E0, e0, G, lo, hi, side, active, first_box):

@@ -10,6 +10,7 @@ from scipy.optimize import linprog
 
 from hqp.active_set import FAILED, INFEASIBLE, SOLVED, dual_active_set, inequality_rows
 from hqp.levels import INFINITY
+from hqp.polish import refine
 
 
 def random_qp(rng: np.random.Generator, infeasible: bool = False) -> tuple[tuple, int]:
@@ -70,7 +71,7 @@ def test_the_solution_is_the_kkt_point(seed):
     solved = 0
     for _ in range(150):
         arrays, rank = random_qp(rng)
-        status, x, steps = dual_active_set(arrays, rank)
+        status, x, steps, active, sides = dual_active_set(arrays, rank)
         assert status in (SOLVED, INFEASIBLE, FAILED)
         if status != SOLVED:
             continue
@@ -80,6 +81,17 @@ def test_the_solution_is_the_kkt_point(seed):
         violation, stationarity = kkt_residual(arrays, x)
         assert violation <= 1e-9 * (1.0 + np.abs(x).max())
         assert stationarity <= 1e-8 * scale
+        # its active set, solved once more as the KKT system (the cascade's refinement): the
+        # same point, with its active box rows exactly at their bounds
+        exact = refine(arrays, rank, active, sides)
+        assert exact is not None
+        np.testing.assert_allclose(exact, x, rtol=0, atol=1e-8 * (1.0 + np.abs(x).max()))
+        N, k = x.size, arrays[4].shape[0]
+        at_box = active >= k
+        bounds = np.where(
+            sides[at_box] > 0, arrays[8][active[at_box] - k], arrays[7][active[at_box] - k]
+        )
+        assert np.array_equal(exact[active[at_box] - k], bounds) and N == arrays[0].shape[0]
     assert solved >= 100
 
 
@@ -88,7 +100,7 @@ def test_infeasible_only_where_no_point_exists():
     proved = 0
     for k in range(300):
         arrays, rank = random_qp(rng, infeasible=k % 2 == 0)
-        status, _, _ = dual_active_set(arrays, rank)
+        status, *_ = dual_active_set(arrays, rank)
         feasible = rows_feasible(arrays)
         if status == INFEASIBLE:
             proved += 1
@@ -101,7 +113,7 @@ def test_infeasible_only_where_no_point_exists():
 def test_it_refuses_what_it_cannot_solve():
     P = np.diag([1.0, -1.0])  # not positive definite
     arrays = (P, np.zeros(2), np.zeros((0, 2)), np.zeros(0), None, None, None)
-    assert dual_active_set(arrays, 0) == (FAILED, None, 0)
+    assert dual_active_set(arrays, 0)[:3] == (FAILED, None, 0)
     P = np.eye(2)
     A = np.array([[1.0, 0.0], [2.0, 0.0]])  # dependent equalities
     arrays = (P, np.zeros(2), A, np.zeros(2), None, None, None)
@@ -113,7 +125,7 @@ def test_without_constraints_it_is_the_unconstrained_minimum():
     X = rng.normal(size=(5, 5))
     P, c = X @ X.T + np.eye(5), rng.normal(size=5)
     arrays = (P, c, np.zeros((0, 5)), np.zeros(0), None, None, None)
-    status, x, steps = dual_active_set(arrays, 0)
+    status, x, steps, *_ = dual_active_set(arrays, 0)
     assert status == SOLVED and steps == 0
     np.testing.assert_allclose(x, np.linalg.solve(P, -c), rtol=1e-12, atol=1e-12)
 
@@ -122,6 +134,56 @@ def test_a_box_alone_gives_the_clipped_minimum_of_a_diagonal_objective():
     P, c = np.diag([1.0, 2.0, 4.0]), np.array([-3.0, 1.0, -0.2])
     lb, ub = np.array([-1.0, -0.25, -1.0]), np.array([1.0, 1.0, 1.0])
     arrays = (P, c, np.zeros((0, 3)), np.zeros(0), None, None, None, lb, ub)
-    status, x, steps = dual_active_set(arrays, 0)
+    status, x, steps, *_ = dual_active_set(arrays, 0)
     assert status == SOLVED and steps == 2
     np.testing.assert_allclose(x, np.clip(-c / np.diag(P), lb, ub), atol=1e-15)
+
+
+@pytest.mark.parametrize(("bound", "expected"), [(-5e-10, SOLVED), (-5e-9, INFEASIBLE)])
+def test_a_row_missed_by_rounding_at_a_vertex_is_left_out(bound, expected):
+    """x₁ pinned at 0 by its box, and a row x₁ ≤ bound dependent on that bound: missed by
+    rounding (a lower level's rows widened to contain δ = 0 by the levels above, which are exact
+    to rounding only) it is left out and the vertex is the answer; missed by more than
+    INFEASIBILITY_TOL, the rows are infeasible. (The row is added first, at x₁ = bound; the
+    box's x₁ ≥ 0 is then the one that cannot be added.)"""
+    P, c = np.eye(2), np.array([-1.0, -1.0])
+    C, l, u = np.array([[1.0, 0.0]]), np.array([-INFINITY]), np.array([bound])
+    lb, ub = np.array([0.0, -1.0]), np.array([0.0, 0.5])
+    arrays = (P, c, np.zeros((0, 2)), np.zeros(0), C, l, u, lb, ub)
+    status, x, *_ = dual_active_set(arrays, 0)
+    assert status == expected
+    if expected == SOLVED:
+        assert x is not None
+        np.testing.assert_allclose(x, [bound, 0.5], atol=1e-15)
+
+
+def test_the_compiled_method_is_the_python_one():
+    """hqp/active_set.py and src/hqp_core/active_set.hpp, step by step the same method: the same
+    statuses on random level-shaped QPs; where solved, the same steps, active rows and optimum
+    to rounding, before and after the refinement. (Where the rows are infeasible, the steps
+    through dependent rows before the proof differ by rounding: measured ±1-14 of 1,000.)"""
+    core = pytest.importorskip("hqp._core")
+    rng = np.random.default_rng(11)
+    compared = 0
+    for k in range(300):
+        arrays, rank = random_qp(rng, infeasible=k % 3 == 0)
+        P, c, A, b, C, l, u, lb, ub = arrays
+        feasible = k % 5 == 0
+        ours = dual_active_set(arrays, rank, feasible=feasible)
+        status, x, steps, active, sides, refined = core.dual_active_set(
+            P, c, A, b, C, l, u, lb, ub, rank, feasible
+        )
+        assert (SOLVED, INFEASIBLE, FAILED)[status] == ours.status
+        if ours.status != SOLVED:
+            continue
+        compared += 1
+        assert steps == ours.steps
+        assert ours.x is not None
+        assert list(active) == list(ours.active) and list(sides) == list(ours.sides)
+        size = 1.0 + np.abs(ours.x).max()
+        np.testing.assert_allclose(x, ours.x, rtol=0, atol=1e-10 * size)
+        exact = refine(arrays, rank, ours.active, ours.sides)
+        assert (refined is None) == (exact is None)
+        if exact is not None:
+            np.testing.assert_allclose(refined, exact, rtol=0, atol=1e-11 * size)
+    assert compared >= 150

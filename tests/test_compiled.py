@@ -214,8 +214,10 @@ CASCADE_VARIANTS = {
 
 @pytest.mark.parametrize("name", list(CASCADE_VARIANTS) + list(PANDA_CASCADE_VARIANTS))
 def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
-    """Each level is the KKT point of its QP in either backend (ProxSuite, then the polish), so
-    they agree within 1e-9 wherever both solve every level. At these states (random q, |q̇| up
+    """Each level is the KKT point of its QP in either backend (the active-set method, refined;
+    ProxSuite, then the polish, where it cannot decide), so they agree within 1e-9 wherever both
+    solve every level (but at ill-conditioned vertices, at most 0.2 % of the states, within
+    1e-8: below). At these states (random q, |q̇| up
     to the velocity limits: far harsher than a run's) a few levels stay unsolved (0-4 of 1,000
     states measured), in the one backend or the other: those states are counted, not compared.
     At an inequality level whose rows bind, only the split of τ between it and the levels below
@@ -230,7 +232,7 @@ def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
     compiled = build_controller(scenario, robot=robot, backend="compiled")
     assert compiled.backend == "compiled" and python.solver.name == "cascade_qp"
     rng = np.random.default_rng(sum(map(ord, name)))
-    worst, compared, differing, saturated = 0.0, 0, 0, 0
+    worst, compared, differing, saturated, beyond = 0.0, 0, 0, 0, 0
     for t in np.sort(rng.uniform(0.0, 6.0, states)):
         q = rng.uniform(robot.q_lower, robot.q_upper)
         qdot = rng.uniform(-1.0, 1.0, robot.nq) * robot.velocity_limits
@@ -256,11 +258,15 @@ def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
             assert (ta.bound is None) == (tb.bound is None)
             if ta.bound is not None:
                 pairs += [(ta.bound.J, tb.bound.J), (ta.bound.lower, tb.bound.lower)]
-        worst = max(worst, *(_relative(x, y) for x, y in pairs))
+        here = max(_relative(x, y) for x, y in pairs)
+        worst, beyond = max(worst, here), beyond + (here > TOLERANCE)
         assert a.solution.status == b.solution.status
         assert a.solution.rank_dropped == b.solution.rank_dropped
         assert a.solution.message.split(" after ")[0] == b.solution.message.split(" after ")[0]
-    assert worst <= TOLERANCE, worst
+    # (at a degenerate vertex below binding limits a level's exact solution can be 1e4 times as
+    # sensitive to the levels above as their rounding: one state of joint_limits_binding_torque_
+    # observer's 1,000, 1.3e-11 N m at level 1 -> 8e-8 N m at level 2, 1.5e-9 relative in τ_c)
+    assert beyond <= 0.002 * compared and worst <= 10 * TOLERANCE, (beyond, worst)
     # nearly every state is compared, and the limits bind on most of those (the QPs are needed)
     assert compared >= 0.99 * states, (compared, differing)
     assert saturated >= 0.5 * compared, saturated

@@ -15,9 +15,11 @@ namespace active_set {
 
 enum class Status : int { solved = 0, infeasible = 1, failed = 2 };
 
-constexpr double kViolationTol = 1e-10;     // hqp.active_set.VIOLATION_TOL
+constexpr double kViolationTol = 1e-12;     // hqp.active_set.VIOLATION_TOL
 constexpr double kDependenceTol = 1e-14;    // hqp.active_set.DEPENDENCE_TOL
 constexpr double kInfeasibilityTol = 1e-9;  // hqp.active_set.INFEASIBILITY_TOL
+constexpr double kHeldTol = 1e-6;           // hqp.active_set.HELD_TOL
+constexpr int kMaxRestarts = 3;             // hqp.active_set.MAX_RESTARTS
 constexpr double kFar = 0.5e30;             // hqp.active_set.FAR
 
 //! One inequality row n^T x >= f: row ``index`` of C (``box`` false) or of the identity, with
@@ -31,14 +33,48 @@ struct Row {
 //! The solver's storage, kept from tick to tick.
 class DualActiveSet {
  public:
+  //! After a solve: the active rows, as rows of [C; I], and their sides (+1 the upper bound, -1
+  //! the lower one), in the order they became active (hqp.active_set.Result).
+  void active_rows(const QpArrays& a, polish_detail::Indices& rows, polish_detail::Sides& sides) const {
+    rows.clear();
+    sides.clear();
+    for (size_t k = 0; k < active_.size(); ++k) {
+      const Row& r = rows_[static_cast<size_t>(active_[k])];
+      rows.push_back(r.box ? a.C.rows() + r.index : r.index);
+      sides.push_back(r.sign > 0 ? -1 : 1);
+    }
+  }
+
   //! (status, steps); ``x`` the optimum where solved (hqp.active_set.dual_active_set).
-  std::pair<Status, int> solve(const QpArrays& a, int rank, Vec& x) {
+  //! ``feasible``: the rows are known to have a point (never infeasible).
+  std::pair<Status, int> solve(const QpArrays& a, int rank, Vec& x, bool feasible) {
     const Eigen::Index N = a.n_var();
     rows(a);
     llt_.compute(a.P);
     if (llt_.info() != Eigen::Success) return {Status::failed, 0};
-    J_.setIdentity(N, N);
-    llt_.matrixU().solveInPlace(J_);  // L^-T
+    held_.clear();
+    int total = 0;
+    for (int attempt = 0; attempt <= kMaxRestarts; ++attempt) {
+      J_.setIdentity(N, N);
+      llt_.matrixU().solveInPlace(J_);  // L^-T
+      bool restart = false;
+      const auto [status, steps] = pass(a, rank, x, feasible, restart);
+      total += steps;
+      if (restart) continue;
+      if (status == Status::solved)
+        for (size_t k = 0; k < held_.size(); ++k)
+          if ((bound(a, held_[k]) - value(a, held_[k], x)) / scale(a, held_[k], x) > kHeldTol)
+            return {Status::failed, total};
+      return {status, total};
+    }
+    return {Status::failed, total};
+  }
+
+ private:
+  //! One pass of the method, the held rows left out (hqp.active_set._solve); ``restart``: a row
+  //! was held after partial steps towards it.
+  std::pair<Status, int> pass(const QpArrays& a, int rank, Vec& x, bool feasible, bool& restart) {
+    const Eigen::Index N = a.n_var();
     R_.setZero(N, N);
     mult_.setZero(N);
     active_.clear();
@@ -60,11 +96,11 @@ class DualActiveSet {
     int steps = 0;
     const int budget = 4 * (static_cast<int>(rows_.size()) + static_cast<int>(N)) + 10;
     while (true) {
-      // the most violated row not active, relative to its size (the first of equals)
+      // the most violated row not active nor held, relative to its size (the first of equals)
       Eigen::Index p = -1;
       double worst = std::numeric_limits<double>::infinity();
       for (Eigen::Index j = 0; j < static_cast<Eigen::Index>(rows_.size()); ++j) {
-        if (is_active(j)) continue;
+        if (listed(active_, j) || listed(held_, j)) continue;
         const double v = (value(a, j, x) - bound(a, j)) / scale(a, j, x);
         if (v < worst) {
           worst = v;
@@ -91,7 +127,13 @@ class DualActiveSet {
         const bool full = nz > kDependenceTol * d_.squaredNorm();
         if (!full && drop < 0) {
           const double missed = (bound(a, p) - n_.dot(x)) / scale(a, p, x);
-          return {missed > kInfeasibilityTol ? Status::infeasible : Status::failed, steps};
+          if (missed > kInfeasibilityTol && !feasible) return {Status::infeasible, steps};
+          held_.push_back(p);  // met to that tolerance already: left out
+          if (added > 0.0) {   // (partial steps towards it moved x: start again without it)
+            restart = true;
+            return {Status::failed, steps};
+          }
+          break;
         }
         const double t2 = full ? (bound(a, p) - n_.dot(x)) / nz : std::numeric_limits<double>::infinity();
         const double t = std::min(t1, t2);
@@ -109,7 +151,6 @@ class DualActiveSet {
     }
   }
 
- private:
   //! Every finite bound as a row, in hqp.active_set.inequality_rows's order.
   void rows(const QpArrays& a) {
     rows_.clear();
@@ -148,9 +189,10 @@ class DualActiveSet {
       n = r.sign * a.C.row(r.index).transpose();
     }
   }
-  bool is_active(Eigen::Index j) const {
-    for (size_t k = 0; k < active_.size(); ++k)
-      if (active_[k] == j) return true;
+  template <class List>
+  static bool listed(const List& list, Eigen::Index j) {
+    for (size_t k = 0; k < list.size(); ++k)
+      if (list[k] == j) return true;
     return false;
   }
   //! r = R[:q, :q]^-1 d[:q]
@@ -220,6 +262,7 @@ class DualActiveSet {
   Vec mult_, d_, z_, r_, n_;
   FixedVector<Row, 4 * kMaxSize> rows_;
   FixedVector<Eigen::Index> active_;
+  FixedVector<Eigen::Index, 4 * kMaxSize> held_;  // rows met to kInfeasibilityTol that cannot be added
 };
 
 }  // namespace active_set

@@ -93,6 +93,46 @@ NB_MODULE(_core, m) {
 
   // the largest size of a tick's vectors and matrices (state.hpp): larger stacks run in Python
   m.attr("MAX_SIZE") = kMaxSize;
+  // the cascade's dual active-set solve of one QP and its refinement (tests against the Python
+  // twin, hqp/active_set.py): (status 0 solved / 1 infeasible / 2 failed, x, steps, active rows
+  // of [C; I], their sides, the refined x or None)
+  m.def("dual_active_set", [](const Eigen::MatrixXd& P, const DynVec& c, const Eigen::MatrixXd& A, const DynVec& b,
+                              const Eigen::MatrixXd& C, const DynVec& l, const DynVec& u, const DynVec& lb,
+                              const DynVec& ub, int rank, bool feasible) {
+    const Eigen::Index N = P.rows();
+    if (P.cols() != N || c.size() != N || A.cols() != N || b.size() != A.rows() || C.cols() != N ||
+        l.size() != C.rows() || u.size() != C.rows() || lb.size() != N || ub.size() != N || rank > A.rows() ||
+        N > kMaxSize || A.rows() > kMaxSize || C.rows() > kMaxSize)
+      throw std::invalid_argument("dual_active_set: inconsistent or oversized arrays");
+    QpArrays qp;
+    qp.P = P;
+    qp.c = c;
+    qp.A = A;
+    qp.b = b;
+    qp.C = C;
+    qp.l = l;
+    qp.u = u;
+    qp.lb = lb;
+    qp.ub = ub;
+    qp.box = true;
+    active_set::DualActiveSet solver;
+    Vec x(N), refined(N);
+    const auto [status, steps] = solver.solve(qp, rank, x, feasible);
+    polish_detail::Indices rows;
+    polish_detail::Sides sides;
+    std::vector<int> active, side;
+    std::optional<DynVec> exact;
+    if (status == active_set::Status::solved) {
+      solver.active_rows(qp, rows, sides);
+      for (size_t k = 0; k < rows.size(); ++k) {
+        active.push_back(static_cast<int>(rows[k]));
+        side.push_back(sides[k]);
+      }
+      if (refine(qp, rank, rows, sides, refined)) exact = DynVec(refined);
+    }
+    return nb::make_tuple(static_cast<int>(status), DynVec(x), steps, active, side, exact);
+  }, nb::arg("P"), nb::arg("c"), nb::arg("A"), nb::arg("b"), nb::arg("C"), nb::arg("l"), nb::arg("u"),
+     nb::arg("lb"), nb::arg("ub"), nb::arg("rank"), nb::arg("feasible") = false);
   m.def("required_size", &required_size, nb::arg("n"), nb::arg("dims"), nb::arg("inequality"), nb::arg("cascade"));
 
   nb::class_<Leaf>(m, "Leaf");

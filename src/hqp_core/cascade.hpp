@@ -665,7 +665,7 @@ class Cascade {
   //! The level's QP (slot.arrays) by the dual active-set method (exact); nullopt where
   //! ProxSuite's cold solve is to go on (hqp.cascade._active_set).
   std::optional<LevelResult> by_active_set(Slot& slot, const LevelProblem& p, bool may_be_infeasible) {
-    const auto [status, steps] = active_set_.solve(slot.arrays, p.rank, x_);
+    const auto [status, steps] = active_set_.solve(slot.arrays, p.rank, x_, !may_be_infeasible);
     slot.warm = false;  // (ProxSuite's last result is stale)
     LevelResult result;
     result.iterations = steps;
@@ -677,10 +677,9 @@ class Cascade {
       return result;
     }
     if (status != active_set::Status::solved) return std::nullopt;
-    if (p.slack) {  // the slack form's ill-conditioned P: polished (hqp.cascade._active_set)
-      const std::optional<Vec> exact = polish(slot.arrays, p.rank, x_);
-      if (exact) x_ = *exact;
-    }
+    // one KKT solve on the method's active set (hqp.cascade._active_set)
+    active_set_.active_rows(slot.arrays, active_, sides_);
+    if (refine(slot.arrays, p.rank, active_, sides_, refined_)) x_ = refined_;
     auto [delta, slack] = p.split(x_);
     result.delta = std::move(delta);
     if (p.slack) result.slack = std::move(slack);
@@ -698,7 +697,9 @@ class Cascade {
   std::vector<LevelProblem> problems_;  // each level's QP, rebuilt in place every tick
   LevelProblem scratch_;                // a level's hard or widened form
   active_set::DualActiveSet active_set_;
-  Vec x_;  // the active-set method's answer
+  Vec x_, refined_;  // the active-set method's answer, and after refine
+  polish_detail::Indices active_;  // its active rows, and their sides
+  polish_detail::Sides sides_;
   Mat H_;
   Vec lo_, hi_;
 };

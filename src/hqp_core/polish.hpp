@@ -2,6 +2,8 @@
 // method): ProxSuite's answer made the exact KKT point where the active set settles.
 #pragma once
 
+#include <Eigen/Cholesky>
+#include <Eigen/QR>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
@@ -200,6 +202,73 @@ inline bool kkt(const QpArrays& qp, const Mat& E0, const Vec& e0, const Mat& G, 
 }
 
 }  // namespace polish_detail
+
+//! The KKT point of ``qp`` with the rows ``active`` of [C; I] at their bounds (``sides``: +1
+//! the upper, -1 the lower) as equalities, into ``x``, for an active set known to be right and
+//! independent; false where the rows are dependent or the reduced objective is not positive
+//! definite (hqp.polish.refine: the box rows fix their variables, the others by a QR of E^T).
+inline bool refine(const QpArrays& qp, int rank, const polish_detail::Indices& active,
+                   const polish_detail::Sides& sides, Vec& x) {
+  using namespace polish_detail;
+  const Eigen::Index N = qp.n_var(), k = qp.C.rows();
+  x.setZero(N);
+  Flags free(static_cast<size_t>(N), true);
+  Eigen::Index general = 0;
+  for (size_t a = 0; a < active.size(); ++a) {
+    const Eigen::Index r = active[a];
+    if (r >= k) {
+      x(r - k) = sides[a] > 0 ? qp.ub(r - k) : qp.lb(r - k);
+      free[static_cast<size_t>(r - k)] = false;
+    } else {
+      ++general;
+    }
+  }
+  const Eigen::Index m = rank + general;
+  Mat E(m, N);
+  Vec e(m);
+  E.topRows(rank) = qp.A.topRows(rank);
+  e.head(rank) = qp.b.head(rank);
+  Eigen::Index g = rank;
+  for (size_t a = 0; a < active.size(); ++a) {
+    const Eigen::Index r = active[a];
+    if (r >= k) continue;
+    E.row(g) = qp.C.row(r);
+    e(g++) = sides[a] > 0 ? qp.u(r) : qp.l(r);
+  }
+  e -= E * x;  // (x is zero on the free variables)
+  Indices f;
+  for (Eigen::Index j = 0; j < N; ++j)
+    if (free[static_cast<size_t>(j)]) f.push_back(j);
+  const Eigen::Index nf = static_cast<Eigen::Index>(f.size());
+  if (m > nf) return false;
+  const Vec Px = qp.P * x;
+  Mat Eft(nf, m), Pf(nf, nf);
+  Vec cf(nf);
+  for (Eigen::Index i = 0; i < nf; ++i) {
+    Eft.row(i) = E.col(f[i]).transpose();
+    for (Eigen::Index j = 0; j < nf; ++j) Pf(i, j) = qp.P(f[i], f[j]);
+    cf(i) = qp.c(f[i]) + Px(f[i]);
+  }
+  Vec xf = Vec::Zero(nf);
+  Mat Q = Mat::Identity(nf, nf);
+  if (m) {
+    Eigen::HouseholderQR<Mat> qr(Eft);  // E_f^T = Q [R1; 0]
+    Q = qr.householderQ();
+    const Mat R1 = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>();
+    const Vec d = R1.diagonal().cwiseAbs();
+    if (!(d.minCoeff() > kRankTol * d.maxCoeff())) return false;
+    xf = Q.leftCols(m) * R1.transpose().triangularView<Eigen::Lower>().solve(e);
+  }
+  if (nf > m) {
+    const Mat Z = Q.rightCols(nf - m);
+    const Mat reduced = Z.transpose() * Pf * Z;
+    Eigen::LLT<Mat> llt(reduced);
+    if (llt.info() != Eigen::Success) return false;
+    xf += Z * llt.solve(-(Z.transpose() * (Pf * xf + cf)));
+  }
+  for (Eigen::Index i = 0; i < nf; ++i) x(f[i]) = xf(i);
+  return true;
+}
 
 //! The exact optimum near ``x`` of ``qp``, of which the first ``rank`` rows of A are
 //! independent; nullopt where the active set does not settle (hqp.polish.polish).
