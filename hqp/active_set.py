@@ -65,8 +65,8 @@ class Result(NamedTuple):
 
 
 def dual_active_set(arrays: tuple, rank: int, feasible: bool = False) -> Result:
-    """(status, x, steps, active rows and their sides) for the QP of ``arrays`` (``LevelProblem.qp_arrays``: P, c, A, b, C,
-    l, u[, lb, ub]) whose first ``rank`` rows of A are independent: status ``SOLVED`` with the
+    """(status, x, steps, active rows and their sides) for the QP of ``arrays``
+    (``LevelProblem.qp_arrays``: P, c, A, b, C, l, u[, lb, ub]) whose first ``rank`` rows of A are independent: status ``SOLVED`` with the
     optimum x, ``INFEASIBLE`` (x None) where the rows cannot all hold, ``FAILED`` (x None) where
     the method cannot decide (P not positive definite, dependent equalities, a step budget
     spent). ``steps``: the active-set steps taken (each a row added or dropped). ``feasible``:
