@@ -66,11 +66,12 @@ class Result(NamedTuple):
 
 def dual_active_set(arrays: tuple, rank: int, feasible: bool = False) -> Result:
     """(status, x, steps, active rows and their sides) for the QP of ``arrays``
-    (``LevelProblem.qp_arrays``: P, c, A, b, C, l, u[, lb, ub]) whose first ``rank`` rows of A are independent: status ``SOLVED`` with the
-    optimum x, ``INFEASIBLE`` (x None) where the rows cannot all hold, ``FAILED`` (x None) where
-    the method cannot decide (P not positive definite, dependent equalities, a step budget
-    spent). ``steps``: the active-set steps taken (each a row added or dropped). ``feasible``:
-    the rows are known to have a point (never ``INFEASIBLE``; HELD_TOL).
+    (``LevelProblem.qp_arrays``: P, c, A, b, C, l, u[, lb, ub]) whose first ``rank`` rows of A
+    are independent: status ``SOLVED`` with the optimum x, ``INFEASIBLE`` (x None) where the
+    rows cannot all hold, ``FAILED`` (x None) where the method cannot decide (P not positive
+    definite, dependent equalities, a step budget spent). ``steps``: the active-set steps taken
+    (each a row added or dropped). ``feasible``: the rows are known to have a point (never
+    ``INFEASIBLE``; HELD_TOL).
 
     A row that cannot be added but is met to INFEASIBILITY_TOL is left out; where partial
     steps towards it had already moved the iterate, the solve starts again without it (at most
