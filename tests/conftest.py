@@ -25,6 +25,21 @@ def without_events(config: Path, folder: Path) -> Path:
     return path
 
 
+def interrupt_plant_at(monkeypatch, step_number: int) -> None:
+    """Make the plant's ``step_number``-th step raise KeyboardInterrupt (as Ctrl-C would)."""
+    from hqp.sim import Plant
+
+    original, calls = Plant.step, {"n": 0}
+
+    def step(self, tau_c, substeps, t):
+        calls["n"] += 1
+        if calls["n"] == step_number:
+            raise KeyboardInterrupt
+        original(self, tau_c, substeps, t)
+
+    monkeypatch.setattr(Plant, "step", step)
+
+
 @pytest.fixture(scope="session")
 def paper_scenario() -> hqp.Scenario:
     return hqp.load_scenario(CONFIGS / "paper.yaml")

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIGS, ROOT
+from conftest import CONFIGS, ROOT, interrupt_plant_at
 
 import hqp
 import hqp.bench
@@ -297,17 +297,7 @@ def test_bench_prints_the_load_average_as_text():
 
 
 def test_the_summary_of_an_interrupted_run_is_not_unstable(paper_scenario, monkeypatch):
-    from hqp.sim import Plant
-
-    original, calls = Plant.step, {"n": 0}
-
-    def step(self, tau_c, substeps, t):
-        calls["n"] += 1
-        if calls["n"] == 11:
-            raise KeyboardInterrupt
-        original(self, tau_c, substeps, t)
-
-    monkeypatch.setattr(Plant, "step", step)
+    interrupt_plant_at(monkeypatch, 11)
     result = hqp.run.simulate(paper_scenario, duration=0.05)
     assert result.interrupted and not result.stable
     assert result.summary["stable"] is None and result.summary["interrupted"] is True

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIGS, ROOT
+from conftest import CONFIGS, ROOT, interrupt_plant_at
 
 import hqp
 from hqp.cli import main as cli_main
@@ -370,16 +370,7 @@ def test_a_diverging_run_keeps_its_log_and_exits_nonzero(tmp_path):
 
 
 def test_an_interrupted_run_keeps_its_log(monkeypatch, tmp_path):
-    original = Plant.step
-    calls = {"n": 0}
-
-    def step(self, tau_c, substeps, t):
-        calls["n"] += 1
-        if calls["n"] == 31:
-            raise KeyboardInterrupt
-        original(self, tau_c, substeps, t)
-
-    monkeypatch.setattr(Plant, "step", step)
+    interrupt_plant_at(monkeypatch, 31)
     config = _write(tmp_path, PAPER)
     out = tmp_path / "out"
     status = cli_main(["run", str(config), "--out", str(out), "--no-figures", "--quiet"])
