@@ -449,7 +449,9 @@ class CascadeQPSolver:
         self, i: int, problem: LevelProblem, eps: float, budget: int | None = None,
         resume: bool = False,
     ) -> _LevelResult:  # fmt: skip
-        """Solve level i's QP with ProxSuite: warm-started from the previous tick's result for
+        """Solve level i's QP: with ``active_set``, by the dual active-set method first
+        (``_active_set``), ProxSuite's cold solve only where that cannot decide; without it, by
+        ProxSuite alone, warm-started from the previous tick's result for
         WARM_MAX_ITER outer iterations (where that result converged), then cold after
         ``cleanup`` (without it a failed warm attempt fails the cold solve as well).
         WARM_START_WITH_PREVIOUS_RESULT needs a few Newton steps where the problem moves
