@@ -254,9 +254,16 @@ def test_rcm_exactly_at_its_goal_gives_finite_torques(paper_robot, solver, formu
 # -- a QP that fails is reported --------------------------------------------------------------
 @pytest.fixture
 def no_polish(monkeypatch):
-    """The cascade without its active-set polish, which would otherwise certify or rescue the
-    starved QPs' answers (it finds the exact optimum from them)."""
+    """The cascade as ProxSuite alone, without its active-set polish, which would otherwise
+    certify or rescue the starved QPs' answers (it finds the exact optimum from them), and
+    without the dual active-set method, which would solve them first."""
+    from hqp.active_set import FAILED, Result
+
     monkeypatch.setattr("hqp.cascade.polish", lambda arrays, rank, x: None)
+    none = np.zeros(0, dtype=int)
+    monkeypatch.setattr(
+        "hqp.cascade.dual_active_set", lambda *args, **kwargs: Result(FAILED, None, 0, none, none)
+    )
 
 
 @pytest.fixture(scope="module")
