@@ -270,19 +270,20 @@ def test_paper_controller_from_cpp_matches_the_python_tick(
     record_property("cpp_build_seconds", round(build_time, 1))
     record_property("cpp_max_relative_difference", float(relative.max()))
     record_property("cpp_allocations_per_tick", allocations)
-    # after its first call the tick's own code allocates no heap memory (its matrices have a
-    # maximum size, state.hpp's kMaxSize; the QPs and row bases are allocated on the first
-    # call); ProxSuite's dense solver does, inside its iterations (its PrimalLDLT refactorisation
-    # forms the KKT matrix through Eigen temporaries): each allocation is told apart by its call
-    # stack
+    # after its first call the tick allocates no heap memory (its matrices have a maximum size,
+    # state.hpp's kMaxSize; the QPs and row bases are allocated on the first call), the cascade
+    # included: its levels are solved by the dual active-set method, in place. ProxSuite's dense
+    # solver, which only solves what that method cannot decide, allocates inside its iterations
+    # (its PrimalLDLT refactorisation forms the KKT matrix through Eigen temporaries): where it
+    # runs, its allocations are told apart by their call stacks
     stacks = allocation_stacks(done.stderr)
     assert [len(stacks.get(k, [])) for k in range(1, len(states) + 1)] == allocations
     ours = {k: [s for s in stacks[k] if "proxsuite" not in s] for k in stacks if k > 1}
     assert not any(ours.values()), next(s[0] for s in ours.values() if s)
     proxsuite = [len(stacks.get(k, [])) for k in range(2, len(states) + 1)]
     print(f"ProxSuite's allocations per tick after the first: {proxsuite}")
-    if solver == "projector":
-        assert not any(allocations[1:]), allocations
+    # (before the active-set method, ProxSuite's were 5-34 a tick at the random states here)
+    assert not any(allocations[1:]), allocations
 
 
 def test_parameters_are_the_python_controllers(paper_scenario):
