@@ -23,6 +23,11 @@ PAPER = CONFIGS / "paper.yaml"
 SMALL = ["--resolution", "160x120"]
 
 
+def paper(folder) -> str:
+    """paper.yaml without its collision, for runs shorter than its start (as the CLI requires)."""
+    return str(without_events(PAPER, folder))
+
+
 def decode(path) -> np.ndarray:
     """The video's frames, (frames, height, width, 3) uint8."""
     reader = imageio_ffmpeg.read_frames(str(path))
@@ -56,15 +61,7 @@ def test_frame_ticks_follow_the_frame_rate():
 
 def test_hqp_run_video_decodes_with_its_frames_and_motion(renderer_works, tmp_path, capsys):
     video = tmp_path / "run.mp4"
-    args = [
-        "run",
-        str(without_events(PAPER, tmp_path)),
-        "--duration",
-        "1.0",
-        "--quiet",
-        "--no-figures",
-        "--out",
-    ]
+    args = ["run", paper(tmp_path), "--duration", "1.0", "--quiet", "--no-figures", "--out"]
     status = cli_main([*args, str(tmp_path), "--video", str(video), "--camera", "closeup",
                        "--stills", "0.5", "--resolution", "320x240"])  # fmt: skip
     assert status == 0
@@ -131,7 +128,7 @@ def test_a_missing_video_extra_is_one_line_and_exit_2(monkeypatch, tmp_path, cap
     status = cli_main(
         [
             "run",
-            str(without_events(PAPER, tmp_path)),
+            paper(tmp_path),
             "--quiet",
             "--video",
             "--out",
@@ -148,9 +145,7 @@ def test_a_renderer_that_cannot_start_is_one_line_and_exit_2(monkeypatch, tmp_pa
         raise RuntimeError("eglInitialize failed\nmore detail")
 
     monkeypatch.setattr(mujoco, "Renderer", broken)
-    status = cli_main(
-        ["run", str(without_events(PAPER, tmp_path)), "--quiet", "--video", "--out", str(tmp_path)]
-    )
+    status = cli_main(["run", paper(tmp_path), "--quiet", "--video", "--out", str(tmp_path)])
     assert status == 2
     err = one_error_line(capsys)
     assert "offscreen renderer cannot start" in err and "eglInitialize failed" in err
@@ -169,50 +164,25 @@ def test_a_renderer_that_cannot_start_is_one_line_and_exit_2(monkeypatch, tmp_pa
 )
 def test_bad_video_options_exit_2(option, words, capsys, tmp_path):
     with pytest.raises(SystemExit) as exit_:
-        cli_main(["run", str(without_events(PAPER, tmp_path)), "--video", *option])
+        cli_main(["run", paper(tmp_path), "--video", *option])
     assert exit_.value.code == 2
     assert words in capsys.readouterr().err
 
 
 def test_more_frames_than_ticks_is_one_line_and_exit_2(tmp_path, capsys):
-    args = [
-        "run",
-        str(without_events(PAPER, tmp_path)),
-        "--quiet",
-        "--video",
-        "--fps",
-        "2000",
-        "--out",
-        str(tmp_path),
-    ]
+    args = ["run", paper(tmp_path), "--quiet", "--video", "--fps", "2000", "--out", str(tmp_path)]
     assert cli_main(args) == 2
     assert "at most 1000 fps with a control period of 0.001 s" in one_error_line(capsys)
 
 
 def test_a_still_after_the_runs_end_is_one_line_and_exit_2(tmp_path, capsys):
-    args = [
-        "run",
-        str(without_events(PAPER, tmp_path)),
-        "--quiet",
-        "--duration",
-        "0.5",
-        "--stills",
-        "0.2,7",
-    ]
+    args = ["run", paper(tmp_path), "--quiet", "--duration", "0.5", "--stills", "0.2,7"]
     assert cli_main([*args, "--out", str(tmp_path)]) == 2
     assert "stills at 7 s: after the run's end (0.5 s)" in one_error_line(capsys)
 
 
 def test_an_unknown_model_camera_is_one_line_and_exit_2(renderer_works, tmp_path, capsys):
-    args = [
-        "run",
-        str(without_events(PAPER, tmp_path)),
-        "--quiet",
-        "--stills",
-        "0",
-        "--camera",
-        "name:top",
-    ]
+    args = ["run", paper(tmp_path), "--quiet", "--stills", "0", "--camera", "name:top"]
     assert cli_main([*args, "--out", str(tmp_path)]) == 2
     assert "camera 'top': no such camera in the model" in one_error_line(capsys)
 
@@ -220,7 +190,7 @@ def test_an_unknown_model_camera_is_one_line_and_exit_2(renderer_works, tmp_path
 def test_hqp_view_without_a_display_says_so_and_exits_2(monkeypatch, capsys, tmp_path):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    assert cli_main(["view", str(without_events(PAPER, tmp_path))]) == 2
+    assert cli_main(["view", paper(tmp_path)]) == 2
     err = one_error_line(capsys)
     assert "no display (DISPLAY and WAYLAND_DISPLAY are unset)" in err
 
@@ -229,7 +199,7 @@ def test_hqp_view_with_a_display_it_cannot_open_exits_2(monkeypatch, capsys, tmp
     pytest.importorskip("glfw")
     monkeypatch.setenv("DISPLAY", ":97")  # (no X server there)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    assert cli_main(["view", str(without_events(PAPER, tmp_path))]) == 2
+    assert cli_main(["view", paper(tmp_path)]) == 2
     assert "GLFW cannot open the display (DISPLAY=:97)" in one_error_line(capsys)
 
 
@@ -249,15 +219,7 @@ def test_an_encoder_that_fails_mid_run_is_one_line_and_exit_2(
             pass
 
     monkeypatch.setattr(render, "_ffmpeg_writer", lambda *args: Failing())
-    args = [
-        "run",
-        str(without_events(PAPER, tmp_path)),
-        "--duration",
-        "0.5",
-        "--quiet",
-        "--video",
-        *SMALL,
-    ]
+    args = ["run", paper(tmp_path), "--duration", "0.5", "--quiet", "--video", *SMALL]
     assert cli_main([*args, "--out", str(tmp_path)]) == 2
     err = one_error_line(capsys)
     # (at the next frame, or at the end if the run got there first)
@@ -305,7 +267,7 @@ def test_hqp_view_paces_the_run_and_draws_the_markers(monkeypatch, capsys, tmp_p
     monkeypatch.setattr(mujoco.viewer, "launch_passive", launch)
     monkeypatch.setattr(render.LiveView, "wait", lambda self: None)
     begin = time.perf_counter()
-    assert cli_main(["view", str(without_events(PAPER, tmp_path)), "--duration", "0.25"]) == 0
+    assert cli_main(["view", paper(tmp_path), "--duration", "0.25"]) == 0
     assert time.perf_counter() - begin >= 0.24  # real time
     (viewer,) = viewers
     assert viewer.closed
@@ -325,7 +287,7 @@ def test_closing_the_viewer_stops_the_run(monkeypatch, capsys, tmp_path):
         mujoco.viewer, "launch_passive", lambda model, data, **kwargs: FakeViewer(model, 3)
     )
     monkeypatch.setattr(render.LiveView, "wait", lambda self: None)
-    assert cli_main(["view", str(without_events(PAPER, tmp_path)), "--duration", "5"]) == 0
+    assert cli_main(["view", paper(tmp_path), "--duration", "5"]) == 0
     assert "hqp view: interrupted at t = 0.0" in capsys.readouterr().out
 
 
