@@ -22,6 +22,10 @@
 # and the posture give up. The momentum observer is faster than paper_improved's (500 /s
 # against 200 /s: its discrete pole at 0.5 per 1 ms tick) because a collision on link 5, next
 # to the wrist, reaches the RCM within the observer's lag (README, "Robustness sweep").
+#
+# Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
+# docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
+# friction 1 N m per joint, the payload 20 % off; w_max = 224 rad/s, zeta >= 1.
 name: lateral
 description: >
   paper_improved's stack with joint limits; insertion, then a 2 cm circle at depth with a
@@ -41,6 +45,7 @@ robot:
     tip: [0.0, 0.5, 0.1]      # at the trocar
     axis: [0.0, 0.7071, -0.7071]   # the paper's insertion direction
     seed_deg: [-29.7, 56.4, 75.4, 100.7, -91.5, 65.8, 0.0]   # the elbow posture (see above)
+  payload: {mass: 1.0, com: [0.0, 0.0, 0.05]}   # [kg], [m]: instrument and drive on the flange
 
 scene:
   trocar: [0.0, 0.5, 0.1]
@@ -59,19 +64,27 @@ controller:
     joint_damping: 0.5        # the joints' viscous friction, identified and compensated
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
-    observer_gain: 500.0      # [1/s] (paper_improved: 200, see above)
-    estimator: observer       # the momentum observer: q̇, the model and the commanded torque
+    observer_gain: 1000.0     # [1/s] (was 500, see above): 1/dt, the discrete pole at 0
+    estimator: observer       # the momentum observer: q̇, the model and the applied torque
+    observer_torque: reported # the torque the drives report having applied (FRI)
   stack:
     - name: rcm
       type: rcm
       formulation: vector
-      stiffness: 500.0        # K_R [N/m], the paper's
-      damping: 50.0           # D_R [N s/m], the paper's
+      # Lambda 0.49-1.35 kg (0.8 / 1.2 kg payload): D_R <= 224 x 0.494 = 111 -> 110; K_R <=
+      # 110^2 / (4 x 1.35) = 2240 (zeta = 1 in the heaviest direction)
+      stiffness: 2200.0       # K_R [N/m] (was 500, the paper's)
+      damping: 110.0          # D_R [N s/m] (was 50, the paper's)
     - name: tool_tip
       type: cartesian_impedance
       frame: tool_tip
       stiffness: 5000.0       # [N/m], the iiwa's Cartesian impedance limit
-      damping: 1500.0         # [N s/m]
+      # across the shaft critically damped where the insertion's lateral error peaks (1.14 s,
+      # Lambda 340 kg): 2 sqrt(5000 x 340) = 2606 -> 2650. Along it (Lambda 4.8-6.1 kg) what
+      # the rate bound leaves: the circle tilts the shaft up to 16 deg from the insertion's
+      # direction a, so part of the lateral damping acts along it; D = 550 a a^T + 2650 (I -
+      # a a^T) keeps the largest rate over the run at 224 rad/s (1500 alone: 310 rad/s).
+      damping: [[2650.0, 0.0, 0.0], [0.0, 1600.0, 1050.0], [0.0, 1050.0, 1600.0]]   # [N s/m]
       reference:
         type: sequence
         segments:
@@ -96,7 +109,9 @@ controller:
       damping_ratio: 20.0     # [1/s]: D_jj = 20 M_jj
     - name: posture
       type: joint_compliance
-      stiffness: 100.0
+      # as paper_improved: the roll (A7, Lambda 0.0104 kg m^2) critically damped by d_j = 30:
+      # K_A7 <= 30^2 x 0.0104 / 4 = 2.35 (100 leaves it no phase margin at 3.5 ms)
+      stiffness: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 2.3]   # [N m/rad] (A7 was 100)
       damping_ratio: 30.0
       reference:
         type: latch

@@ -15,6 +15,11 @@
 # eigenvalues, in the null space of the levels above), Panda over iiwa: RCM x1.24, tool tip
 # x0.79, posture x0.60 (docs/panda_study.py computes them; README, "A second robot").
 # d_j stays 30 1/s: D_j = d_j M scales with the inertia already.
+#
+# Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
+# docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
+# friction 1 N m per joint, the payload 20 % off; w_max = 224 rad/s, zeta >= 1. The Lambda are
+# the Panda's own along this run, with the payload.
 name: panda_rcm
 description: >
   paper_improved's stack (RCM > tool tip > joint compliance, observer, joint limits) on a Franka
@@ -31,6 +36,7 @@ robot:
     tip: [0.5, 0.0, 0.15]     # at the trocar
     axis: [-0.5, 0.0, -0.8660254037844386]   # down and back toward the robot, 30 deg off vertical
     seed_deg: [0.0, 25.0, 0.0, -97.0, 0.0, 90.0, 45.0]
+  payload: {mass: 1.0, com: [0.0, 0.0, 0.05]}   # [kg], [m]: instrument and drive on the flange
 
 scene:
   trocar: [0.5, 0.0, 0.15]
@@ -47,19 +53,26 @@ controller:
     joint_damping: 0.5        # the joints' viscous friction, identified and compensated
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
-    observer_gain: 200.0      # [1/s], paper_improved's
+    observer_gain: 1000.0     # [1/s] (was 200): 1/dt, the observer's discrete pole at 0
     estimator: observer
+    observer_torque: reported # the torque libfranka reports having applied
   stack:
     - name: rcm
       type: rcm
       formulation: vector
-      stiffness: 620.0        # K_R [N/m]: paper_improved's 500 x 1.24
-      damping: 62.0           # D_R [N s/m]: 50 x 1.24
+      # Lambda 0.59-1.27 kg (0.8 / 1.2 kg payload): D_R <= 224 x 0.594 = 133 -> 130; K_R <=
+      # 130^2 / (4 x 1.27) = 3319 (zeta = 1 in the heaviest direction)
+      stiffness: 3300.0       # K_R [N/m] (was 620: paper_improved's 500 x 1.24)
+      damping: 130.0          # D_R [N s/m] (was 62: 50 x 1.24)
     - name: tool_tip
       type: cartesian_impedance
       frame: tool_tip
       stiffness: 3900.0       # [N/m]: 5000 x 0.79
-      damping: 1180.0         # [N s/m]: 1500 x 0.79
+      # along the shaft Lambda 4.9-5.0 kg: D <= 224 x 4.89 = 1098 -> 1090 (was 1180: 241
+      # rad/s); across it critically damped where the insertion's lateral error peaks (1.08 s,
+      # 460 kg): 2 sqrt(3900 x 460) = 2679 -> 2700. D = 1090 a a^T + 2700 (I - a a^T), a =
+      # (-0.5, 0, -0.866), the insertion's direction
+      damping: [[2297.5, 0.0, -697.2], [0.0, 2700.0, 0.0], [-697.2, 0.0, 1492.5]]   # [N s/m]
       reference:
         type: min_jerk_line   # 7.07 cm along the shaft, as in the paper
         start: [0.5, 0.0, 0.15]
@@ -68,7 +81,9 @@ controller:
         t_end: 2.0
     - name: posture
       type: joint_compliance
-      stiffness: 60.0         # K_j [N m/rad]: 100 x 0.60
+      # K_j 100 x 0.60 on A1-A6; the roll (A7, Lambda 0.0149 kg m^2) critically damped by
+      # d_j = 30: K_A7 <= 30^2 x 0.0149 / 4 = 3.36 (60 leaves it 13 deg of phase margin)
+      stiffness: [60.0, 60.0, 60.0, 60.0, 60.0, 60.0, 3.3]   # [N m/rad] (A7 was 60)
       damping_ratio: 30.0     # d_j [1/s], paper_improved's
       reference:
         type: latch

@@ -6,6 +6,15 @@
 # about 11-17 % of the data sheet (A2 20 N m against 176), with the gravity torque at q0 still
 # inside them (A2 11.4, A4 16.7 N m). The collision is a person leaning on the elbow: k_e =
 # 100 N m/rad pressed 3 cm in, three times the paper's.
+#
+# Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
+# docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
+# friction 1 N m per joint, an unknown 0.2 kg on the flange. No payload here: a 1 kg instrument
+# (paper_improved's) puts 21.3 N m of gravity on A4 at q0, over its derated 20 N m, and the arm
+# cannot hold it (gravity alone reaches the limit at 0.72 kg). Without it the RCM is light
+# (Lambda from 0.21 kg with the tip at the trocar), which leaves it the bandwidth below: under the
+# condition D max is about 1.05 mm and the tip error about 2.2 mm, the target (0.5 mm, 2 mm) is
+# not met (paper_improved's stiffer RCM is unstable on 0.21 kg at 3 ms).
 name: torque_limited
 description: >
   paper_improved with derated joint-torque limits and a heavier collision on link 3: the limits
@@ -36,19 +45,26 @@ controller:
     joint_damping: 0.5
   external_torque:
     compensate_levels: 2
-    observer_gain: 200.0
+    observer_gain: 1000.0     # [1/s] (was 200): 1/dt, the observer's discrete pole at 0
     estimator: observer
+    observer_torque: reported # the torque the drives report having applied (FRI)
   stack:
     - name: rcm
       type: rcm
       formulation: vector
-      stiffness: 500.0
-      damping: 50.0
+      # Lambda 0.21-0.95 kg (no payload / 0.2 kg). D_R <= 224 x 0.214 = 48; K_R <= 48^2 /
+      # (4 x 0.946) = 609 (zeta = 1 in the heaviest direction)
+      stiffness: 600.0        # K_R [N/m] (was 500)
+      damping: 48.0           # D_R [N s/m] (was 50: 233 rad/s on 0.214 kg)
     - name: tool_tip
       type: cartesian_impedance
       frame: tool_tip
-      stiffness: 5000.0
-      damping: 1500.0
+      stiffness: 5000.0       # [N/m], the iiwa's Cartesian impedance limit
+      # along the shaft Lambda 5.7-7.5 kg: D <= 224 x 5.71 = 1281 -> 1280 (was 1500); across it
+      # critically damped where the insertion's lateral error peaks (1.09 s, 343 kg):
+      # 2 sqrt(5000 x 343) = 2618 -> 2650. D = 1280 a a^T + 2650 (I - a a^T), a = (0, 0.7071,
+      # -0.7071), the insertion's direction
+      damping: [[2650.0, 0.0, 0.0], [0.0, 1965.0, 685.0], [0.0, 685.0, 1965.0]]   # [N s/m]
       reference:
         type: min_jerk_line
         start: [0.0, 0.5, 0.1]
@@ -57,7 +73,9 @@ controller:
         t_end: 2.0
     - name: posture
       type: joint_compliance
-      stiffness: 100.0
+      # as paper_improved: the roll (A7, Lambda 0.0103 kg m^2) critically damped by d_j = 30:
+      # K_A7 <= 30^2 x 0.0103 / 4 = 2.3 (100 leaves it no phase margin at 3.5 ms)
+      stiffness: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 2.3]   # [N m/rad] (A7 was 100)
       damping_ratio: 30.0
       reference:
         type: latch

@@ -7,6 +7,11 @@
 # ḧ ≥ −ω² h − 2ω ḣ on the tip's height over the plane, whose rows then bind the levels below);
 # the projector runs it as an equality task while the tip is within 2 mm of the plane (see
 # tasks/fixtures.py). `hqp compare configs/virtual_fixture.yaml` shows both.
+#
+# Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
+# docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
+# friction 1 N m per joint, the payload 20 % off; w_max = 224 rad/s, zeta >= 1. The fixture's
+# own bound (bandwidth 20 rad/s: rate 2 w = 40 rad/s) is far below w_max and stays.
 name: virtual_fixture
 description: >
   RCM (2-D) > tissue plane (inequality) > tool-tip impedance > joint compliance; an insertion
@@ -26,6 +31,7 @@ robot:
     tip: [0.0, 0.5, 0.1]
     axis: [0.0, 0.7071, -0.7071]
     seed_deg: [15.2, 31.9, 50.5, 115.9, -127.3, 49.0, 0.0]
+  payload: {mass: 1.0, com: [0.0, 0.0, 0.05]}   # [kg], [m]: instrument and drive on the flange
 
 scene:
   trocar: [0.0, 0.5, 0.1]
@@ -37,9 +43,13 @@ controller:
     coriolis: true
     joint_damping: 0.5
   external_torque:
-    compensate_levels: 2
-    observer_gain: 200.0
+    compensate_levels: 3      # (was 2) the RCM, the tissue plane and the tool tip: in the cascade
+                              # the plane, an inequality level, adds no equality rows, so 2 kept
+                              # tau_ext out of the RCM alone and the joints' dry friction held
+                              # the tip 3 mm behind its reference in the insertion
+    observer_gain: 1000.0     # [1/s] (was 200): 1/dt, the observer's discrete pole at 0
     estimator: observer
+    observer_torque: reported # the torque the drives report having applied (FRI)
   joint_limits:
     position_margin_deg: 2.0
     velocity_margin: 0.1
@@ -48,8 +58,10 @@ controller:
     - name: rcm
       type: rcm
       formulation: vector
-      stiffness: 500.0
-      damping: 50.0
+      # Lambda 0.50-1.69 kg (0.8 / 1.2 kg payload): D_R <= 224 x 0.496 = 111 -> 110; K_R <=
+      # 110^2 / (4 x 1.69) = 1786 (zeta = 1 in the heaviest direction)
+      stiffness: 1750.0       # K_R [N/m] (was 500)
+      damping: 110.0          # D_R [N s/m] (was 50)
     - name: tissue
       type: plane_fixture
       frame: tool_tip
@@ -62,8 +74,12 @@ controller:
     - name: tool_tip
       type: cartesian_impedance
       frame: tool_tip
-      stiffness: 5000.0
-      damping: 1500.0
+      stiffness: 5000.0       # [N/m], the iiwa's Cartesian impedance limit
+      # along the shaft (Lambda 7.6-9.0 kg) 1500 is within the bound (224 x 7.56 = 1697) and
+      # stays; across it critically damped where the insertion's lateral error peaks (1.03 s,
+      # 298 kg): 2 sqrt(5000 x 298) = 2441 -> 2450. D = 1500 a a^T + 2450 (I - a a^T), a = (0,
+      # 0.7071, -0.7071), the insertion's direction
+      damping: [[2450.0, 0.0, 0.0], [0.0, 1975.0, 475.0], [0.0, 475.0, 1975.0]]   # [N s/m]
       reference:
         type: min_jerk_waypoints
         points:                            # along the shaft from the trocar
@@ -73,7 +89,9 @@ controller:
         times: [0.0, 2.0, 3.5]
     - name: posture
       type: joint_compliance
-      stiffness: 100.0
+      # as paper_improved: the roll (A7, Lambda 0.0104 kg m^2) critically damped by d_j = 30:
+      # K_A7 <= 30^2 x 0.0104 / 4 = 2.35 (100 leaves it no phase margin at 3.5 ms)
+      stiffness: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 2.3]   # [N m/rad] (A7 was 100)
       damping_ratio: 30.0
       reference:
         type: latch
