@@ -25,6 +25,19 @@ def without_events(config: Path, folder: Path) -> Path:
     return path
 
 
+def reported_torque(controller: hqp.Controller) -> np.ndarray | None:
+    """The ``tau_applied`` that ``hqp.run``'s loop passes ``controller`` without a link, for a
+    tick called by hand: the torque the drives held over the last period, which is its previous
+    command (zeros before its first tick, or after a reset), where its momentum observer
+    integrates the torque the drives report (``observer_torque: reported``); else None. With it
+    such an observer computes what the commanded one does (tests/test_observer_torque.py)."""
+    external = controller.external
+    if external is None or not external.needs_reported_torque:
+        return None
+    last = controller.last
+    return np.zeros(controller.state.n) if last is None else last.tau_c.copy()
+
+
 def interrupt_plant_at(monkeypatch, step_number: int) -> None:
     """Make the plant's ``step_number``-th step raise KeyboardInterrupt (as Ctrl-C would)."""
     from hqp.sim import Plant

@@ -11,8 +11,12 @@ import math
 import subprocess
 import sys
 
+import pytest
 import qpsolvers
+import yaml
 from conftest import CONFIGS, ROOT
+
+from hqp.errors import StateError
 
 LEVELS = (1, 3)
 JOINTS = (7, 14)
@@ -119,16 +123,42 @@ def test_bench_writes_well_formed_output(tmp_path):
             assert float(row["median_us"]) >= 0.0 and math.isfinite(float(row["median_us"]))
 
 
+def _commanded(config: str, folder) -> str:
+    """A copy of ``config`` whose observer integrates the commanded torque: the bench replays
+    recorded states without the torque the drives report (see the next test)."""
+    data = yaml.safe_load((CONFIGS / config).read_text())
+    data["controller"]["external_torque"]["observer_torque"] = "commanded"
+    path = folder / f"commanded_{config}"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
 def test_bench_of_a_stack_with_joint_limits_skips_only_the_shootout(tmp_path):
     """With joint limits every level QP has inequality rows, which the QP shoot-out does not
     cover: the ticks and the scaling are still measured, and the report says why."""
     from hqp.bench import BenchOptions, run_benchmark
 
     options = BenchOptions(
-        config=str(CONFIGS / "lateral.yaml"), out=str(tmp_path), ticks=20, warmup=5,
+        config=_commanded("lateral.yaml", tmp_path), out=str(tmp_path), ticks=20, warmup=5,
         scaling_ticks=10, levels=(1,), joints=(7,), plots=False,
     )  # fmt: skip
     record = run_benchmark(options)
     assert record["qp"]["skipped"].startswith("no level QP with only a box")
     assert record["fastest_correct_backend"] is None
     assert record["cascade_tick_us_median"] > 0 and record["projector_tick_us_median"] > 0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=StateError,
+    reason="the bench's replay (hqp/bench/ticks.py) records and passes no tau_applied, which an "
+    "observer on the reported torque (observer_torque: reported, the retuned files) requires",
+)
+def test_bench_of_a_stack_whose_observer_integrates_the_reported_torque(tmp_path):
+    from hqp.bench import BenchOptions, run_benchmark
+
+    options = BenchOptions(
+        config=str(CONFIGS / "lateral.yaml"), out=str(tmp_path), ticks=20, warmup=5,
+        scaling_ticks=10, levels=(1,), joints=(7,), plots=False,
+    )  # fmt: skip
+    assert run_benchmark(options)["projector_tick_us_median"] > 0

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 import qpsolvers
-from conftest import random_configuration
+from conftest import random_configuration, reported_torque
 
 import hqp
 from hqp.cascade import PIN_FACTOR, CascadeQPSolver
@@ -617,7 +617,11 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
         controller.solver.active_set = False
         rng = np.random.default_rng(3)
         samples = states("random", robot, scenario, rng, 12)
-        return [controller.compute(t, q, v, np.zeros(robot.nq)) for t, q, v in samples]
+        # (the observer integrates the torque the drives report: as in a run, the last command)
+        return [
+            controller.compute(t, q, v, np.zeros(robot.nq), reported_torque(controller))
+            for t, q, v in samples
+        ]
 
     checked = run()
     monkeypatch.setattr(cascade, "FIRST_CHUNKS", 10**6)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import CONFIGS
+from conftest import CONFIGS, reported_torque
 
 import hqp
 from hqp.build import build_controller, build_robot, initial_state
@@ -170,8 +170,9 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
         q = rng.uniform(robot.q_lower, robot.q_upper)
         qdot = rng.uniform(-1.0, 1.0, robot.nq) * robot.velocity_limits
         tau_ext = rng.normal(scale=5.0, size=robot.nq)  # [N m] (read by a sensor estimator)
-        a = python.compute(float(t), q, qdot, tau_ext)
-        b = compiled.compute(float(t), q, qdot, tau_ext)
+        # (an observer on the reported torque: each backend's own last command, as in a run)
+        a = python.compute(float(t), q, qdot, tau_ext, reported_torque(python))
+        b = compiled.compute(float(t), q, qdot, tau_ext, reported_torque(compiled))
         pairs = [(a.tau_c, b.tau_c), (a.tau, b.tau), (a.h, b.h)]
         # each level's torque N_i g_i relative to its own g_i = J_iᵀ F_i: where the levels above
         # leave a level (almost) no freedom, N_i g_i is a small difference of large numbers
@@ -237,8 +238,8 @@ def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
         q = rng.uniform(robot.q_lower, robot.q_upper)
         qdot = rng.uniform(-1.0, 1.0, robot.nq) * robot.velocity_limits
         tau_ext = rng.normal(scale=5.0, size=robot.nq)
-        a = python.compute(float(t), q, qdot, tau_ext)
-        b = compiled.compute(float(t), q, qdot, tau_ext)
+        a = python.compute(float(t), q, qdot, tau_ext, reported_torque(python))
+        b = compiled.compute(float(t), q, qdot, tau_ext, reported_torque(compiled))
         if not (a.solution.solved and b.solution.solved):
             differing += a.solution.status != b.solution.status
             continue

@@ -12,7 +12,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import CONFIGS, ROOT, random_configuration
+from conftest import CONFIGS, ROOT, random_configuration, reported_torque
 
 import hqp
 import hqp.linalg
@@ -112,9 +112,10 @@ def _count_calls(monkeypatch, owner, name: str) -> dict:
 
 @pytest.mark.parametrize("solver", list(SOLVERS))
 def test_each_quantity_is_computed_once_per_tick(monkeypatch, solver):
-    """paper_improved: 3 levels and the external compensation of the top 2. Per tick: one
-    Pinocchio pass, one measurement check, one row basis per level below the top (the
-    compensation shares the solver's), one Dynamics."""
+    """paper_improved: 3 levels and the external compensation of the top 2 (its observer on the
+    reported torque, given as a run gives it). Per tick: one Pinocchio pass, one measurement
+    check, one row basis per level below the top (the compensation shares the solver's), one
+    Dynamics."""
     scenario = hqp.load_scenario(CONFIGS / "paper_improved.yaml")
     controller = hqp.build_controller(scenario, solver, backend="python")
     q0, v0 = hqp.initial_state(scenario)
@@ -127,7 +128,7 @@ def test_each_quantity_is_computed_once_per_tick(monkeypatch, solver):
     }
     ticks = 5
     for k in range(ticks):
-        controller.compute(0.001 * k, q0 + 1e-4 * k, v0 + 1e-3)
+        controller.compute(0.001 * k, q0 + 1e-4 * k, v0 + 1e-3, None, reported_torque(controller))
     per_tick = {name: c["n"] / ticks for name, c in counts.items()}
     assert per_tick == {"pinocchio": 1, "row_basis": 2, "check": 1, "validated": 0, "dynamics": 1}
 

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIGS, ROOT, interrupt_plant_at
+from conftest import CONFIGS, ROOT, interrupt_plant_at, reported_torque
 
 import hqp
 from hqp.cli import main as cli_main
@@ -115,10 +115,15 @@ def test_a_refused_tick_leaves_the_controller_as_it_was(paper_scenario):
 
 
 def test_external_torque_controller_needs_a_finite_measured_torque():
-    """With the ``sensor`` estimate the controller needs τ_ext; the observer does not."""
+    """With the ``sensor`` estimate the controller needs τ_ext; the observer does not (on the
+    reported torque it needs that instead: tests/test_observer_torque.py)."""
     q = np.deg2rad(IMPROVED["robot"]["q0_deg"])
-    observer = hqp.build_controller(scenario(IMPROVED))
+    commanded = scenario(IMPROVED, controller__external_torque__observer_torque="commanded")
+    observer = hqp.build_controller(commanded)
     assert np.all(np.isfinite(observer(0.0, q, np.zeros(7))))
+    reported = hqp.build_controller(scenario(IMPROVED))  # (as shipped)
+    assert reported.external is not None and reported.external.needs_reported_torque
+    assert np.all(np.isfinite(reported(0.0, q, np.zeros(7), None, np.zeros(7))))
     c = hqp.build_controller(scenario(IMPROVED, controller__external_torque__estimator="sensor"))
     with pytest.raises(hqp.ControllerError, match="pass tau_ext"):
         c(0.0, q, np.zeros(7))
@@ -214,7 +219,7 @@ def test_singular_configurations_give_finite_torques_within_limits(case, base, s
     q = np.deg2rad(_singular_cases()[case])
     rng = np.random.default_rng(0)
     for v in (np.zeros(7), rng.normal(scale=0.3, size=7)):
-        out = c.compute(1.0, q, v, np.zeros(7) if c.external else None)
+        out = c.compute(1.0, q, v, np.zeros(7) if c.external else None, reported_torque(c))
         assert np.all(np.isfinite(out.tau_c)) and np.all(np.isfinite(out.tau))
         assert np.all(out.tau_c >= c.limits.lower) and np.all(out.tau_c <= c.limits.upper)
         M_inv = c.state.M_inv
@@ -285,7 +290,7 @@ def test_a_failed_level_qp_is_reported_with_its_status(starved_cascade, no_polis
     failures = 0
     for _ in range(10):
         q = rng.uniform(paper_robot.q_lower + 0.1, paper_robot.q_upper - 0.1)
-        out = c.compute(1.0, q, rng.normal(scale=0.5, size=7), np.zeros(7))
+        out = c.compute(1.0, q, rng.normal(scale=0.5, size=7), np.zeros(7), reported_torque(c))
         assert np.all(np.isfinite(out.tau_c))
         assert np.all(out.tau_c >= c.limits.lower) and np.all(out.tau_c <= c.limits.upper)
         if not out.solution.ok:

@@ -1,5 +1,6 @@
 """Garbage into both backends and both solvers (hypothesis): random sequences of ticks, online
-references and resets, whose inputs are valid or anything else (strings, dicts, None, complex,
+references and resets, whose inputs (the reported torque ``tau_applied`` among them) are valid
+or anything else (strings, dicts, None, complex,
 bool, object and masked arrays, lists of the wrong length, 2-D arrays, int and float32 arrays,
 huge and tiny values, NaN and ±inf in any slot, a non-finite, huge, negative or backwards t).
 
@@ -58,7 +59,8 @@ def _sensor() -> dict:
 
 
 #: the scenarios: the paper's (a latched posture, a min-jerk reference), a virtual fixture with
-#: the observer and the joint limits (an inequality level), the sensed external torque
+#: the observer on the reported torque (which the tick then needs) and the joint limits (an
+#: inequality level), the sensed external torque
 SCENARIOS = {
     "paper": lambda: yaml.safe_load((CONFIGS / "paper.yaml").read_text()),
     "fixture": lambda: yaml.safe_load((CONFIGS / "virtual_fixture.yaml").read_text()),
@@ -128,6 +130,8 @@ def _array(entries):
 
 
 valid_tau_ext = _array([st.floats(-20.0, 20.0)] * N)
+#: [N m] a torque the drives report: within the smallest joint's torque limit (A6, A7: 40 N m)
+valid_tau_applied = _array([st.floats(-40.0, 40.0)] * N)
 valid_point = _array([st.floats(-0.1, 0.1), st.floats(0.45, 0.6), st.floats(0.0, 0.15)])
 
 
@@ -256,12 +260,15 @@ refused_times = st.one_of(
 
 @st.composite
 def compute(draw, garbage_rate: int = 2):
-    """("compute", t, q, qdot, tau_ext): valid, or with one slot garbage, or all of them."""
+    """("compute", t, q, qdot, tau_ext, tau_applied): valid, or with one slot garbage, or all
+    of them (a valid tau_applied is a torque: a tick of the fixture's observer needs one, the
+    others ignore it; None is among the garbage)."""
     slots = {
         "t": (accepted_times, st.one_of(refused_times, accepted_times)),
         "q": (valid_q, garbage(valid_q, N)),
         "qdot": (valid_qdot, garbage(valid_qdot, N)),
         "tau_ext": (weighted((1, st.none()), (1, valid_tau_ext)), garbage(valid_tau_ext, N)),
+        "tau_applied": (valid_tau_applied, garbage(valid_tau_applied, N)),
     }
     choices = [None] * garbage_rate + [*slots, "all"]
     bad = draw(st.sampled_from(choices)) if garbage_rate else None
@@ -371,15 +378,20 @@ def refused_by_type(controller: hqp.Controller, op: tuple) -> type | None:
     None where that does not refuse it (its values still may: MeasurementError, a non-finite
     term)."""
     if op[0] == "compute":
-        _, t, q, qdot, tau_ext = op
+        _, t, q, qdot, *torques = op
         external = controller.external
-        needs = external is not None and external.needs_measurement
+        needs = [
+            external is not None and external.needs_measurement,  # tau_ext
+            external is not None and external.needs_reported_torque,  # tau_applied
+        ]
         if (
             bad_time(t)
             or not_real_numbers(q, N)
             or not_real_numbers(qdot, N)
-            or (tau_ext is None and needs)
-            or (tau_ext is not None and (not_real_numbers(tau_ext, N) or not finite(tau_ext)))
+            or any(
+                (need if x is None else not_real_numbers(x, N) or not finite(x))
+                for x, need in zip(torques, needs, strict=True)
+            )
         ):
             return StateError
         return None
@@ -470,12 +482,14 @@ def test_every_kind_of_garbage_in_every_argument(scenario, solver):
     ticks (``run`` checks each call as above): every kind is met, whatever hypothesis draws."""
     controllers = rig(scenario, solver)
     q, qdot = hqp.initial_state(_scenario(scenario))
-    tau_ext = np.linspace(-5.0, 5.0, N)
-    ticks = [("compute", 0.5, q, qdot, tau_ext), ("compute", 0.501, q + 1e-4, qdot, tau_ext)]
-    bad = [("compute", t, q, qdot, tau_ext) for t in [*ACCEPTED_TIMES, *REFUSED_TIMES]]
-    bad += [("compute", 0.5, x, qdot, tau_ext) for x in _every_kind(q)]
-    bad += [("compute", 0.5, q, x, tau_ext) for x in _every_kind(qdot)]
-    bad += [("compute", 0.5, q, qdot, x) for x in [None, *_every_kind(tau_ext)]]
+    tau_ext, applied = np.linspace(-5.0, 5.0, N), np.linspace(-10.0, 10.0, N)
+    ticks = [("compute", 0.5, q, qdot, tau_ext, applied),
+             ("compute", 0.501, q + 1e-4, qdot, tau_ext, applied)]  # fmt: skip
+    bad = [("compute", t, q, qdot, tau_ext, applied) for t in [*ACCEPTED_TIMES, *REFUSED_TIMES]]
+    bad += [("compute", 0.5, x, qdot, tau_ext, applied) for x in _every_kind(q)]
+    bad += [("compute", 0.5, q, x, tau_ext, applied) for x in _every_kind(qdot)]
+    bad += [("compute", 0.5, q, qdot, x, applied) for x in [None, *_every_kind(tau_ext)]]
+    bad += [("compute", 0.5, q, qdot, tau_ext, x) for x in [None, *_every_kind(applied)]]
     point = np.array([0.0, 0.52, 0.08])
     for x in [*_every_kind(point), [1e300, 0.0, 0.0], [0.0, 1e308, 0.0]]:
         bad += [("set_reference", "tool_tip", x, None, None)]

@@ -39,7 +39,10 @@ def _shortened(name: str, **controller) -> hqp.Scenario:
 
 
 def reference_run(scenario: hqp.Scenario) -> dict[str, np.ndarray]:
-    """The closed loop, one physics step at a time, every quantity copied when measured."""
+    """The closed loop, one physics step at a time, every quantity copied when measured. An
+    observer on the reported torque (``observer_torque: reported``) gets, with tick k's
+    measurement, the torque the plant held over the period before it: without a link, tick
+    k − 1's command (zeros at tick 0), as ``hqp.run._loop`` passes it."""
     sim = scenario.simulation
     robot = hqp.build_robot(scenario.robot)
     plant = Plant(scenario, robot)
@@ -54,6 +57,9 @@ def reference_run(scenario: hqp.Scenario) -> dict[str, np.ndarray]:
     rows.update(tooltip=[], rcm_distance=[], clipped=[], iterations=[], solver_ok=[])
     for name in controller.task_names:
         rows[f"value_{name}"] = []
+    external = controller.external
+    reported = external is not None and external.needs_reported_torque
+    held = np.zeros(robot.nq)  # [N m] what the drives applied over the last period
     for k in range(round(DURATION / sim.control_period)):
         t = k * sim.control_period
         q, v = d.qpos[plant.qpos_adr].copy(), d.qvel[plant.dof_adr].copy()
@@ -73,7 +79,10 @@ def reference_run(scenario: hqp.Scenario) -> dict[str, np.ndarray]:
         if rng is not None:
             q_seen = q + rng.normal(0.0, math.radians(noise.q_std_deg), q.size)
             v_seen = v + rng.normal(0.0, math.radians(noise.qdot_std_deg_s), v.size)
-        out = controller.compute(t, q_seen, v_seen, tau_ext if controller.external else None)
+        if reported:
+            out = controller.compute(t, q_seen, v_seen, tau_ext, held.copy())
+        else:
+            out = controller.compute(t, q_seen, v_seen, tau_ext if external else None)
         tip, flange_position = d.site_xpos[plant.tool_tip_site].copy(), d.site_xpos[flange].copy()
         for key, value in (("q", q), ("qdot", v), ("tau_c", out.tau_c), ("tau", out.tau)):
             rows[key].append(np.array(value))
@@ -86,6 +95,7 @@ def reference_run(scenario: hqp.Scenario) -> dict[str, np.ndarray]:
         for name, term in zip(controller.task_names, out.terms, strict=True):
             rows[f"value_{name}"].append(term.value.copy())
         d.ctrl[plant.robot_actuators] = out.tau_c
+        held = np.array(out.tau_c)
         for j in range(sim.substeps):
             plant.drive_obstacles(t + j * sim.timestep)
             mujoco.mj_step(m, d)

@@ -12,7 +12,7 @@ import re
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIGS
+from conftest import CONFIGS, reported_torque
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -166,7 +166,8 @@ def test_random_states_give_finite_torques_within_limits(
 ):
     c, robot = controllers[(name, solver, backend)]
     q, v, t = to_state(robot, state)
-    out = c.compute(t, q, v, np.asarray(tau_ext) if c.external else None)
+    # (an observer on the reported torque gets the last command: the examples are one sequence)
+    out = c.compute(t, q, v, np.asarray(tau_ext) if c.external else None, reported_torque(c))
     assert np.all(np.isfinite(out.tau_c)) and np.all(np.isfinite(out.tau))
     assert np.all(out.tau_c >= c.limits.lower) and np.all(out.tau_c <= c.limits.upper)
     for term in out.terms:

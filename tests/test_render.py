@@ -97,7 +97,7 @@ def test_the_markers_are_in_the_scene(renderer_works):
     plant = Plant(scenario, robot)
     plant.reset(*hqp.initial_state(scenario))
     controller = hqp.build_controller(scenario, None, robot)
-    out = controller.compute(0.0, plant.q, plant.qdot)
+    out = controller.compute(0.0, plant.q, plant.qdot, None, np.zeros(7))  # (tau_applied: tick 0)
     markers = render.Markers(plant, controller, scenario, 5.0)
     scene = mujoco.MjvScene(plant.model, maxgeom=1000)
     markers.add(scene, out)
