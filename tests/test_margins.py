@@ -23,10 +23,12 @@ from hqp.margins import (
 )
 
 IMPROVED = CONFIGS / "paper_improved.yaml"
-#: cheap settings: 0.5 s runs without the collision, coarse tolerances (10 runs, ~0.5 s)
+#: cheap settings: 0.5 s runs without the collision, coarse tolerances (16 runs, ~1 s); the
+#: ranges wide enough that the latency and both payload searches end inside them (the retuned
+#: paper_improved: 7 periods, 8 fail; 15.3 kg heavier, 15.6 kg fails; 0.4 kg lighter)
 CHEAP = MarginOptions(
-    d_max_m=0.5e-3, tip_error_m=1e-3, latency_max=6, loss_max=0.6, loss_tolerance=0.1,
-    payload_max_kg=2.0, payload_tolerance_kg=0.5, seed=3,
+    d_max_m=0.5e-3, tip_error_m=1e-3, latency_max=12, loss_max=0.6, loss_tolerance=0.1,
+    payload_max_kg=20.0, payload_tolerance_kg=0.5, seed=3,
 )  # fmt: skip
 DURATION = 0.5  # [s]
 
@@ -132,7 +134,7 @@ def test_the_same_seed_gives_the_same_margins(cheap_scenario, serial):
     assert _without_timing(again.record) == _without_timing(serial.record)
     r = serial.record
     assert r["nominal_passes"] and r["seed"] == 3 and r["burst"] == 3
-    assert r["latency_margin_periods"] == 2 and r["latency_margin_ms"] == 2.0
+    assert r["latency_margin_periods"] == 7 and r["latency_margin_ms"] == 7.0
     assert r["payload_margin_kg"] == min(r["payload_margin_heavier_kg"],
                                          r["payload_margin_lighter_kg"])  # fmt: skip
     for key in ("command_latency", "payload_error_positive", "payload_error_negative"):
@@ -199,16 +201,16 @@ def _cheap_file(tmp_path):
 def test_cli_margins_writes_and_prints_them(tmp_path, capsys):
     out = tmp_path / "m"
     args = ["margins", str(_cheap_file(tmp_path)), "--out", str(out), "--duration", "0.5",
-            "--d-max-mm", "0.5", "--tip-error-mm", "1", "--workers", "1", "--latency-max", "4",
+            "--d-max-mm", "0.5", "--tip-error-mm", "1", "--workers", "1", "--latency-max", "8",
             "--loss-max", "0.3", "--loss-tol", "0.15", "--payload-max", "1", "--payload-tol",
             "0.5", "--quiet"]  # fmt: skip
     assert cli_main(args) == 0
     printed = capsys.readouterr().out
-    assert "command latency:      2 ms (3 ms fails)" in printed
+    assert "command latency:      7 ms (8 ms fails)" in printed
     assert "packet loss:          >= 30 % (the range's end passes)" in printed
     assert "packet_loss_margin >= 0.3" in printed
     assert "wrote " in printed and (out / "margins.png").exists()
-    assert json.loads((out / "margins.json").read_text())["latency_margin_ms"] == 2.0
+    assert json.loads((out / "margins.json").read_text())["latency_margin_ms"] == 7.0
 
 
 @pytest.mark.parametrize(

@@ -45,16 +45,19 @@ def test_without_a_link_the_reported_torque_is_the_commanded_one(backend):
 
 def test_with_3_ms_of_latency_the_reported_torque_keeps_the_rcm():
     """paper_improved.yaml with its command 3 periods late: the observer on its own command
-    feeds the link's delay back (the RCM error grows to several mm); on the reported torque the
-    RCM error stays within 1 mm, through the collision."""
+    feeds the link's delay back: at the file's K_O = 1/dt the loop is unstable (the arm stops
+    within 0.1 s, the RCM error over 2 mm by then; with the earlier K_O = 200 and the paper's
+    RCM gains it ran, to 7.7 mm). On the reported torque the RCM error stays within the
+    retuning's 0.5 mm, through the collision."""
     link = {"command_latency": 3}
     commanded, reported = (
         simulate(_scenario(kind, link=link)) for kind in ("commanded", "reported")
     )
-    assert commanded.stable and reported.stable
-    assert commanded.summary["rcm_distance_max_m"] > 5e-3
-    assert reported.summary["rcm_distance_max_m"] < 1e-3
-    assert reported.summary["rcm_distance_max_collision_m"] < 1e-3
+    assert not commanded.stable and commanded.summary["simulated_s"] < 0.1
+    assert commanded.summary["rcm_distance_max_m"] > 2e-3
+    assert reported.stable
+    assert reported.summary["rcm_distance_max_m"] < 0.5e-3
+    assert reported.summary["rcm_distance_max_collision_m"] < 0.5e-3
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

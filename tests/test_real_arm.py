@@ -35,6 +35,12 @@ def improved() -> hqp.Scenario:
     return hqp.load_scenario(IMPROVED)
 
 
+@pytest.fixture(scope="module")
+def bare(improved) -> hqp.Scenario:
+    """paper_improved without its payload (the shipped file carries a 1 kg instrument)."""
+    return _with(improved, robot={"payload": None})
+
+
 def _with(scenario: hqp.Scenario, *, robot=None, **simulation) -> hqp.Scenario:
     """``scenario`` with entries of ``simulation`` (and ``robot``) replaced, validated."""
     data = scenario.model_dump()
@@ -262,7 +268,10 @@ def test_coulomb_friction_is_the_plants_only(improved):
     b = hqp.build_controller(improved, backend="python")
     q, v = hqp.initial_state(improved)
     v = v + 0.1
-    np.testing.assert_array_equal(a.compute(0.0, q, v).tau_c, b.compute(0.0, q, v).tau_c)
+    zeros = np.zeros(7)  # (tau_applied at the first tick)
+    np.testing.assert_array_equal(
+        a.compute(0.0, q, v, None, zeros).tau_c, b.compute(0.0, q, v, None, zeros).tau_c
+    )
     run = simulate(scenario, duration=0.05)
     assert run.summary["plant_coulomb_friction_nm"] == [1.0] * 7
     assert run.summary["plant_coulomb_friction_from"] == "scenario"
@@ -290,7 +299,7 @@ def _bias(plant: Plant, q: np.ndarray) -> np.ndarray:
     return d.qfrc_bias[plant.dof_adr].copy()
 
 
-def test_a_payload_error_changes_the_plants_gravity_by_m_g_lever_arm(improved):
+def test_a_payload_error_changes_the_plants_gravity_by_m_g_lever_arm(improved, bare):
     nominal = _with(improved, robot={"payload": PAYLOAD_ENTRY})
     error = _with(nominal, plant={"payload_error": {"mass": 0.16, "com": [0.0, 0.0, 0.0]}})
     robot = hqp.build_robot(nominal.robot)
@@ -301,42 +310,50 @@ def test_a_payload_error_changes_the_plants_gravity_by_m_g_lever_arm(improved):
     assert np.abs(expected).max() > 0.1  # [N m] (a posture with lever arms)
     np.testing.assert_allclose(_bias(heavier, q) - _bias(known, q), expected, rtol=0, atol=1e-12)
     # the whole payload is m g lever arm too, and the plant without one carries none
-    bare = Plant(improved, hqp.build_robot(improved.robot))
+    none = Plant(bare, hqp.build_robot(bare.robot))
     np.testing.assert_allclose(
-        _bias(known, q) - _bias(bare, q), _payload_gravity(known, q, 0.8, PAYLOAD_ENTRY["com"]),
+        _bias(known, q) - _bias(none, q), _payload_gravity(known, q, 0.8, PAYLOAD_ENTRY["com"]),
         rtol=0, atol=1e-12,
     )  # fmt: skip
 
 
-def test_the_controller_knows_the_nominal_payload_on_both_backends(improved):
+def test_the_controller_knows_the_nominal_payload_on_both_backends(improved, bare):
     """ĥ (gravity compensation) holds robot.payload's gravity, in the Python and the compiled
     tick alike, and not the plant's error."""
     nominal = _with(improved, robot={"payload": PAYLOAD_ENTRY})
     error = _with(nominal, plant={"payload_error": {"mass": 0.5}})
     q, v = hqp.initial_state(improved)
     h = {}
-    for name, scenario in (("bare", improved), ("nominal", nominal), ("error", error)):
+    for name, scenario in (("bare", bare), ("nominal", nominal), ("error", error)):
         for backend in ("python", "compiled"):
-            out = hqp.build_controller(scenario, backend=backend).compute(0.0, q, v)
+            controller = hqp.build_controller(scenario, backend=backend)
+            out = controller.compute(0.0, q, v, None, np.zeros(7))  # (tau_applied: tick 0)
             h[name, backend] = out.h.copy()
-    bare = Plant(improved, hqp.build_robot(improved.robot))
-    added = _payload_gravity(bare, q, 0.8, PAYLOAD_ENTRY["com"])
+    none = Plant(bare, hqp.build_robot(bare.robot))
+    added = _payload_gravity(none, q, 0.8, PAYLOAD_ENTRY["com"])
     for backend in ("python", "compiled"):
         np.testing.assert_allclose(h["nominal", backend] - h["bare", backend], added, atol=1e-9)
         np.testing.assert_array_equal(h["error", backend], h["nominal", backend])
     np.testing.assert_allclose(h["nominal", "compiled"], h["nominal", "python"], atol=1e-10)
 
 
-def test_a_payload_the_controller_does_not_know_and_a_negative_mass(improved):
-    unknown = _with(improved, plant={"payload_error": {"mass": 0.3, "com": [0.0, 0.0, 0.05]}})
+def test_a_payload_the_controller_does_not_know_and_a_negative_mass(improved, bare):
+    unknown = _with(bare, plant={"payload_error": {"mass": 0.3, "com": [0.0, 0.0, 0.05]}})
     plant = Plant(unknown, hqp.build_robot(unknown.robot))
     assert plant.model.body(PAYLOAD).mass[0] == pytest.approx(0.3)
     assert hqp.build_robot(unknown.robot).payload is None
     with pytest.raises(hqp.ConfigError) as info:
-        _with(improved, plant={"payload_error": {"mass": -0.1}})
+        _with(bare, plant={"payload_error": {"mass": -0.1}})
     (problem,) = info.value.problems
     assert problem[0] == "simulation.plant.payload_error.mass"
     assert "negative mass: no robot.payload + -0.1 kg = -0.1 kg" in problem[1]
+    # the shipped file's 1 kg: lighter by up to all of it, not more
+    lighter = _with(improved, plant={"payload_error": {"mass": -1.0}})
+    assert Plant(lighter, hqp.build_robot(lighter.robot)).model.body(PAYLOAD).mass[0] == 0.0
+    with pytest.raises(hqp.ConfigError) as info:
+        _with(improved, plant={"payload_error": {"mass": -1.1}})
+    (problem,) = info.value.problems
+    assert "negative mass: robot.payload.mass 1 kg + -1.1 kg = -0.1 kg" in problem[1]
     with pytest.raises(hqp.ConfigError, match=r"robot\.payload\.mass: Input should be greater"):
         _with(improved, robot={"payload": {"mass": -1.0}})
 
@@ -388,7 +405,9 @@ def test_check_lists_and_run_uses_the_real_arm_settings(tmp_path, capsys):
         "packet loss 5 % in bursts of up to 3 (seed 1), plant Coulomb friction 0.5 N m, plant "
         "payload error +0.16 kg"
     ) in out
-    assert cli_main(["check", str(IMPROVED)]) == 0
+    assert cli_main(["check", str(IMPROVED)]) == 0  # (as shipped: its payload, nothing else)
+    assert capsys.readouterr().out.endswith("; real arm: payload 1 kg at [0, 0, 0.05] m\n")
+    assert cli_main(["check", str(CONFIGS / "paper.yaml")]) == 0
     assert "real arm" not in capsys.readouterr().out
     run = ["run", str(config), "--duration", "0.2", "--out", str(tmp_path / "run"), "--quiet"]
     assert cli_main([*run, "--no-figures"]) == 0

@@ -479,7 +479,10 @@ def test_real_arm_draws_come_after_the_others_and_stay_within_their_ranges(impro
 
 
 def test_a_real_arm_draw_without_a_payload_varies_no_payload(improved):
-    (variant,) = make_variants(improved, 1, perturbations=Perturbations(payload_error=0.2))
+    data = improved.model_dump()
+    data["robot"]["payload"] = None  # (the shipped file carries 1 kg)
+    bare = hqp.parse_scenario(data, "no payload")
+    (variant,) = make_variants(bare, 1, perturbations=Perturbations(payload_error=0.2))
     assert variant.parameters["payload_error_kg"] == 0.0
     assert variant.scenario.simulation.plant.payload_error.mass == 0.0
     assert not any(key in variant.parameters for key in REAL_ARM_KEYS[:3])

@@ -20,9 +20,14 @@ def limited():
 
 
 def test_limits_bind_and_the_cascade_never_exceeds_them(limited):
+    """The cascade completes the run within the limits; the projector, clipped, does not (with
+    the gains retuned for a real link the clipped torques lose the arm in the collision: A5
+    over twice its velocity limit at 3.39 s)."""
     report, runs = limited
     cascade = report["cascade_qp"]
-    assert cascade["stable"] and report["projector"]["stable"]
+    assert cascade["stable"] and not report["projector"]["stable"]
+    stop = runs["projector"].stop_reason
+    assert stop.startswith("controller stopped at t = 3.") and "joint A5" in stop, stop
     assert cascade["torque_saturation_fraction"] > 0.05  # a significant part of the run
     assert cascade["clipped_fraction"] == 0.0  # τ + ĥ never beyond a limit by more than 1e-9
     assert cascade["solver_failures"] == 0
