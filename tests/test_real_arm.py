@@ -210,12 +210,21 @@ def test_a_joint_sticks_below_its_coulomb_friction_and_breaks_away_above(frictio
     creeps, as MuJoCo's soft friction constraint allows (``_creep``: at most 1.4e-4 rad/s here,
     on A7, whose inverse inertia is the largest; 1,000 times that with MuJoCo's default
     impedance d = 0.9): its speed stays within 1.2 times that creep and it moves less than that
-    creep over the ramp's time. It moves (|q̇| > 1e-3 rad/s) once the torque exceeds the friction, by
-    at most 5 %: from there the excess accelerates it, (τ - F)/I."""
+    creep over the ramp's time. It moves (|q̇| > v_m = 1e-3 rad/s) once the torque exceeds the
+    friction: from there the excess r s (r the ramp's rate, s the time since it passed F)
+    accelerates it at r s / I, so that |q̇| = r s² / (2 I) reaches v_m at an excess of
+    sqrt(2 I r v_m), I the joint's own inertia M_jj (the other joints stick): 0.0279 N m on A1
+    (I = 0.78 kg m² with paper_improved's 1 kg payload at the flange; 0.61 without it), 0.0032
+    N m on A7. The excess measured is within 85 % of that and one step of the ramp above it
+    (the joint already creeps when the torque passes F)."""
     scenario, plant = frictional
     m = plant.model
     plant.reset(*hqp.initial_state(scenario))
     q0 = plant.q
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_forward(m, plant.data)
+    mujoco.mj_fullM(m, plant.data, M)
+    inertia = M[plant.dof_adr[joint], plant.dof_adr[joint]]  # [kg m²] (armature included)
     F, rate, dt = FRICTION[joint], 0.5, m.opt.timestep
     creep = _creep(plant, joint, 0.95 * F)
     assert creep < 2e-4
@@ -231,8 +240,10 @@ def test_a_joint_sticks_below_its_coulomb_friction_and_breaks_away_above(frictio
     below = torque <= 0.95 * F
     assert speed[below].max() <= 1.2 * creep, (speed[below].max(), creep)
     assert moved[below].max() <= creep * 0.95 * F / rate
-    breakaway = torque[np.argmax(speed > 1e-3)]
-    assert F < breakaway <= 1.05 * F, breakaway
+    moving = 1e-3  # [rad/s]
+    breakaway = torque[np.argmax(speed > moving)]
+    excess = math.sqrt(2.0 * inertia * rate * moving)  # [N m]
+    assert F + 0.85 * excess <= breakaway <= F + excess + rate * dt, (breakaway, F, excess)
 
 
 @pytest.mark.parametrize(("joint", "direction"), [(0, 1.0), (0, -1.0), (6, 1.0)])

@@ -171,8 +171,12 @@ def test_joint_compliance_force_and_latch(arm):
     task = JointCompliance(cfg, st)
     M = pin.crba(arm.pin_model, arm.pin_model.createData(), q)
     M = np.triu(M) + np.triu(M, 1).T
-    # before the latch q_d = q: pure damping −d_j M q̇
-    np.testing.assert_allclose(task.compute(st, 1.0).F, -30.0 * M @ v, rtol=1e-12)
+    # before the latch q_d = q: pure damping −d_j M q̇, within 1e-12 of the force's size (an
+    # entry that is a small sum of much larger terms carries their rounding: A5's on the Panda
+    # with its payload, 0.026 of forces up to 120 N m, differs by 3e-14, 1.3e-12 of itself)
+    expected = -30.0 * M @ v
+    scale = 1e-12 * np.abs(expected).max()
+    np.testing.assert_allclose(task.compute(st, 1.0).F, expected, rtol=1e-12, atol=scale)
     np.testing.assert_allclose(task.compute(st, 1.0).J, np.eye(7))
     task.compute(st, 2.7)  # latches q(2.7 s)
     q_later = q + 0.01
