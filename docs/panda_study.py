@@ -52,7 +52,8 @@ def level_inertias(scenario: hqp.Scenario) -> dict:
     q0, _ = initial_state(scenario)
     q = solve_tool_pose(robot.pin_model, target, target - trocar, q0)
     controller = build_controller(scenario, robot=robot, backend="python")
-    out = controller.compute(2.5, q, np.zeros(robot.nq))
+    zeros = np.zeros(robot.nq)  # (q̇ = 0; tau_applied, which a first tick does not integrate)
+    out = controller.compute(2.5, q, zeros, None, zeros)
     M, M_inv = controller.state.M, controller.state.M_inv
     J_rcm, J_tip = out.terms[0].J, out.terms[1].J
     rcm = np.linalg.inv(J_rcm @ M_inv @ J_rcm.T)
@@ -70,13 +71,18 @@ def level_inertias(scenario: hqp.Scenario) -> dict:
 
 
 def scaled_gains(iiwa: dict, panda: dict, stack: list) -> dict:
-    """paper_improved's K and D per level, times the Panda-over-iiwa inertia ratio."""
+    """paper_improved's K and D per level, times the Panda-over-iiwa inertia ratio (a gain
+    given per direction or per joint, a matrix or a list, scaled entry by entry)."""
+
+    def scaled(gain, ratio: float):
+        return (np.asarray(gain, dtype=float) * ratio).tolist()
+
     out = {}
     for task in stack:
         ratio = panda["geometric_mean"][task.name] / iiwa["geometric_mean"][task.name]
-        gains = {"ratio": ratio, "stiffness": task.stiffness * ratio}
+        gains = {"ratio": ratio, "stiffness": scaled(task.stiffness, ratio)}
         if task.type != "joint_compliance":  # (D_j = d_j M scales with M by itself)
-            gains["damping"] = task.damping * ratio
+            gains["damping"] = scaled(task.damping, ratio)
         out[task.name] = gains
     return out
 

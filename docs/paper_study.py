@@ -65,8 +65,9 @@ def windows(log) -> dict:
 
 def rcm_inertia_along(scenario, log) -> dict:
     """The RCM's inertia in the null space of the tool-tip task, Λ_{RCM|N}, along a run, and
-    the share of the RCM's acceleration that the tip task's own torque causes."""
-    controller = hqp.build_controller(scenario)
+    the share of the RCM's acceleration that the tip task's own torque causes. The Python
+    tick: these read its ``RobotState``, which the compiled tick does not update."""
+    controller = hqp.build_controller(scenario, backend="python")
     t_out, lam, omega, zeta, coupling, own = [], [], [], [], [], []
     rcm = next(c for c in scenario.controller.stack if c.type == "rcm")
     for k in range(0, len(log["t"]), 20):
