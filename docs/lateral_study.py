@@ -9,7 +9,7 @@ posture is chosen. Then variants of configs/lateral.yaml, each run with both sol
 shipped; with the joint limits off; with the paper's elbow posture (its q0 as the seed); with
 paper_improved's controller (that seed, the ``torque`` objective, observer gain 200 /s); in the
 paper's placement of the robot (10 cm closer to the trocar, q0 the paper's), with the limits on
-and off and with the ``torque`` objective. Then ``hqp compare`` of configs/virtual_fixture.yaml,
+and off, with the ``torque`` objective, and with both. Then ``hqp compare`` of configs/virtual_fixture.yaml,
 with its figures.
 """
 
@@ -132,6 +132,7 @@ def main() -> int:
     names = [
         "shipped", "limits_off", "paper_seed", "paper_improved_controller", "paper_placement",
         "paper_placement_limits_off", "paper_placement_torque_objective",
+        "paper_placement_limits_off_torque_objective",
     ]  # fmt: skip
     jobs = [(name, solver) for name in names for solver in hqp.SOLVERS]
     with ProcessPoolExecutor(2) as pool:

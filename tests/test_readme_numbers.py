@@ -24,15 +24,23 @@ def _stop(key: str) -> str:
 
 
 def _mm(values: list[float]) -> str:
-    """A range of lengths [m] as the README writes it in mm."""
+    """A range of lengths [m] as the README writes it in mm (one value where both ends round
+    to it)."""
     lo, hi = 1e3 * min(values), 1e3 * max(values)
     dash = "\N{EN DASH}"
-    return f"{lo:.3f}{dash}{hi:.3f} mm" if hi < 1 else f"{lo:.1f}{dash}{hi:.1f} mm"
+    digits = 3 if hi < 1 else 1
+    if f"{lo:.{digits}f}" == f"{hi:.{digits}f}":
+        return f"{hi:.{digits}f} mm"
+    return f"{lo:.{digits}f}{dash}{hi:.{digits}f} mm"
 
 
 def test_the_robot_without_armature_or_friction_stops_where_the_readme_says():
     assert f"stops at {_stop('paper/no_armature_no_friction/6s')}, right after" in README
-    assert f"and no armature, at {_stop('paper_improved/no_armature/6s')} (A7" in README
+    # paper_improved with its retuned A7 posture stiffness runs without the armature
+    no_armature = _variation("paper_improved/no_armature/6s")
+    assert no_armature["stable"]
+    tip = 1e3 * no_armature["tooltip_error_max_m"]
+    assert f"it now completes the 6 s (tip error {tip:.2f} mm)" in README
     assert f"(at {_stop('paper/no_friction/30s')} A1 exceeds twice its velocity" in README
     reason = _variation("paper/no_friction/30s")["stop_reason"]
     assert "joint A1" in reason and "over 2x its velocity limit" in reason
