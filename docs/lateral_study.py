@@ -9,8 +9,8 @@ posture is chosen. Then variants of configs/lateral.yaml, each run with both sol
 shipped; with the joint limits off; with the paper's elbow posture (its q0 as the seed); with
 paper_improved's controller (that seed, the ``torque`` objective, observer gain 200 /s); in the
 paper's placement of the robot (10 cm closer to the trocar, q0 the paper's), with the limits on
-and off, with the ``torque`` objective, and with both. Then ``hqp compare`` of configs/virtual_fixture.yaml,
-with its figures.
+and off, with the ``torque`` objective, and with both. Then ``hqp compare`` of
+configs/virtual_fixture.yaml, with its figures.
 """
 
 from __future__ import annotations
