@@ -79,11 +79,18 @@ def measure(path: Path, count: int, seed: int) -> list[dict]:
             raise SystemExit(f"{path.name}: the cascade does not run compiled here")
         rng = np.random.default_rng(seed)
         tau_ext = np.zeros(robot.nq)
+        # (an observer on the reported torque gets the drives' echo: zeros, as at a first tick)
+        external = controller.external
+        inputs = (
+            (tau_ext, np.zeros(robot.nq))
+            if external and external.needs_reported_torque
+            else (tau_ext,)
+        )
         sequence = list(states(kind, robot, scenario, rng, count))
         tick, call, unsolved = np.empty(count), np.empty(count), 0
         for k, (t, q, v) in enumerate(sequence):
             start = time.perf_counter_ns()
-            out = controller.compute(t, q, v, tau_ext)
+            out = controller.compute(t, q, v, *inputs)
             call[k] = (time.perf_counter_ns() - start) / 1e3
             tick[k] = tick_us(controller)
             unsolved += not out.solution.solved
@@ -92,8 +99,8 @@ def measure(path: Path, count: int, seed: int) -> list[dict]:
             best = np.inf
             for _ in range(5):
                 if k:  # (from the state before it, as in the sequence)
-                    controller.compute(*sequence[k - 1], tau_ext)
-                controller.compute(*sequence[k], tau_ext)
+                    controller.compute(*sequence[k - 1], *inputs)
+                controller.compute(*sequence[k], *inputs)
                 best = min(best, tick_us(controller))
             retimed = max(retimed, best)
         rows.append({

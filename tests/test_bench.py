@@ -16,7 +16,6 @@ import qpsolvers
 import yaml
 from conftest import CONFIGS, ROOT
 
-from hqp.errors import StateError
 
 LEVELS = (1, 3)
 JOINTS = (7, 14)
@@ -148,12 +147,6 @@ def test_bench_of_a_stack_with_joint_limits_skips_only_the_shootout(tmp_path):
     assert record["cascade_tick_us_median"] > 0 and record["projector_tick_us_median"] > 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=StateError,
-    reason="the bench's replay (hqp/bench/ticks.py) records and passes no tau_applied, which an "
-    "observer on the reported torque (observer_torque: reported, the retuned files) requires",
-)
 def test_bench_of_a_stack_whose_observer_integrates_the_reported_torque(tmp_path):
     from hqp.bench import BenchOptions, run_benchmark
 
@@ -162,3 +155,34 @@ def test_bench_of_a_stack_whose_observer_integrates_the_reported_torque(tmp_path
         scaling_ticks=10, levels=(1,), joints=(7,), plots=False,
     )  # fmt: skip
     assert run_benchmark(options)["projector_tick_us_median"] > 0
+
+
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_replay_feeds_the_reported_torque_the_run_loop_fed(backend):
+    """The bench times the ticks of the closed loop: replayed in order from tick 0 with the
+    recorded echo of the applied torque, a fresh controller whose observer integrates it
+    commands what the run commanded; with the echo left out (zeros) it does not."""
+    import numpy as np
+
+    import hqp
+    from hqp.bench.ticks import record_states, replay
+    from hqp.build import build_controller
+    from hqp.run import simulate
+
+    scenario = hqp.load_scenario(CONFIGS / "paper_improved.yaml")
+    ticks = 300
+    rec = record_states(scenario, ticks)
+    logged = simulate(scenario, duration=ticks * scenario.simulation.control_period).log["tau_c"]
+    assert rec.tau_applied is not None and np.abs(rec.tau_applied[1:]).max() > 1.0
+
+    def commanded(recording):
+        controller = build_controller(scenario, rec.solver, backend=backend)
+        assert controller.external is not None and controller.external.needs_reported_torque
+        out = np.empty((ticks, logged.shape[1]))
+        replay(controller, recording, ticks, after=lambda k, o: out.__setitem__(k, o.tau_c))
+        return out
+
+    scale = np.abs(logged).max()
+    assert np.abs(commanded(rec) - logged).max() <= 1e-9 * scale
+    rec.tau_applied = np.zeros_like(rec.tau_applied)
+    assert np.abs(commanded(rec) - logged).max() > 1e-2 * scale

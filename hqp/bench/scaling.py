@@ -147,7 +147,7 @@ def _synthetic_trajectory(n: int, ticks: int, seed: int, period: float) -> Recor
     arg = 2 * np.pi * freq[None, :] * t[:, None] + phase[None, :]
     q = q0 + amplitude * (np.sin(arg) - np.sin(phase))
     qdot = amplitude * 2 * np.pi * freq * np.cos(arg)
-    return Recording(t, q, qdot, np.zeros_like(q), "synthetic")
+    return Recording(t, q, qdot, np.zeros_like(q), "synthetic", np.zeros_like(q))
 
 
 def _synthetic_tasks(

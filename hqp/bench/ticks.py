@@ -31,17 +31,22 @@ from .settings import CHUNK, BenchError
 @dataclass
 class Recording:
     """Per-tick inputs of the controller from a closed-loop run: t [s], q [rad], q̇ [rad/s], τ_ext
-    [N m], and the solver that drove the run."""
+    [N m], the solver that drove the run, and the torque the drives report having applied over
+    the period before each tick [N m] (what an observer on the reported torque integrates; zeros
+    at tick 0), or None where not recorded."""
 
     t: np.ndarray
     q: np.ndarray
     qdot: np.ndarray
     tau_ext: np.ndarray
     solver: str
+    tau_applied: np.ndarray | None = None
 
 
 def record_states(scenario: Scenario, ticks: int) -> Recording:
-    """(t, q, q̇, τ_ext) of the first ``ticks`` control ticks of a closed-loop run."""
+    """(t, q, q̇, τ_ext, reported torque) of the first ``ticks`` control ticks of a closed-loop
+    run. The reported torque of tick k is what the plant held over tick k − 1, as the run loop
+    passes it without measurement latency."""
     period = scenario.simulation.control_period
     result = simulate(scenario, duration=ticks * period)
     log = result.log
@@ -50,7 +55,10 @@ def record_states(scenario: Scenario, ticks: int) -> Recording:
             f"the closed-loop run of {scenario.name} stopped after {log['t'].size} of {ticks} "
             f"ticks: {result.stop_reason}"
         )
-    return Recording(log["t"], log["q"], log["qdot"], log["tau_ext"], result.solver)
+    held = log["tau_applied"]
+    reported = np.zeros_like(held)
+    reported[1:] = held[:-1]
+    return Recording(log["t"], log["q"], log["qdot"], log["tau_ext"], result.solver, reported)
 
 
 class Replay:
@@ -77,13 +85,23 @@ class Replay:
     def step(self, count: int) -> None:
         compute, rec, after, times = self.controller.compute, self.rec, self.after, self.times
         external = self.controller.external is not None
+        reported = external and self.controller.external.needs_reported_torque  # type: ignore[union-attr]
+        if reported and rec.tau_applied is None:
+            raise BenchError(
+                "this controller's observer integrates the reported torque, which the recording lacks"
+            )
         perf = time.perf_counter_ns
         stop = min(self.k + count, times.size)
         for k in range(self.k, stop):
             t, q, v = self.clock[k], rec.q[k], rec.qdot[k]
             tau_ext = rec.tau_ext[k] if external else None
-            start = perf()
-            out = compute(t, q, v, tau_ext)
+            if reported:
+                applied = rec.tau_applied[k]  # type: ignore[index]
+                start = perf()
+                out = compute(t, q, v, tau_ext, applied)
+            else:
+                start = perf()
+                out = compute(t, q, v, tau_ext)
             times[k] = perf() - start
             if after is not None:
                 after(k, out)
