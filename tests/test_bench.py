@@ -16,7 +16,6 @@ import qpsolvers
 import yaml
 from conftest import CONFIGS, ROOT
 
-
 LEVELS = (1, 3)
 JOINTS = (7, 14)
 
