@@ -19,9 +19,10 @@
 # joint_limit_avoidance level is then left out); the projector cannot hold an inequality and
 # has the avoidance task at level 3 instead. Where they bind, the cascade's levels minimise
 # their task's own acceleration error (qp.objective: task) so that the RCM keeps what the tip
-# and the posture give up. The momentum observer is faster than paper_improved's (500 /s
-# against 200 /s: its discrete pole at 0.5 per 1 ms tick) because a collision on link 5, next
-# to the wrist, reaches the RCM within the observer's lag (README, "Robustness sweep").
+# and the posture give up. The momentum observer runs at 500 /s (its discrete pole at 0.5 per
+# 1 ms tick), faster than paper_improved's 200 /s was before the retuning, because a collision
+# on link 5, next to the wrist, reaches the RCM within the observer's lag (README, "Robustness
+# sweep"); the retuning's rule gives paper_improved the same gain.
 #
 # Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
 # docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
@@ -64,7 +65,8 @@ controller:
     joint_damping: 0.5        # the joints' viscous friction, identified and compensated
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
-    observer_gain: 1000.0     # [1/s] (was 500, see above): 1/dt, the discrete pole at 0
+    observer_gain: 500.0      # [1/s] (unchanged): twice the loops' fastest crossover, 2 x
+                              # 224 -> 500 (paper_improved.yaml; docs/latency_study.py)
     estimator: observer       # the momentum observer: q̇, the model and the applied torque
     observer_torque: reported # the torque the drives report having applied (FRI)
   stack:

@@ -50,11 +50,12 @@ controller:
     joint_damping: 0.5        # the joints' viscous friction, identified and compensated
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
-    observer_gain: 1000.0     # [1/s] (was 200): integrating the torque the drives report, the
-                              # observer has no latency inside its loop; its discrete pole
-                              # 1 - K_O dt is 0 at K_O = 1/dt, the most it can take without
-                              # ringing (runs under the condition, these gains: D max 0.78 mm
-                              # at 200, 0.46 at 500, 0.35 at 1000)
+    observer_gain: 500.0      # [1/s] (was 200): integrating the torque the drives report, the
+                              # observer has no latency inside its loop. Its bandwidth is twice
+                              # the fastest loop it serves, 2 w_max = 448 -> 500: faster only
+                              # passes more velocity noise (its estimate differentiates M q̇).
+                              # Under the condition D max 0.78 mm at 200, 0.46 at 500, 0.35 at
+                              # 1000; with the sweep's noise added 0.56 at 500, 1.00 at 1000
     estimator: observer       # the momentum observer: q̇, the model and the applied torque
     observer_torque: reported # the torque FRI reports having applied (a late or lost command
                               # is then no external torque to the observer)

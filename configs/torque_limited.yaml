@@ -45,7 +45,8 @@ controller:
     joint_damping: 0.5
   external_torque:
     compensate_levels: 2
-    observer_gain: 1000.0     # [1/s] (was 200): 1/dt, the observer's discrete pole at 0
+    observer_gain: 500.0      # [1/s] (was 200): twice the loops' fastest crossover, 2 x 224 ->
+                              # 500 (paper_improved.yaml; docs/latency_study.py)
     estimator: observer
     observer_torque: reported # the torque the drives report having applied (FRI)
   stack:

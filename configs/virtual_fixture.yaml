@@ -47,7 +47,8 @@ controller:
                               # the plane, an inequality level, adds no equality rows, so 2 kept
                               # tau_ext out of the RCM alone and the joints' dry friction held
                               # the tip 3 mm behind its reference in the insertion
-    observer_gain: 1000.0     # [1/s] (was 200): 1/dt, the observer's discrete pole at 0
+    observer_gain: 500.0      # [1/s] (was 200): twice the loops' fastest crossover, 2 x 224 ->
+                              # 500 (paper_improved.yaml; docs/latency_study.py)
     estimator: observer
     observer_torque: reported # the torque the drives report having applied (FRI)
   joint_limits:

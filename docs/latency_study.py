@@ -32,8 +32,11 @@ with today's gains (``TODAY``, main's values put back into the same file):
         (lateral) directions are damped critically (ζ = 1) where the insertion's lateral error
         peaks (their heavier Λ there), its axial direction as much as the rate bound leaves;
       - the momentum observer integrating the reported torque has no latency inside its loop;
-        its discrete pole is 1 − K_O Δt, non-negative (no ringing) up to K_O = 1/Δt = 1000 1/s;
-        the runs check 200, 500 and 1000.
+        its discrete pole is 1 − K_O Δt, non-negative (no ringing) up to K_O = 1/Δt = 1000 1/s.
+        Its bandwidth is set at twice the fastest loop it serves, K_O = 2 ω_max = 448 → 500
+        1/s: faster shortens a lag the loops no longer see, and passes more of the velocity
+        noise (its estimate differentiates M q̇: the noise in it grows as K_O). The runs check
+        200, 500 and 1000, without noise and with the sweep's (σ 0.01° on q, 0.5°/s on q̇).
     The exact phase margin of (D s + K) e^(−sT) / (Λ s²) in every direction and sample is
     printed as a check (the stiffness's lead and lag included).
 (c) **The runs**, nominal and under the combined condition (3 ms command latency, 1 % of the
@@ -95,6 +98,9 @@ PHI_M = math.radians(45.0)  # the phase margin kept at the crossover
 OMEGA_MAX = PHI_M / T_BUDGET  # [rad/s] 224: the largest crossover
 ZETA = 1.0  # the damping ratio kept where it is lowest
 K_O_MAX = 1.0 / PERIOD  # [1/s] the observer's pole 1 - K_O dt at 0
+K_O = 500.0  # [1/s] the observer's gain: 2 OMEGA_MAX = 448, rounded up
+#: the sweep's measurement noise (hqp.sweep's defaults), for the observer-gain runs
+NOISE = {"simulation.noise": {"q_std_deg": 0.01, "qdot_std_deg_s": 0.5, "seed": 0}}
 #: a direction whose J M⁻¹ N Jᵀ eigenvalue is below this fraction of J M⁻¹ Jᵀ's largest is
 #: blocked by the levels above (its Λ unbounded): left out
 BLOCKED = 1e-6
@@ -558,6 +564,7 @@ def rule(name: str, data: dict, samples: dict, light: float, heavy: float, t_lat
             "stiffness_lightest": d * d * roll / (4.0 * ZETA**2),
         }
     out["observer_gain_max"] = K_O_MAX
+    out["observer_gain"] = K_O
     return out
 
 
@@ -643,7 +650,7 @@ def study(name: str, runs_too: bool = True) -> dict:
     out["rule"] = rule(name, data, samples, light, heavy, t_lat)
     print(
         f"(b) rule: T = {T_BUDGET * 1e3:g} ms, phi_m = {math.degrees(PHI_M):g} deg -> "
-        f"omega_max = {OMEGA_MAX:.0f} rad/s, zeta >= {ZETA:g}, K_O <= {K_O_MAX:g} 1/s"
+        f"omega_max = {OMEGA_MAX:.0f} rad/s, zeta >= {ZETA:g}, K_O = {K_O:g} 1/s (<= {K_O_MAX:g})"
     )
     print(
         "    "
@@ -701,9 +708,10 @@ def study(name: str, runs_too: bool = True) -> dict:
         for cond in [
             c for c in ("combined+0.2kg_seed0", "combined-0.2kg_seed0") if c in conditions(data)
         ]:
-            key = f"retuned/reported/K_O={gain:g}/{cond}"
-            runs[key] = measure(apply(dd, CONDITIONS[cond]), base)
-            print("    " + line(key, runs[key]), flush=True)
+            for suffix, noise in (("", {}), ("+noise", NOISE)):
+                key = f"retuned/reported/K_O={gain:g}/{cond}{suffix}"
+                runs[key] = measure(apply(dd, CONDITIONS[cond] | noise), base)
+                print("    " + line(key, runs[key]), flush=True)
     for variant, changes in VARIANTS.get(name, {}).items():
         dd = apply(data, {"controller.external_torque.observer_torque": "reported"} | changes)
         for cond in ("nominal", "combined+0.2kg_seed0", "combined-0.2kg_seed0"):
@@ -898,6 +906,7 @@ def main(argv: list[str]) -> None:
         "omega_max_rad_s": OMEGA_MAX,
         "zeta": ZETA,
         "observer_gain_max": K_O_MAX,
+        "observer_gain": K_O,
         "payload": PAYLOAD,
         "payload_error_kg": PAYLOAD_ERROR,
         "seeds": SEEDS,
