@@ -13,7 +13,7 @@
 # (paper_improved's) puts 21.3 N m of gravity on A4 at q0, over its derated 20 N m, and the arm
 # cannot hold it (gravity alone reaches the limit at 0.72 kg). Without it the RCM is light
 # (Lambda from 0.21 kg with the tip at the trocar), which leaves it the bandwidth below: under the
-# condition D max is about 1.05 mm and the tip error about 2.2 mm, the target (0.5 mm, 2 mm) is
+# condition D max is about 1.7 mm and the tip error about 3.4 mm, the target (0.5 mm, 2 mm) is
 # not met (paper_improved's stiffer RCM is unstable on 0.21 kg at 3 ms).
 name: torque_limited
 description: >
