@@ -135,9 +135,16 @@ def test_the_same_seed_gives_the_same_margins(cheap_scenario, serial):
     r = serial.record
     assert r["nominal_passes"] and r["seed"] == 3 and r["burst"] == 3
     assert r["latency_margin_periods"] == 7 and r["latency_margin_ms"] == 7.0
-    assert r["payload_margin_kg"] == min(r["payload_margin_heavier_kg"],
-                                         r["payload_margin_lighter_kg"])  # fmt: skip
-    for key in ("command_latency", "payload_error_positive", "payload_error_negative"):
+    lighter = r["searches"]["payload_error_negative"]
+    if lighter["beyond_range"]:  # (the plant with no payload at all still passes: no failure)
+        assert lighter["margin"] == -0.8 and all(p["passes"] for p in lighter["points"])
+        assert r["payload_margin_kg"] == r["payload_margin_heavier_kg"]
+        bisected = ("command_latency", "payload_error_positive")
+    else:
+        assert r["payload_margin_kg"] == min(r["payload_margin_heavier_kg"],
+                                             r["payload_margin_lighter_kg"])  # fmt: skip
+        bisected = ("command_latency", "payload_error_positive", "payload_error_negative")
+    for key in bisected:
         search = r["searches"][key]
         assert search["monotonic"] and not search["beyond_range"]
         # the margin passes, the smallest failing value fails, within the tolerance
