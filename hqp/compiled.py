@@ -366,24 +366,23 @@ class CompiledTick:
         output's ``terms`` and ``solution`` are views of one buffer, valid until the next tick
         (as the Python tick's terms are views of its state); τ_c, τ and ĥ are copies.
 
-        The usual tick (t a float, q and qdot arrays, no tau_ext or tau_applied) goes to the
+        The usual tick (t a float, q, qdot and any tau_ext or tau_applied arrays) goes to the
         C++ as it is: its binding takes only float64 arrays, the C++ checks their size and
-        values (``noconvert``: anything else is a TypeError, not a silent conversion), and only
-        a refused or unusual input takes ``hqp.inputs``' checks and conversions (a subclass of
-        ndarray, a masked array among them, always does)."""
+        values, and that what the controller needs is given (``noconvert``: anything else is a
+        TypeError, not a silent conversion); only a refused or unusual input takes
+        ``hqp.inputs``' checks and conversions (a subclass of ndarray, a masked array among
+        them, always does), which then say why or convert."""
         out, step = self.out, self.tick.step
         code = -1
         if (
             type(t) is float
             and type(q) is np.ndarray
             and type(qdot) is np.ndarray
-            and tau_ext is None
-            and tau_applied is None
-            and not self.needs_tau_ext
-            and not self.needs_applied
+            and (tau_ext is None or type(tau_ext) is np.ndarray)
+            and (tau_applied is None or type(tau_applied) is np.ndarray)
         ):
             try:
-                code = step(t, q, qdot, out, None, None)
+                code = step(t, q, qdot, out, tau_ext, tau_applied)
             except TypeError:  # (a dtype, a layout or a dimension the binding refuses)
                 pass
             except (ValueError, RuntimeError) as error:

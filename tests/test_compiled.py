@@ -446,3 +446,34 @@ def test_a_stack_beyond_the_compiled_sizes_runs_in_python_with_one_notice(capsys
     q, qdot = initial_state(scenario)
     tau_c = controller.compute(0.0, q, qdot).tau_c
     assert np.array_equal(tau_c, reference.compute(0.0, q, qdot).tau_c)
+
+
+def test_the_torque_inputs_of_any_layout_or_dtype_give_the_float64_torque():
+    """tau_ext and tau_applied go to the C++ as the caller's arrays where they are contiguous
+    float64; a strided view, float32, an int array or a big-endian one is converted first, and
+    each gives the torque of the contiguous float64 input (a converted copy that a view into it
+    outlived would give another)."""
+    data = hqp.load_scenario(CONFIGS / "paper_improved.yaml").model_dump()
+    data["controller"]["external_torque"]["estimator"] = "sensor"  # (tau_ext is used too)
+    sensed = hqp.parse_scenario(data, "sensor")
+    q0, qdot0 = initial_state(sensed)
+    qdot = qdot0 + np.linspace(-0.2, 0.2, qdot0.size)
+    tau_ext, applied = np.linspace(-3.0, 3.0, q0.size), np.linspace(-10.0, 10.0, q0.size)
+    wide = np.empty((q0.size, 2))
+
+    def strided(x):
+        wide[:, 0] = x
+        return wide[:, 0]
+
+    layouts = [strided, lambda x: x.astype(np.float32), lambda x: x.astype(">f8"),
+               lambda x: np.round(x).astype(np.int64)]  # fmt: skip
+    for scenario in (hqp.load_scenario(CONFIGS / "paper_improved.yaml"), sensed):
+        for change in layouts:
+            want, got = (build_controller(scenario, backend="compiled") for _ in range(2))
+            for k in range(3):  # (the second tick on integrates tau_applied)
+                t, q = 0.5 + 1e-3 * k, q0 + 1e-4 * k
+                e, a = change(tau_ext), change(applied)
+                expected = want.compute(
+                    t, q, qdot, np.array(e, np.float64), np.array(a, np.float64)
+                )
+                np.testing.assert_array_equal(got.compute(t, q, qdot, e, a).tau_c, expected.tau_c)

@@ -88,7 +88,7 @@ class Replay:
         reported = external and self.controller.external.needs_reported_torque  # type: ignore[union-attr]
         if reported and rec.tau_applied is None:
             raise BenchError(
-                "this controller's observer integrates the reported torque, which the recording lacks"
+                "this controller's observer integrates the reported torque; the recording has none"
             )
         perf = time.perf_counter_ns
         stop = min(self.k + count, times.size)

@@ -22,6 +22,9 @@ namespace {
 // are bounded (state.hpp's kMaxSize): a larger one is refused here, not written out of bounds.
 using MatX = Eigen::MatrixXd;
 using OptVec = std::optional<DynVec>;
+//! A tick's optional torque input: a contiguous float64 vector, the array itself (not a copy)
+using TorqueArg = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+Eigen::Map<const DynVec> view(const TorqueArg& x) { return {x.data(), static_cast<Eigen::Index>(x.shape(0))}; }
 
 template <class Dense>
 void check_fits(const Dense& x, const char* what) {
@@ -239,12 +242,13 @@ NB_MODULE(_core, m) {
       // nothing after them: Tick::compute's NonFiniteTerm).
       .def("step", [](Tick& tick, double t, const Eigen::Ref<const DynVec>& q, const Eigen::Ref<const DynVec>& v,
                       nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> out,
-                      std::optional<Eigen::Ref<const DynVec>> tau_ext,
-                      std::optional<Eigen::Ref<const DynVec>> tau_applied) {
+                      std::optional<TorqueArg> tau_ext, std::optional<TorqueArg> tau_applied) {
+        // (ndarrays, not std::optional<Eigen::Ref>: an optional's caster drops the copy a Ref
+        // would point into, had an input been converted; these hold the array they view)
         if (out.shape(0) != tick.output_size()) throw std::invalid_argument("out has the wrong size");
         if (!std::isfinite(t) || !tick.accepts(q, v)) return -1;
-        if (tau_ext && !tick.accepts_torque(*tau_ext)) return -1;
-        if (tau_applied && !tick.accepts_torque(*tau_applied)) return -1;
+        if (tau_ext && !tick.accepts_torque(view(*tau_ext))) return -1;
+        if (tau_applied && !tick.accepts_torque(view(*tau_applied))) return -1;
         if (tick.needs_measurement() && !tau_ext) return -1;
         if (tick.needs_reported_torque() && !tau_applied) return -1;
         try {
