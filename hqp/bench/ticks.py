@@ -95,13 +95,9 @@ class Replay:
         for k in range(self.k, stop):
             t, q, v = self.clock[k], rec.q[k], rec.qdot[k]
             tau_ext = rec.tau_ext[k] if external else None
-            if reported:
-                applied = rec.tau_applied[k]  # type: ignore[index]
-                start = perf()
-                out = compute(t, q, v, tau_ext, applied)
-            else:
-                start = perf()
-                out = compute(t, q, v, tau_ext)
+            applied = rec.tau_applied[k] if reported else None  # type: ignore[index]
+            start = perf()
+            out = compute(t, q, v, tau_ext, applied)
             times[k] = perf() - start
             if after is not None:
                 after(k, out)
