@@ -16,6 +16,7 @@ from hqp.margins import (
     MarginError,
     MarginOptions,
     Search,
+    _payload_margin,
     evaluated_values,
     measure_margins,
     passes,
@@ -23,9 +24,9 @@ from hqp.margins import (
 )
 
 IMPROVED = CONFIGS / "paper_improved.yaml"
-#: cheap settings: 0.5 s runs without the collision, coarse tolerances (16 runs, ~1 s); the
-#: ranges wide enough that the latency and both payload searches end inside them (the retuned
-#: paper_improved: 7 periods, 8 fail; 15.3 kg heavier, 15.6 kg fails; 0.4 kg lighter)
+#: cheap settings: 0.5 s runs without the collision, coarse tolerances (~1 s); the ranges wide
+#: enough that the latency and the heavier payload's searches end inside them (the retuned
+#: paper_improved: 7 periods, 8 fail; 7.8 kg heavier; lighter, the whole 0.8 kg passes)
 CHEAP = MarginOptions(
     d_max_m=0.5e-3, tip_error_m=1e-3, latency_max=12, loss_max=0.6, loss_tolerance=0.1,
     payload_max_kg=20.0, payload_tolerance_kg=0.5, seed=3,
@@ -52,6 +53,33 @@ def test_the_bisection_brackets_a_monotone_threshold(threshold, k):
     assert not search.beyond_range and not search.contradictions()
     assert len(search.points) <= 1 + k * 7  # (log2(100) rounds of k points, and the end)
     assert search.record_json("x")["monotonic"]
+
+
+def test_the_payload_margin_is_the_smaller_side_that_found_a_failure():
+    def side(sign, threshold, end=5.0):
+        search = Search("payload", 0.0, end, 0.01, sign=sign)
+        return _bisect(search, lambda x: abs(x) <= threshold)
+
+    both = {
+        "payload_error_positive": side(1.0, 2.0),
+        "payload_error_negative": side(-1.0, 0.7, 1.0),
+    }
+    margin, beyond = _payload_margin(both)
+    assert margin == abs(both["payload_error_negative"].margin) and 0.69 <= margin <= 0.7
+    assert not beyond
+    # a lighter side that passes down to no payload has no failure: the heavier side's margin
+    light = {
+        "payload_error_positive": side(1.0, 2.0),
+        "payload_error_negative": side(-1.0, 9.0, 1.0),
+    }
+    assert light["payload_error_negative"].beyond_range
+    assert _payload_margin(light) == (light["payload_error_positive"].margin, False)
+    # neither found one: the smaller range's end, flagged beyond the range
+    neither = {
+        "payload_error_positive": side(1.0, 9.0),
+        "payload_error_negative": side(-1.0, 9.0, 1.0),
+    }
+    assert _payload_margin(neither) == (1.0, True)
 
 
 @pytest.mark.parametrize("k", [1, 2, 4])
@@ -135,16 +163,13 @@ def test_the_same_seed_gives_the_same_margins(cheap_scenario, serial):
     r = serial.record
     assert r["nominal_passes"] and r["seed"] == 3 and r["burst"] == 3
     assert r["latency_margin_periods"] == 7 and r["latency_margin_ms"] == 7.0
+    # the plant with no payload at all still passes (the observer at 500 1/s): the lighter side
+    # has no failure to find, and the margin is the heavier side's
     lighter = r["searches"]["payload_error_negative"]
-    if lighter["beyond_range"]:  # (the plant with no payload at all still passes: no failure)
-        assert lighter["margin"] == -0.8 and all(p["passes"] for p in lighter["points"])
-        assert r["payload_margin_kg"] == r["payload_margin_heavier_kg"]
-        bisected = ("command_latency", "payload_error_positive")
-    else:
-        assert r["payload_margin_kg"] == min(r["payload_margin_heavier_kg"],
-                                             r["payload_margin_lighter_kg"])  # fmt: skip
-        bisected = ("command_latency", "payload_error_positive", "payload_error_negative")
-    for key in bisected:
+    assert lighter["beyond_range"] and lighter["margin"] == -0.8
+    assert lighter["points"] and all(p["passes"] for p in lighter["points"])
+    assert r["payload_margin_kg"] == r["payload_margin_heavier_kg"]
+    for key in ("command_latency", "payload_error_positive"):
         search = r["searches"][key]
         assert search["monotonic"] and not search["beyond_range"]
         # the margin passes, the smallest failing value fails, within the tolerance
