@@ -77,10 +77,14 @@ controller:
       frame: tool_tip
       stiffness: 5000.0       # [N/m], the iiwa's Cartesian impedance limit
       # along the shaft (Lambda 7.6-9.0 kg) 1500 is within the bound (224 x 7.56 = 1697) and
-      # stays; across it critically damped where the insertion's lateral error peaks (1.03 s,
-      # 298 kg): 2 sqrt(5000 x 298) = 2441 -> 2450. D = 1500 a a^T + 2450 (I - a a^T), a = (0,
-      # 0.7071, -0.7071), the insertion's direction
-      damping: [[2450.0, 0.0, 0.0], [0.0, 1975.0, 475.0], [0.0, 475.0, 1975.0]]   # [N s/m]
+      # stays; across it zeta = 1.25 where the insertion's lateral error peaks (1.03 s, 298 kg):
+      # 2 x 1.25 sqrt(5000 x 298) = 3054 -> 3050 (was 2450, zeta = 1, which left the tip 2.04 mm
+      # from the plane's allowed point under the condition). The rate bound does not limit it
+      # (224 x 59.9 kg across); the joints' dry friction under the latency does: of zeta = 1,
+      # 1.25, 1.5, 1.75 the condition's worst run is furthest inside D 0.5 mm and tip 2 mm at
+      # 1.25 (docs/latency_study.py, "lateral damping"). D = 1500 a a^T + 3050 (I - a a^T), a =
+      # (0, 0.7071, -0.7071), the insertion's direction
+      damping: [[3050.0, 0.0, 0.0], [0.0, 2275.0, 775.0], [0.0, 775.0, 2275.0]]   # [N s/m]
       reference:
         type: min_jerk_waypoints
         points:                            # along the shaft from the trocar

@@ -30,7 +30,8 @@ with today's gains (``TODAY``, main's values put back into the same file):
         posture's D_j = d_j M (ζ = d_j √(Λ / K) / 2, so K ≤ d_j² Λ_min / 4);
       - the tool tip's stiffness is the iiwa's Cartesian-impedance limit (kept); its pivoting
         (lateral) directions are damped critically (ζ = 1) where the insertion's lateral error
-        peaks (their heavier Λ there), its axial direction as much as the rate bound leaves;
+        peaks (their heavier Λ there; ζ from (e) where that misses), its axial direction as
+        much as the rate bound leaves;
       - the momentum observer integrating the reported torque has no latency inside its loop;
         its discrete pole is 1 − K_O Δt, non-negative (no ringing) up to K_O = 1/Δt = 1000 1/s.
         Its bandwidth is set at twice the fastest loop it serves, K_O = 2 ω_max = 448 → 500
@@ -51,6 +52,11 @@ with today's gains (``TODAY``, main's values put back into the same file):
     gravity torque against the limits.
 (d) **The delay model checked** where it predicts instability (``calibration``): the RCM's and
     the tip's damping raised past ω_c T = 90° in paper_improved at 3 ms latency.
+(e) **The lateral damping** (``lateral_damping``), for a file where ζ = 1 across the shaft misses
+    the target (``LATERAL_ZETA``: virtual_fixture.yaml, 2.04 mm): the rate bound leaves the
+    lateral damping far more room (ω_max Λ_lateral,min), but the joints' dry friction under
+    the latency does not, so the ratio is chosen by the runs: of ζ = 1, 1.25, 1.5, 1.75, the one
+    whose worst combined run is furthest inside the criteria (max(D / 0.5 mm, tip / 2 mm)).
 
 virtual_fixture's tip error is large by design (its reference overshoots the plane by 5 mm,
 which the fixture refuses); it is judged by D, by how deep the tip goes into the plane, and by
@@ -97,6 +103,11 @@ T_BUDGET = (LATENCY + 0.5) * PERIOD  # [s] the latency + half the zero-order hol
 PHI_M = math.radians(45.0)  # the phase margin kept at the crossover
 OMEGA_MAX = PHI_M / T_BUDGET  # [rad/s] 224: the largest crossover
 ZETA = 1.0  # the damping ratio kept where it is lowest
+#: the tool tip's lateral damping ratio at the insertion's lateral error peak, where ζ = 1
+#: misses the target under the condition: of ``LATERAL_ZETAS``, the one whose worst combined
+#: run is furthest inside the criteria (``lateral_damping``)
+LATERAL_ZETA = {"virtual_fixture": 1.25}
+LATERAL_ZETAS = (1.0, 1.25, 1.5, 1.75)
 K_O_MAX = 1.0 / PERIOD  # [1/s] the observer's pole 1 - K_O dt at 0
 K_O = 500.0  # [1/s] the observer's gain: 2 OMEGA_MAX = 448, rounded up
 #: the sweep's measurement noise (hqp.sweep's defaults), for the observer-gain runs
@@ -540,13 +551,15 @@ def rule(name: str, data: dict, samples: dict, light: float, heavy: float, t_lat
         k = int(np.argmin(np.abs(np.asarray(hi["tool_tip"]["t"]) - t_lat)))
         lam, _ = directions(hi["tool_tip"]["Linv"][k])
         L_lat = float(lam[-1])  # the heavier lateral direction at t_lat
-        D_lat = 2.0 * ZETA * math.sqrt(K * L_lat)
+        zeta_lat = LATERAL_ZETA.get(name, ZETA)
+        D_lat = 2.0 * zeta_lat * math.sqrt(K * L_lat)
         D_ax = _largest_axial(lo["tool_tip"], axis, D_lat)
         out["tool_tip"] = {
             "Lambda_axial_min": lightest(lo["tool_tip"]),
             "Lambda_lateral_min": ranges[1]["min"] if len(ranges) > 1 else None,
             "t_lateral_error_peak": t_lat,
             "Lambda_lateral_at_peak": L_lat,
+            "zeta_lateral": zeta_lat,
             "stiffness": K,
             "axis": axis.tolist(),
             "damping_lateral": D_lat,
@@ -739,8 +752,61 @@ def study(name: str, runs_too: bool = True) -> dict:
             print("    " + line(key, runs[key]), flush=True)
     out["runs"] = runs
     out["summary"] = summary_rows(runs)
+    if name in LATERAL_ZETA:
+        out["lateral_damping"] = lateral_damping(name, data, base, out["rule"]["tool_tip"])
     out["wall_time_s"] = time.perf_counter() - start
     return out
+
+
+def lateral_damping(name: str, data: dict, base: Path, tip_rule: dict) -> dict:
+    """(e) The tip's lateral damping ratio at the lateral error's peak, for a file where ζ = 1
+    misses the target: each of ``LATERAL_ZETAS`` under the six combined runs; the score of a
+    ratio is its worst run's max(D max / 0.5 mm, tip error max / 2 mm) (below 1: every run
+    passes), and the file's ratio should be the lowest score's."""
+    K, L = tip_rule["stiffness"], tip_rule["Lambda_lateral_at_peak"]
+    axis = np.asarray(tip_rule["axis"])
+    axial = damping_matrix(axis, 1.0, 0.0)  # (a aᵀ: the file's axial damping is kept)
+    D_file = np.asarray(
+        next(t for t in data["controller"]["stack"] if t["name"] == "tool_tip")["damping"]
+    )
+    D_axial = float(axis @ D_file @ axis)
+    base_data = apply(data, {"controller.external_torque.observer_torque": "reported"})
+    rows: dict = {}
+    print("(e) lateral damping: the tip's damping ratio across the shaft at the error peak")
+    for zeta in LATERAL_ZETAS:
+        D_lat = round(2.0 * zeta * math.sqrt(K * L), -1)
+        D = D_axial * axial + D_lat * (np.eye(3) - axial)
+        dd = apply(base_data, {"controller.stack.@tool_tip.damping": D.tolist()})
+        worst_D = worst_tip = 0.0
+        stable = True
+        for cond, changes in conditions(data).items():
+            if cond == "nominal":
+                continue
+            s = measure(apply(dd, changes), base)
+            tip = s.get("tooltip_error_vs_allowed_max_m", s["tooltip_error_max_m"])
+            stable &= bool(s["stable"])
+            worst_D = max(worst_D, s["rcm_distance_max_m"] or math.inf)
+            worst_tip = max(worst_tip, tip if tip is not None else math.inf)
+        nominal = measure(dd, base)
+        score = max(worst_D / D_TARGET, worst_tip / TIP_TARGET) if stable else math.inf
+        rows[f"{zeta:g}"] = {
+            "damping_lateral": D_lat,
+            "stable": stable,
+            "D_max_mm": 1e3 * worst_D,
+            "tip_error_max_mm": 1e3 * worst_tip,
+            "score": score,
+            "nominal_tip_error_mm": 1e3
+            * nominal.get("tooltip_error_vs_allowed_max_m", nominal["tooltip_error_max_m"]),
+        }
+        print(
+            f"    zeta {zeta:4g}: D_lat {D_lat:6.0f} N s/m; worst of the condition D "
+            f"{1e3 * worst_D:.3f} mm, tip {1e3 * worst_tip:.3f} mm, score {score:.3f}; nominal "
+            f"tip {rows[f'{zeta:g}']['nominal_tip_error_mm']:.3f} mm",
+            flush=True,
+        )
+    best = min(rows, key=lambda z: rows[z]["score"])
+    print(f"    lowest score: zeta {best} (the file's: {LATERAL_ZETA[name]:g})")
+    return {"rows": rows, "best": float(best), "file": LATERAL_ZETA[name]}
 
 
 def gravity_against_limits(data: dict, base: Path, result: runmod.RunResult) -> dict:

@@ -2,6 +2,7 @@
 "Joint limits" and "Virtual fixtures".
 
     python docs/lateral_study.py            # writes docs/lateral_study.json, docs/figures/
+    python docs/lateral_study.py virtual_fixture   # only the fixture's entry and figures
 
 First the arm's self-motion at the insertion target (the tool's pose fixed, the elbow free):
 the wrist angle A6 and the smallest joint margin along it, from which lateral.yaml's seed
@@ -125,7 +126,17 @@ def run(job: tuple[str, str]) -> tuple[str, str, dict]:
     return name, solver, numbers
 
 
-def main() -> int:
+def main(argv: list[str]) -> int:
+    path = ROOT / "docs" / "lateral_study.json"
+    if argv == ["virtual_fixture"]:
+        out = json.loads(path.read_text())
+        out["virtual_fixture"] = virtual_fixture()
+        print(json.dumps(out["virtual_fixture"], indent=2))
+        path.write_text(json.dumps(out, indent=2) + "\n")
+        return 0
+    if argv:
+        print("usage: python docs/lateral_study.py [virtual_fixture]", file=sys.stderr)
+        return 2
     out: dict = {"self_motion": self_motion()}
     for row in out["self_motion"]:
         print(row, flush=True)
@@ -140,7 +151,7 @@ def main() -> int:
             out.setdefault(name, {})[solver] = numbers
             print(name, solver, numbers, flush=True)
     out["virtual_fixture"] = virtual_fixture()
-    (ROOT / "docs" / "lateral_study.json").write_text(json.dumps(out, indent=2) + "\n")
+    path.write_text(json.dumps(out, indent=2) + "\n")
     return 0
 
 
@@ -161,4 +172,4 @@ def virtual_fixture() -> dict:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))
