@@ -1,7 +1,8 @@
 """Real-arm conditions (``simulation.link``, ``simulation.plant``, ``robot.payload``): the
 fieldbus delays and loses exactly what it says, Coulomb friction holds and slides with the set
-magnitude, the payload is the same in both models and its error is the plant's alone, and a
-scenario with every new field at its default runs as before, bit for bit."""
+magnitude, the payload is the same in both models and its error is the plant's alone, a
+scenario with every new field at its default runs as before, bit for bit, and the improved
+stacks keep D max within 0.5 mm and the tip within 2 mm under the condition they are tuned for."""
 
 from __future__ import annotations
 
@@ -425,3 +426,43 @@ def test_check_lists_and_run_uses_the_real_arm_settings(tmp_path, capsys):
     log = np.load(tmp_path / "run" / "log.npz")
     assert not np.array_equal(log["tau_applied"], log["tau_c"])
     assert "packets_lost" in capsys.readouterr().out
+
+
+# -- the improved stacks under the real-arm condition ---------------------------------------
+# The condition the improved stacks are tuned for (README, "Retuned for a real link"): 3 ms of
+# command latency, 1 % of the packets lost in bursts of up to 3, Coulomb friction 1 N m on every
+# joint, the payload 0.2 kg (20 %) heavier or lighter than the controller knows.
+CONDITION_D_MAX, CONDITION_TIP_MAX = 0.5e-3, 2.0e-3  # [m]
+
+
+def _allowed_tip_error(run, scenario: hqp.Scenario) -> float:
+    """The tip's largest distance from its reference, the reference moved onto each plane
+    fixture where it lies beyond it (what the fixture allows) [m]."""
+    ref = run.log["tooltip_ref"].copy()
+    for task in scenario.controller.stack:
+        if task.type == "plane_fixture":
+            n = np.asarray(task.normal, dtype=float)
+            n /= np.linalg.norm(n)
+            h = (ref - np.asarray(task.point, dtype=float)) @ n
+            ref -= np.minimum(h, 0.0)[:, None] * n
+    return float(np.linalg.norm(ref - run.log["tooltip"], axis=1).max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("heavier", [True, False], ids=["heavier", "lighter"])
+@pytest.mark.parametrize("config", ["paper_improved", "lateral", "virtual_fixture"])
+def test_the_improved_stacks_keep_the_rcm_and_the_tip_under_the_real_arm_condition(
+    config, heavier, seed
+):
+    scenario = hqp.load_scenario(CONFIGS / f"{config}.yaml")
+    link = {"command_latency": 3, "packet_loss": 0.01, "max_burst": 3, "seed": seed}
+    error = {"mass": 0.2 if heavier else -0.2, "com": [0.0, 0.0, 0.0]}
+    run = simulate(
+        _with(scenario, link=link, plant={"coulomb_friction": 1.0, "payload_error": error})
+    )
+    s = run.summary
+    assert s["stable"], s["stop_reason"]
+    assert s["packets_lost"] > 0  # (the condition's losses happen)
+    assert s["rcm_distance_max_m"] <= CONDITION_D_MAX
+    assert _allowed_tip_error(run, scenario) <= CONDITION_TIP_MAX
