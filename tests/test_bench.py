@@ -185,3 +185,60 @@ def test_replay_feeds_the_reported_torque_the_run_loop_fed(backend):
     assert np.abs(commanded(rec) - logged).max() <= 1e-9 * scale
     rec.tau_applied = np.zeros_like(rec.tau_applied)
     assert np.abs(commanded(rec) - logged).max() > 1e-2 * scale
+
+
+@pytest.mark.parametrize("n", [7, 28])
+@pytest.mark.parametrize("config", ["paper.yaml", "lateral.yaml"])
+def test_the_synthetic_arms_time_a_solved_tick_whatever_the_scenarios_gains(config, n):
+    """The joint-scaling rows: the synthetic stack takes the paper's gains, not the scenario's
+    (lateral.yaml's retuned 5,000 N/m tip and 2,200 N/m RCM on the synthetic trajectory
+    saturated the cascade's 1,000 N m box on 238 of 1,100 ticks at 7 joints, 521 at 28), so
+    that every tick it times is solved in full, within the box, in the scenario's RCM form."""
+    import importlib
+
+    import numpy as np
+
+    import hqp
+    from hqp.bench.settings import SYNTHETIC_TORQUE_LIMIT
+
+    scaling = importlib.import_module("hqp.bench.scaling")  # (the package exports a function)
+    scenario = hqp.load_scenario(CONFIGS / config)
+    rec, make = scaling.synthetic_run(n, 1100, 0, scenario)
+    controller = make("cascade_qp")
+    rcm = next(task for task in scenario.controller.stack if task.type == "rcm")
+    assert controller.tasks[1].formulation == rcm.formulation
+    peak = 0.0
+    for k in range(rec.t.size):
+        out = controller.compute(rec.t[k], rec.q[k], rec.qdot[k])
+        assert out.solution.ok, (k, out.solution.message)
+        peak = max(peak, float(np.abs(out.tau_c).max()))
+    assert peak < 0.5 * SYNTHETIC_TORQUE_LIMIT
+
+
+def test_the_report_names_the_scaling_points_whose_ticks_were_not_solved_in_full():
+    from hqp.bench.report import _scaling_lines
+
+    def point(failures):
+        return {
+            s: {"total": 100.0, "solver_failures": failures} for s in ("projector", "cascade_qp")
+        }
+
+    record = {
+        "scaling": {
+            "ticks": 1000,
+            "levels": {1: point(0)},
+            "joints": {
+                7: point(0),
+                28: {**point(0), "cascade_qp": {"total": 1.0, "solver_failures": 12}},
+            },
+            "exponents": {},
+            "linear_slopes": {},
+        }
+    }
+    text = _scaling_lines([], record)
+    assert text.splitlines()[-1] == (
+        "ticks not solved in full (of 1000; their times are in the medians): "
+        "joints 28 cascade_qp: 12"
+    )
+    record["scaling"]["joints"][28] = point(0)
+    assert "not solved" not in _scaling_lines([], record)

@@ -160,7 +160,7 @@ def _scaling_rows(record: dict) -> Iterator[list]:
                         "",
                         "",
                         "",
-                        "",
+                        entry[solver].get("solver_failures", ""),
                         "",
                     ]
 
@@ -380,4 +380,16 @@ def _scaling_lines(lines: list[str], record: dict) -> str:
                 + "".join(f"{sc[axis][x][solver]['total']:>9.1f}" for x in xs)
                 + (f"   {slope:8.2f}   {linear:10.1f}" if slope is not None else "          -")
             )
+    unsolved = [
+        f"{axis} {x} {solver}: {entry[solver]['solver_failures']}"
+        for axis in ("levels", "joints")
+        for x, entry in sorted(sc[axis].items(), key=lambda item: float(item[0]))
+        for solver in SOLVERS
+        if entry[solver].get("solver_failures")
+    ]
+    if unsolved:  # (a saturated top level or a failed one: those ticks time another problem)
+        lines.append(
+            f"ticks not solved in full (of {sc['ticks']}; their times are in the medians): "
+            + ", ".join(unsolved)
+        )
     return "\n".join(lines)

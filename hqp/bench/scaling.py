@@ -2,13 +2,18 @@
 
 Levels: 1–6 tasks on the scenario's robot, replaying the recorded states. Joints: synthetic
 serial arms built with Pinocchio, same three-level stack as the paper (tool tip, RCM, joint
-compliance). Each with the exponent of a log-log fit.
+compliance) with the paper's gains (``SYNTHETIC_GAINS``) whatever the scenario's, so that the
+row times the tick and not a scenario's gains against the synthetic trajectory: stiff gains
+(the real-arm retuning's 5,000 N/m at the tip, 2,200 N/m at the RCM) on a tip carried
+centimetres from its held reference ask for more than the synthetic box, and the cascade then
+times saturated solves. Each with the exponent of a log-log fit.
 """
 
 from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Sequence
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
@@ -32,6 +37,10 @@ from .settings import (
     _progress,
 )
 from .ticks import Recording, Timing, _stats, interleave
+
+#: the synthetic arms' gains, the paper's (configs/paper.yaml): the tip's stiffness [N/m] and
+#: damping [N s/m], the RCM's, the posture's stiffness [N m/rad] and damping ratio [1/s]
+SYNTHETIC_GAINS = {"tip": (700.0, 70.0), "rcm": (500.0, 50.0), "posture": (100.0, 30.0)}
 
 
 def level_stacks(scenario: Scenario, levels: Sequence[int]) -> dict[int, Scenario]:
@@ -109,8 +118,9 @@ def synthetic_run(
 ) -> tuple[Recording, Callable[[str], Controller]]:
     """A smooth random joint trajectory for the n-joint arm (q0 bent ±0.6 rad, each joint
     oscillating by ±0.1 rad at 0.2–0.5 Hz), and a factory of its controllers for a solver:
-    tool tip 5 mm from its initial position, RCM with the trocar on the shaft 1 mm off its axis,
-    joint compliance about q0 (the scenario's gains where it has them)."""
+    tool tip 5 mm from its initial position, RCM with the trocar on the shaft 1 mm off its axis
+    (in the scenario's formulation, if it has an RCM), joint compliance about q0, the gains
+    ``SYNTHETIC_GAINS``."""
     tool_length = 0.15
     model = serial_arm(n, seed, tool_length)
     rec = _synthetic_trajectory(n, ticks, seed, scenario.simulation.control_period)
@@ -119,15 +129,14 @@ def synthetic_run(
     probe = RobotState(model, (TOOL_TIP, FLANGE)).update(q[0], np.zeros(n))
     tip, R = probe.frame_position(TOOL_TIP).copy(), probe.frame_rotation(TOOL_TIP).copy()
     trocar = tip - 0.4 * tool_length * R[:, 2] + 0.001 * R[:, 0]
-    stack = {task.type: task for task in scenario.controller.stack}
-    cart, rcm = stack.get("cartesian_impedance"), stack.get("rcm")
-    gains = (cart.stiffness, cart.damping) if cart else (700.0, 70.0)
+    rcm = next((task for task in scenario.controller.stack if isinstance(task, RcmConfig)), None)
+    formulation = rcm.formulation if rcm is not None else "distance"
     cc = scenario.controller
 
     def make(solver: str) -> Controller:
         state = RobotState(model, (TOOL_TIP, FLANGE), tool_length=tool_length, trocar=trocar)
         state.update(q[0], qdot[0])
-        tasks = _synthetic_tasks(state, tip, gains, rcm)
+        tasks = _synthetic_tasks(state, tip, formulation)
         return _synthetic_controller(solver, state, tasks, cc)
 
     return rec, make
@@ -151,20 +160,19 @@ def _synthetic_trajectory(n: int, ticks: int, seed: int, period: float) -> Recor
 
 
 def _synthetic_tasks(
-    state: RobotState,
-    tip: np.ndarray,
-    gains: tuple[float | list, float | list],
-    rcm: RcmConfig | None,
+    state: RobotState, tip: np.ndarray, formulation: Literal["distance", "vector"]
 ) -> list[Task]:
-    """The synthetic arm's stack: tool tip held 5 mm from ``tip`` (stiffness and damping
-    ``gains``), RCM (``rcm``'s formulation and gains, else distance, 500, 50), posture at q0."""
+    """The synthetic arm's stack: tool tip held 5 mm from ``tip``, RCM in ``formulation``,
+    posture at q0, with the gains ``SYNTHETIC_GAINS``."""
+    (K_tip, D_tip), (K_rcm, D_rcm) = SYNTHETIC_GAINS["tip"], SYNTHETIC_GAINS["rcm"]
+    K_posture, d_posture = SYNTHETIC_GAINS["posture"]
     return [
         CartesianImpedance(
             CartesianImpedance.Config(
                 name="tool_tip",
                 type="cartesian_impedance",
-                stiffness=gains[0],
-                damping=gains[1],
+                stiffness=K_tip,
+                damping=D_tip,
                 reference=ConstantPoint(type="constant", point=(tip + 0.005).tolist()),
             ),
             state,
@@ -173,9 +181,9 @@ def _synthetic_tasks(
             Rcm.Config(
                 name="rcm",
                 type="rcm",
-                formulation=rcm.formulation if rcm else "distance",
-                stiffness=rcm.stiffness if rcm else 500.0,
-                damping=rcm.damping if rcm else 50.0,
+                formulation=formulation,
+                stiffness=K_rcm,
+                damping=D_rcm,
             ),
             state,
         ),
@@ -183,8 +191,8 @@ def _synthetic_tasks(
             JointCompliance.Config(
                 name="posture",
                 type="joint_compliance",
-                stiffness=100.0,
-                damping_ratio=30.0,
+                stiffness=K_posture,
+                damping_ratio=d_posture,
                 reference=InitialPosture(type="initial"),
             ),
             state,
