@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 import hqp
-from hqp.bench.report import machine, versions
-from hqp.build import build_controller, build_robot, initial_state
+from hqp.apps.bench.report import machine, versions
+from hqp.config.build import build_controller, build_robot, initial_state
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = ("random", "singular", "limits", "start", "jumps")

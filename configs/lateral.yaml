@@ -42,7 +42,7 @@ robot:
     radius: 0.004
   armature: 0.01              # the same robot as paper.yaml (see there)
   joint_damping: 0.5
-  initial_tool:               # q0 by inverse kinematics when the file loads (hqp.ik)
+  initial_tool:               # q0 by inverse kinematics when the file loads (hqp.config.ik)
     tip: [0.0, 0.5, 0.1]      # at the trocar
     axis: [0.0, 0.7071, -0.7071]   # the paper's insertion direction
     seed_deg: [-29.7, 56.4, 75.4, 100.7, -91.5, 65.8, 0.0]   # the elbow posture (see above)

@@ -32,7 +32,7 @@ robot:
     radius: 0.004
   armature: 0.01              # as in paper_improved (README, "Reproducing the paper")
   joint_damping: 0.5          # [N m s/rad] the plant's viscous joint friction, as there
-  initial_tool:               # q0 by inverse kinematics when the file loads (hqp.ik)
+  initial_tool:               # q0 by inverse kinematics when the file loads (hqp.config.ik)
     tip: [0.5, 0.0, 0.15]     # at the trocar
     axis: [-0.5, 0.0, -0.8660254037844386]   # down and back toward the robot, 30 deg off vertical
     seed_deg: [0.0, 25.0, 0.0, -97.0, 0.0, 90.0, 45.0]

@@ -87,10 +87,10 @@ import numpy as np
 import yaml
 
 import hqp
-from hqp import run as runmod
-from hqp.build import build_controller
-from hqp.linalg import whiten
-from hqp.sim import Plant
+from hqp.config.build import build_controller
+from hqp.core.linalg import whiten
+from hqp.sim.mujoco_plant import Plant
+from hqp.sim.mujoco_plant import run as runmod
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "latency_study.json"
@@ -110,7 +110,7 @@ LATERAL_ZETA = {"virtual_fixture": 1.25}
 LATERAL_ZETAS = (1.0, 1.25, 1.5, 1.75)
 K_O_MAX = 1.0 / PERIOD  # [1/s] the observer's pole 1 - K_O dt at 0
 K_O = 500.0  # [1/s] the observer's gain: 2 OMEGA_MAX = 448, rounded up
-#: the sweep's measurement noise (hqp.sweep's defaults), for the observer-gain runs
+#: the sweep's measurement noise (hqp.apps.sweep's defaults), for the observer-gain runs
 NOISE = {"simulation.noise": {"q_std_deg": 0.01, "qdot_std_deg_s": 0.5, "seed": 0}}
 #: a direction whose J M⁻¹ N Jᵀ eigenvalue is below this fraction of J M⁻¹ Jᵀ's largest is
 #: blocked by the levels above (its Λ unbounded): left out
@@ -244,7 +244,7 @@ MODE = {"reported": "native"}
 
 def native_reported() -> bool:
     """Whether the installed hqp knows ``controller.external_torque.observer_torque``."""
-    from hqp.config import ExternalTorqueConfig
+    from hqp.config.scenario import ExternalTorqueConfig
 
     return "observer_torque" in ExternalTorqueConfig.model_fields
 
@@ -985,7 +985,7 @@ def main(argv: list[str]) -> None:
     if not argv:
         results["calibration"] = calibration()
         results["cross_check"] = cross_check()
-    from hqp.summary import machine_description
+    from hqp.sim.summary import machine_description
 
     results["machine"] = machine_description()
     OUT.write_text(json.dumps(results, indent=1, default=_round) + "\n")

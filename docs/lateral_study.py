@@ -29,9 +29,9 @@ import pinocchio as pin
 import yaml
 
 import hqp
-from hqp.build import build_robot
-from hqp.run import simulate
-from hqp.state import TOOL_TIP
+from hqp.config.build import build_robot
+from hqp.model.state import TOOL_TIP
+from hqp.sim.run import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = [
@@ -157,8 +157,8 @@ def main(argv: list[str]) -> int:
 
 def virtual_fixture() -> dict:
     """Both solvers on configs/virtual_fixture.yaml; figures into docs/figures/."""
-    from hqp.compare import compare
-    from hqp.plots import paper_figures
+    from hqp.apps.compare import compare
+    from hqp.viz.plots import paper_figures
 
     report, runs = compare(hqp.load_scenario(ROOT / "configs" / "virtual_fixture.yaml"))
     figures = ROOT / "docs" / "figures"

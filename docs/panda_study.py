@@ -28,9 +28,9 @@ import numpy as np
 from scipy.linalg import null_space
 
 import hqp
-from hqp.build import build_controller, build_robot, initial_state
-from hqp.ik import solve_tool_pose
-from hqp.run import simulate
+from hqp.config.build import build_controller, build_robot, initial_state
+from hqp.config.ik import solve_tool_pose
+from hqp.sim.run import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -154,7 +154,7 @@ def main() -> int:
 
 def figures(scenario: hqp.Scenario) -> None:
     """The paper's figures of the shipped run, as docs/figures/panda_rcm_*.png."""
-    from hqp.plots import paper_figures
+    from hqp.viz.plots import paper_figures
 
     result = simulate(scenario)
     with tempfile.TemporaryDirectory() as tmp:

@@ -24,8 +24,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import hqp
-from hqp.linalg import nullspace_task_inertia
-from hqp.run import simulate, write_outputs
+from hqp.apps.outdir import write_outputs
+from hqp.core.linalg import nullspace_task_inertia
+from hqp.sim.run import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"
@@ -207,7 +208,7 @@ def main(argv: list[str]) -> int:
     fig.savefig(FIGURES / "paper_rcm_inertia.png", dpi=120)
     plt.close(fig)
     # the two solvers: agreement on the paper's scenario, and where the limits bind
-    from hqp.compare import compare, write_compare
+    from hqp.apps.compare import compare, write_compare
 
     limited = hqp.load_scenario(ROOT / "configs" / "torque_limited.yaml")
     rcm, tip, posture = limited.controller.stack

@@ -1,5 +1,5 @@
 """The README's stills of the paper, lateral and virtual-fixture scenarios: frames of
-``hqp run --stills`` (``hqp.render.Recorder``), each at a moment the scenario is about.
+``hqp run --stills`` (``hqp.viz.render.Recorder``), each at a moment the scenario is about.
 
     MUJOCO_GL=egl python docs/stills.py     # writes docs/figures/still_*.png
 
@@ -15,8 +15,8 @@ import tempfile
 from pathlib import Path
 
 import hqp
-from hqp.render import CAMERAS, Recorder, VideoOptions
-from hqp.run import simulate
+from hqp.sim.run import simulate
+from hqp.viz.render import CAMERAS, Recorder, VideoOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURES = ROOT / "docs" / "figures"

@@ -8,7 +8,7 @@ The Python API is as small as the CLI::
     tau_c = controller(t, q, qdot)                           # joint torque [N m]
     controller.errors()                                      # each task's error t_d − t
 
-The names below are imported on first use, so that ``import hqp.projector`` (or ``import
+The names below are imported on first use, so that ``import hqp.solvers.projector`` (or ``import
 tasks``) loads neither the configuration, the robot loader nor MuJoCo.
 """
 
@@ -22,25 +22,25 @@ __version__ = "0.1.0"
 
 #: public name → the module that defines it
 _EXPORTS = {
-    "build_controller": "hqp.build",
-    "build_robot": "hqp.config",
-    "initial_state": "hqp.build",
-    "Scenario": "hqp.config",
-    "load_scenario": "hqp.config",
-    "parse_scenario": "hqp.config",
-    "Controller": "hqp.controller",
-    "ControlOutput": "hqp.controller",
-    "SOLVERS": "hqp.solver",
-    "LevelStatus": "hqp.solver",
-    "Solution": "hqp.solver",
-    "ConfigError": "hqp.errors",
-    "ControllerError": "hqp.errors",
-    "HqpError": "hqp.errors",
-    "MeasurementError": "hqp.errors",
-    "OutputError": "hqp.errors",
-    "SolverError": "hqp.errors",
-    "StateError": "hqp.errors",
-    "TaskError": "hqp.errors",
+    "build_controller": "hqp.config.build",
+    "build_robot": "hqp.config.scenario",
+    "initial_state": "hqp.config.build",
+    "Scenario": "hqp.config.scenario",
+    "load_scenario": "hqp.config.scenario",
+    "parse_scenario": "hqp.config.scenario",
+    "Controller": "hqp.runtime.controller",
+    "ControlOutput": "hqp.runtime.controller",
+    "SOLVERS": "hqp.solvers.registry",
+    "LevelStatus": "hqp.core.contract",
+    "Solution": "hqp.core.contract",
+    "ConfigError": "hqp.core.errors",
+    "ControllerError": "hqp.core.errors",
+    "HqpError": "hqp.core.errors",
+    "MeasurementError": "hqp.core.errors",
+    "OutputError": "hqp.core.errors",
+    "SolverError": "hqp.core.errors",
+    "StateError": "hqp.core.errors",
+    "TaskError": "hqp.core.errors",
 }
 
 __all__ = [
@@ -66,10 +66,10 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from .build import build_controller, initial_state
-    from .config import Scenario, build_robot, load_scenario, parse_scenario
-    from .controller import Controller, ControlOutput
-    from .errors import (
+    from hqp.config.build import build_controller, initial_state
+    from hqp.config.scenario import Scenario, build_robot, load_scenario, parse_scenario
+    from hqp.core.contract import LevelStatus, Solution
+    from hqp.core.errors import (
         ConfigError,
         ControllerError,
         HqpError,
@@ -79,13 +79,16 @@ if TYPE_CHECKING:
         StateError,
         TaskError,
     )
-    from .solver import SOLVERS, LevelStatus, Solution
+    from hqp.runtime.controller import Controller, ControlOutput
+    from hqp.solvers.registry import SOLVERS
 
 
 def __getattr__(name: str) -> Any:
     module = _EXPORTS.get(name)
     if module is None:
-        if importlib.util.find_spec(f"hqp.{name}") is not None:  # a submodule: hqp.build, ...
+        if (
+            importlib.util.find_spec(f"hqp.{name}") is not None
+        ):  # a submodule: hqp.config.build, ...
             return importlib.import_module(f"hqp.{name}")
         raise AttributeError(f"module 'hqp' has no attribute {name!r}")
     value = getattr(importlib.import_module(module), name)

@@ -22,13 +22,13 @@ from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from hqp.errors import TaskError
-from hqp.schema import Strict
-from hqp.solver import TaskBound
+from hqp.core.contract import TaskBound
+from hqp.core.errors import TaskError
+from hqp.core.schema import Strict
 
 if TYPE_CHECKING:
-    from hqp.state import RobotState
-    from robots import RobotDescription
+    from hqp.model.state import RobotState
+    from hqp.robots import RobotDescription
 
 #: (key path inside the task's entry, message) of one problem found by ``Task.check``
 Problem = tuple[str, str]
@@ -56,8 +56,8 @@ class TaskTerm:
         reference: (m,) t_d.
         value: (m,) t, the task's value at this state (in the controller's model).
         acceleration: (m,) optional feed-forward task acceleration ẍ_d − J̇q̇; the solvers add
-            Λ_{i|N} a to F (``hqp.linalg.feedforward_force``).
-        bound: an inequality task's exact rows J q̈ ≥ lower (``hqp.solver.TaskBound``), for a
+            Λ_{i|N} a to F (``hqp.core.linalg.feedforward_force``).
+        bound: an inequality task's exact rows J q̈ ≥ lower (``hqp.core.contract.TaskBound``), for a
             solver that holds inequalities; J, F, acceleration are then its approximation.
     """
 

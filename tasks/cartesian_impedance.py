@@ -16,15 +16,15 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from hqp.inputs import as_reference
-from hqp.state import TOOL_TIP, RobotState
+from hqp.model.inputs import as_reference
+from hqp.model.state import TOOL_TIP, RobotState
 
 from .base import Problem, Target, Task, TaskConfig, frame_problems
 from .gains import GainSpec, gain_matrix, gain_size_problem
 from .references import PointReference, ReferenceConfig
 
 if TYPE_CHECKING:
-    from robots import RobotDescription
+    from hqp.robots import RobotDescription
 
 
 class CartesianImpedanceConfig(TaskConfig):

@@ -5,8 +5,8 @@
 (ω = ``bandwidth``): far from the boundary it asks nothing; approaching it, it asks for at least
 the deceleration of a critically damped spring-damper at ω that would stop on the boundary. A
 solver that holds inequalities (the cascade) keeps these rows exactly at the task's priority
-(``hqp.levels``); the projector cannot, and runs the same task as an equality task while it is
-active: a row becomes active when h < ``activation_margin`` m and is driven to
+(``hqp.solvers.levels``); the projector cannot, and runs the same task as an equality task while it
+is active: a row becomes active when h < ``activation_margin`` m and is driven to
 ḧ = ω² (m − h) − 2ω ḣ (through the feed-forward force Λ a, F = 0), the spring-damper that holds
 it at the margin. It lets go when h > m + ``hysteresis``, or when it is back at the margin
 (h ≥ m) and that law would pull it towards the boundary (ḧ_d ≤ 0): an active equality blocks
@@ -27,15 +27,15 @@ from typing import TYPE_CHECKING, Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from hqp.errors import TaskError
-from hqp.schema import NonNegative, Positive, Vec3
-from hqp.solver import TaskBound
-from hqp.state import TOOL_TIP, RobotState
+from hqp.core.contract import TaskBound
+from hqp.core.errors import TaskError
+from hqp.core.schema import NonNegative, Positive, Vec3
+from hqp.model.state import TOOL_TIP, RobotState
 
 from .base import Problem, Target, Task, TaskConfig, TaskTerm, frame_problems
 
 if TYPE_CHECKING:
-    from robots import RobotDescription
+    from hqp.robots import RobotDescription
 
 
 class FixtureConfig(TaskConfig):

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import PlainValidator, WithJsonSchema
 
-from hqp.errors import TaskError
+from hqp.core.errors import TaskError
 
 _EXPECTED = (
     "expected a number >= 0 (times the identity), a list of diagonal values >= 0, "

@@ -17,15 +17,15 @@ from typing import TYPE_CHECKING, Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from hqp.errors import TaskError
-from hqp.schema import Finite, NonNegative, Strict
-from hqp.state import RobotState
+from hqp.core.errors import TaskError
+from hqp.core.schema import Finite, NonNegative, Strict
+from hqp.model.state import RobotState
 
 from .base import Problem, Target, Task, TaskConfig
 from .gains import GainSpec, gain_matrix, gain_size_problem
 
 if TYPE_CHECKING:
-    from robots import RobotDescription
+    from hqp.robots import RobotDescription
 
 
 class FixedPosture(Strict):

@@ -23,8 +23,8 @@ from typing import Literal
 
 import numpy as np
 
-from hqp.schema import NonNegative, Positive
-from hqp.state import RobotState
+from hqp.core.schema import NonNegative, Positive
+from hqp.model.state import RobotState
 
 from .base import Target, Task, TaskConfig
 

@@ -30,9 +30,9 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from hqp.errors import TaskError
-from hqp.schema import NonNegative
-from hqp.state import RobotState, ShaftGeometry
+from hqp.core.errors import TaskError
+from hqp.core.schema import NonNegative
+from hqp.model.state import RobotState, ShaftGeometry
 
 from .base import Target, Task, TaskConfig, TaskTerm
 

@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, PlainValidator, model_validator
 
-from hqp.schema import Strict
+from hqp.core.schema import Strict
 
 from .base import Target
 

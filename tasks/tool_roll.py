@@ -20,9 +20,9 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field
 
-from hqp.errors import TaskError
-from hqp.schema import NonNegative, Vec3
-from hqp.state import TOOL_TIP, RobotState
+from hqp.core.errors import TaskError
+from hqp.core.schema import NonNegative, Vec3
+from hqp.model.state import TOOL_TIP, RobotState
 
 from .base import Target, Task, TaskConfig, TaskTerm
 

@@ -26,7 +26,7 @@ def without_events(config: Path, folder: Path) -> Path:
 
 
 def reported_torque(controller: hqp.Controller) -> np.ndarray | None:
-    """The ``tau_applied`` that ``hqp.run``'s loop passes ``controller`` without a link, for a
+    """The ``tau_applied`` that ``hqp.sim.run``'s loop passes ``controller`` without a link, for a
     tick called by hand: the torque the drives held over the last period, which is its previous
     command (zeros before its first tick, or after a reset), where its momentum observer
     integrates the torque the drives report (``observer_torque: reported``); else None. With it
@@ -40,7 +40,7 @@ def reported_torque(controller: hqp.Controller) -> np.ndarray | None:
 
 def interrupt_plant_at(monkeypatch, step_number: int) -> None:
     """Make the plant's ``step_number``-th step raise KeyboardInterrupt (as Ctrl-C would)."""
-    from hqp.sim import Plant
+    from hqp.sim.mujoco_plant import Plant
 
     original, calls = Plant.step, {"n": 0}
 

@@ -1,4 +1,4 @@
-"""The dual active-set solve (hqp.active_set): the exact optimum of random level-shaped QPs,
+"""The dual active-set solve (hqp.solvers.active_set): the exact optimum of random level-shaped QPs,
 checked by its KKT conditions independently of the method; infeasible rows proved so where an
 independent least-violation solve finds them infeasible, and never where it does not."""
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from hqp.active_set import FAILED, INFEASIBLE, SOLVED, dual_active_set, inequality_rows
-from hqp.levels import INFINITY
-from hqp.polish import refine
+from hqp.solvers.active_set import FAILED, INFEASIBLE, SOLVED, dual_active_set, inequality_rows
+from hqp.solvers.levels import INFINITY
+from hqp.solvers.polish import refine
 
 
 def random_qp(rng: np.random.Generator, infeasible: bool = False) -> tuple[tuple, int]:

@@ -29,7 +29,7 @@ def test_bench_writes_well_formed_output(tmp_path):
     command = [
         sys.executable,
         "-m",
-        "hqp.cli",
+        "hqp.apps.cli",
         "bench",
         str(CONFIGS / "paper.yaml"),
         "--out",
@@ -134,7 +134,7 @@ def _commanded(config: str, folder) -> str:
 def test_bench_of_a_stack_with_joint_limits_skips_only_the_shootout(tmp_path):
     """With joint limits every level QP has inequality rows, which the QP shoot-out does not
     cover: the ticks and the scaling are still measured, and the report says why."""
-    from hqp.bench import BenchOptions, run_benchmark
+    from hqp.apps.bench import BenchOptions, run_benchmark
 
     options = BenchOptions(
         config=_commanded("lateral.yaml", tmp_path), out=str(tmp_path), ticks=20, warmup=5,
@@ -147,7 +147,7 @@ def test_bench_of_a_stack_with_joint_limits_skips_only_the_shootout(tmp_path):
 
 
 def test_bench_of_a_stack_whose_observer_integrates_the_reported_torque(tmp_path):
-    from hqp.bench import BenchOptions, run_benchmark
+    from hqp.apps.bench import BenchOptions, run_benchmark
 
     options = BenchOptions(
         config=str(CONFIGS / "lateral.yaml"), out=str(tmp_path), ticks=20, warmup=5,
@@ -164,9 +164,9 @@ def test_replay_feeds_the_reported_torque_the_run_loop_fed(backend):
     import numpy as np
 
     import hqp
-    from hqp.bench.ticks import record_states, replay
-    from hqp.build import build_controller
-    from hqp.run import simulate
+    from hqp.apps.bench.ticks import record_states, replay
+    from hqp.config.build import build_controller
+    from hqp.sim.run import simulate
 
     scenario = hqp.load_scenario(CONFIGS / "paper_improved.yaml")
     ticks = 300
@@ -199,9 +199,9 @@ def test_the_synthetic_arms_time_a_solved_tick_whatever_the_scenarios_gains(conf
     import numpy as np
 
     import hqp
-    from hqp.bench.settings import SYNTHETIC_TORQUE_LIMIT
+    from hqp.apps.bench.settings import SYNTHETIC_TORQUE_LIMIT
 
-    scaling = importlib.import_module("hqp.bench.scaling")  # (the package exports a function)
+    scaling = importlib.import_module("hqp.apps.bench.scaling")  # (the package exports a function)
     scenario = hqp.load_scenario(CONFIGS / config)
     rec, make = scaling.synthetic_run(n, 1100, 0, scenario)
     controller = make("cascade_qp")
@@ -216,7 +216,7 @@ def test_the_synthetic_arms_time_a_solved_tick_whatever_the_scenarios_gains(conf
 
 
 def test_the_report_names_the_scaling_points_whose_ticks_were_not_solved_in_full():
-    from hqp.bench.report import _scaling_lines
+    from hqp.apps.bench.report import _scaling_lines
 
     def point(failures):
         return {

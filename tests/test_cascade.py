@@ -1,5 +1,6 @@
-"""The cascaded torque QP (hqp.cascade): the projector where no limit binds, strict and feasible
-where limits bind, each level against an independent QP solver, extreme cases, warm start."""
+"""The cascaded torque QP (hqp.solvers.cascade): the projector where no limit binds, strict and
+feasible where limits bind, each level against an independent QP solver, extreme cases, warm
+start."""
 
 from __future__ import annotations
 
@@ -11,10 +12,10 @@ import qpsolvers
 from conftest import random_configuration, reported_torque
 
 import hqp
-from hqp.cascade import PIN_FACTOR, CascadeQPSolver
-from hqp.linalg import row_basis
-from hqp.projector import ProjectorSolver
-from hqp.solver import Dynamics, LevelStatus, TorqueLimits
+from hqp.core.contract import Dynamics, LevelStatus, TorqueLimits
+from hqp.core.linalg import row_basis
+from hqp.solvers.cascade import PIN_FACTOR, CascadeQPSolver
+from hqp.solvers.projector import ProjectorSolver
 
 N = 7
 #: the paper's stack (tip, RCM, joint) and others
@@ -290,7 +291,7 @@ def test_each_level_matches_an_independent_qp_solver(binding):
         limits = binding_limits(rng, tau_c) if binding else wide_limits(ref.levels, dyn.h)
         sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
         for err, err_brief, active in compare_levels_with_daqp(sol, terms, dyn, limits):
-            # the KKT point (hqp.polish), not only ProxSuite's tolerance on the residuals
+            # the KKT point (hqp.solvers.polish), not only ProxSuite's tolerance on the residuals
             assert err <= 1e-9, (p, dims, err)
             worst, worst_brief = max(worst, err), max(worst_brief, err_brief)
             checked, bound = checked + 1, bound + active
@@ -333,8 +334,8 @@ def test_on_the_papers_robot(paper_scenario):
 def test_warm_started_levels_with_active_bounds_are_the_kkt_points(paper_scenario):
     """Along a smooth path (each tick a warm start from the previous one) with limits at 15 %
     of the data sheet, so that bounds are active on most ticks: every level is daqp's answer to
-    1e-9 of its torque scale. Before the polish (hqp.polish) warm-started levels were seen up to
-    4e-5 N m from it."""
+    1e-9 of its torque scale. Before the polish (hqp.solvers.polish) warm-started levels were seen
+    up to 4e-5 N m from it."""
     controller = hqp.build_controller(paper_scenario, solver="projector", backend="python")
     dims = [task.dim for task in controller.tasks]
     nominal = controller.limits
@@ -456,7 +457,7 @@ def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within
 ):
     # ProxSuite alone (no active-set solve first), one iteration, and no polish to certify its
     # answer or rescue it
-    monkeypatch.setattr("hqp.cascade.polish", lambda arrays, rank, x: None)
+    monkeypatch.setattr("hqp.solvers.cascade.polish", lambda arrays, rank, x: None)
     failures = 0
     for dims, terms, dyn, limits in binding_problems(405, 60):
         sol = CascadeQPSolver(dims, limits, max_iter=1, active_set=False).solve(terms, dyn)
@@ -604,7 +605,7 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
     active-set method, which comes first otherwise, proves such rows infeasible itself.)"""
     from pathlib import Path
 
-    import hqp.cascade as cascade
+    import hqp.solvers.cascade as cascade
 
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "bench"))
     from worst_case import states  # (bench/worst_case.py's random states)

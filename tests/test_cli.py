@@ -19,14 +19,14 @@ import yaml
 from conftest import CONFIGS, ROOT, interrupt_plant_at
 
 import hqp
-import hqp.bench
-import hqp.compare
-import hqp.run
-from hqp.bench.report import _load
-from hqp.bench.settings import BenchError, BenchOptions
-from hqp.cli import build_parser, main
-from hqp.run import RunResult
-from hqp.sweep import summarize_sweep
+import hqp.apps.bench
+import hqp.apps.compare
+import hqp.sim.run
+from hqp.apps.bench.report import _load
+from hqp.apps.bench.settings import BenchError, BenchOptions
+from hqp.apps.cli import build_parser, main
+from hqp.apps.sweep import summarize_sweep
+from hqp.sim.run import RunResult
 
 PAPER = CONFIGS / "paper.yaml"  # a collision on link_3 from 3 s to 4 s
 COMMANDS = {
@@ -43,9 +43,9 @@ def no_run(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("a simulation started")
 
-    monkeypatch.setattr(hqp.run, "simulate", refuse)
-    monkeypatch.setattr(hqp.compare, "simulate", refuse)
-    monkeypatch.setattr(hqp.bench, "record_states", refuse)
+    monkeypatch.setattr(hqp.sim.run, "simulate", refuse)
+    monkeypatch.setattr(hqp.apps.compare, "simulate", refuse)
+    monkeypatch.setattr(hqp.apps.bench, "record_states", refuse)
 
 
 def _one_line(capsys) -> str:
@@ -155,8 +155,8 @@ def test_a_duration_that_ends_during_a_collision_says_so(tmp_path, capsys, monke
         seen["duration"] = scenario.simulation.duration
         return _fake_result()
 
-    monkeypatch.setattr(hqp.run, "simulate", simulate)
-    monkeypatch.setattr(hqp.run, "write_outputs", lambda *args, **kwargs: [])
+    monkeypatch.setattr(hqp.sim.run, "simulate", simulate)
+    monkeypatch.setattr(hqp.apps.outdir, "write_outputs", lambda *args, **kwargs: [])
     argv = ["run", str(PAPER), "--duration", "3.5", "--quiet", "--out", str(tmp_path)]
     assert main(argv) == 0
     assert seen["duration"] == 3.5
@@ -213,16 +213,16 @@ def test_outputs_that_cannot_be_written_after_a_run_exit_1(tmp_path, capsys, mon
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device", str(tmp_path / "log.npz"))
 
-    monkeypatch.setattr(hqp.run, "simulate", lambda *args, **kwargs: _fake_result())
-    monkeypatch.setattr(hqp.run, "write_outputs", full)
+    monkeypatch.setattr(hqp.sim.run, "simulate", lambda *args, **kwargs: _fake_result())
+    monkeypatch.setattr(hqp.apps.outdir, "write_outputs", full)
     assert main(["run", str(PAPER), "--quiet", "--out", str(tmp_path)]) == 1
     assert "No space left on device" in _one_line(capsys)
 
 
 # -- overwriting ------------------------------------------------------------------------------
 def test_run_says_when_it_overwrites_an_earlier_run(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(hqp.run, "simulate", lambda *args, **kwargs: _fake_result())
-    monkeypatch.setattr(hqp.run, "write_outputs", lambda *args, **kwargs: [])
+    monkeypatch.setattr(hqp.sim.run, "simulate", lambda *args, **kwargs: _fake_result())
+    monkeypatch.setattr(hqp.apps.outdir, "write_outputs", lambda *args, **kwargs: [])
     assert main(["run", str(PAPER), "--quiet", "--out", str(tmp_path)]) == 0
     assert capsys.readouterr().err == ""  # (an empty folder: nothing to say)
     (tmp_path / "summary.json").write_text("{}")
@@ -234,8 +234,8 @@ def test_run_says_when_it_overwrites_an_earlier_run(tmp_path, capsys, monkeypatc
 def test_an_interrupted_run_says_interrupted_not_unstable(tmp_path, capsys, monkeypatch):
     result = _fake_result("interrupted at t = 0.030 s")
     result.summary.update(stable=None, interrupted=True)
-    monkeypatch.setattr(hqp.run, "simulate", lambda *args, **kwargs: result)
-    monkeypatch.setattr(hqp.run, "write_outputs", lambda *args, **kwargs: [])
+    monkeypatch.setattr(hqp.sim.run, "simulate", lambda *args, **kwargs: result)
+    monkeypatch.setattr(hqp.apps.outdir, "write_outputs", lambda *args, **kwargs: [])
     assert main(["run", str(PAPER), "--quiet", "--out", str(tmp_path)]) == 130
     err = _one_line(capsys)
     assert err == "hqp run: interrupted at t = 0.030 s; the log holds the ticks before"
@@ -250,7 +250,7 @@ def test_an_interrupted_compare_does_not_start_the_second_solver(tmp_path, capsy
         result.summary.update(stable=None, interrupted=True)
         return result
 
-    monkeypatch.setattr(hqp.compare, "simulate", simulate)
+    monkeypatch.setattr(hqp.apps.compare, "simulate", simulate)
     assert main(["compare", str(PAPER), "--quiet", "--out", str(tmp_path)]) == 130
     assert solvers == ["projector"]
     assert _one_line(capsys) == "hqp compare: interrupted"
@@ -281,8 +281,8 @@ def test_bench_names_the_qp_backends_it_leaves_out(tmp_path, capsys, monkeypatch
     def stop(*args, **kwargs):
         raise BenchError("stopped here")
 
-    monkeypatch.setattr(hqp.bench, "_installed_backends", lambda: ["proxqp", "daqp"])
-    monkeypatch.setattr(hqp.bench, "record_states", stop)
+    monkeypatch.setattr(hqp.apps.bench, "_installed_backends", lambda: ["proxqp", "daqp"])
+    monkeypatch.setattr(hqp.apps.bench, "record_states", stop)
     assert main(["bench", str(PAPER), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert (
@@ -298,17 +298,17 @@ def test_bench_prints_the_load_average_as_text():
 
 def test_the_summary_of_an_interrupted_run_is_not_unstable(paper_scenario, monkeypatch):
     interrupt_plant_at(monkeypatch, 11)
-    result = hqp.run.simulate(paper_scenario, duration=0.05)
+    result = hqp.sim.run.simulate(paper_scenario, duration=0.05)
     assert result.interrupted and not result.stable
     assert result.summary["stable"] is None and result.summary["interrupted"] is True
     assert json.loads(json.dumps(result.summary))["stop_reason"] == "interrupted at t = 0.010 s"
 
 
 def test_the_memory_refusal_reads_whole_for_short_and_long_limits(monkeypatch):
-    monkeypatch.setattr(hqp.run, "available_memory", lambda: 2**30)
-    assert hqp.run.log_memory_problem(100, 2**20, 1e-3) is None  # 100 MiB of 1 GiB
+    monkeypatch.setattr(hqp.sim.run, "available_memory", lambda: 2**30)
+    assert hqp.sim.run.log_memory_problem(100, 2**20, 1e-3) is None  # 100 MiB of 1 GiB
     for tick_bytes, most in ((2**20, "0.256 s"), (2**10, "262 s")):
-        problem = hqp.run.log_memory_problem(10**7, tick_bytes, 1e-3, copies=2)
+        problem = hqp.sim.run.log_memory_problem(10**7, tick_bytes, 1e-3, copies=2)
         assert problem is not None and problem.startswith("the log of 10,000,000 ticks")
         assert "(2 runs at once), more than 50% of the memory available (1.0 GiB)" in problem
         assert problem.endswith(f"at most {most} on this machine"), problem

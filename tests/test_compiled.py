@@ -15,10 +15,10 @@ import pytest
 from conftest import CONFIGS, reported_torque
 
 import hqp
-from hqp.build import build_controller, build_robot, initial_state
-from hqp.compiled import load_core, unsupported
-from hqp.errors import MeasurementError
-from hqp.solver import LevelStatus
+from hqp.config.build import build_controller, build_robot, initial_state
+from hqp.core.contract import LevelStatus
+from hqp.core.errors import MeasurementError
+from hqp.runtime.compiled import load_core, unsupported
 
 pytestmark = pytest.mark.skipif(load_core() is None, reason="hqp._core is not built")
 
@@ -277,7 +277,7 @@ def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
 @pytest.mark.parametrize("solver", ["projector", "cascade_qp"])
 def test_every_shipped_scenario_runs_compiled_in_closed_loop_as_in_python(path, solver):
     """The whole run with either solver."""
-    from hqp.run import simulate
+    from hqp.sim.run import simulate
 
     scenario = hqp.load_scenario(path)
     runs = {}
@@ -356,11 +356,11 @@ def test_an_external_torque_beyond_the_sensor_s_range_is_refused_alike():
 
 def test_the_compiled_row_basis_spans_the_python_one_and_drops_the_same_rows():
     """projector.hpp's row basis (a QR where it certifies full rank, else the truncated SVD)
-    against hqp.linalg.row_basis (the SVD) on random whitened rows whose condition number sweeps
-    through the rank threshold: the same rank and the same projections P = Bᵀ diag(σ⁻²) B M⁻¹
+    against hqp.core.linalg.row_basis (the SVD) on random whitened rows whose condition number
+    sweeps through the rank threshold: the same rank and the same projections P = Bᵀ diag(σ⁻²) B M⁻¹
     to 1e-12 relative where the rows are independent with room to spare, to 1e-9 near the
     threshold (the SVD's own rounding); the QR taken (σ = 1) exactly where certified."""
-    from hqp.linalg import row_basis
+    from hqp.core.linalg import row_basis
 
     core = load_core()
     rng = np.random.default_rng(11)
@@ -399,8 +399,8 @@ def test_the_compiled_row_basis_spans_the_python_one_and_drops_the_same_rows():
 def test_a_stack_the_compiled_tick_does_not_cover_runs_in_python_with_one_notice(capsys):
     """A task type with no compiled twin (here a subclass of one that has one, as a new task
     would be): the controller runs wholly in Python, and says so once per process."""
-    from hqp import build
-    from tasks.joint_compliance import JointCompliance
+    from hqp.config.scenario import build
+    from hqp.tasks.joint_compliance import JointCompliance
 
     class NewPosture(JointCompliance):
         pass
@@ -424,7 +424,7 @@ def test_a_stack_beyond_the_compiled_sizes_runs_in_python_with_one_notice(capsys
     is the Python tick's."""
     import copy
 
-    from hqp import build
+    from hqp.config.scenario import build
 
     core = load_core()
     # (tick.hpp's required_size: the rows, and the cascade's largest polish 3n + 2 Σm + 3 max m)

@@ -12,7 +12,7 @@ import yaml
 from conftest import CONFIGS, ROOT
 
 import hqp
-from hqp.config import parse_scenario
+from hqp.config.scenario import parse_scenario
 
 PAPER = yaml.safe_load((CONFIGS / "paper.yaml").read_text())
 
@@ -242,7 +242,7 @@ def test_cli_check_exits_2_without_traceback(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(mutate(f"{TIP}.stifness", 700)))
     run = subprocess.run(
-        [sys.executable, "-m", "hqp.cli", "check", str(CONFIGS / "paper.yaml"), str(bad)],
+        [sys.executable, "-m", "hqp.apps.cli", "check", str(CONFIGS / "paper.yaml"), str(bad)],
         capture_output=True,
         text=True,
         cwd=ROOT,

@@ -15,23 +15,53 @@ import pytest
 from conftest import CONFIGS, ROOT, random_configuration, reported_torque
 
 import hqp
-import hqp.linalg
-import hqp.state
-from hqp.cascade import CascadeQPSolver
-from hqp.errors import ControllerError, SolverError, StateError
-from hqp.run import simulate
-from hqp.solver import SOLVERS, LevelStatus, TorqueLimits, build_solver
-from tasks import TASK_TYPES, JointCompliance
-from tasks.base import Target, Task, TaskConfig
+import hqp.core.linalg
+import hqp.model.state
+from hqp.core.contract import LevelStatus, TorqueLimits
+from hqp.core.errors import ControllerError, SolverError, StateError
+from hqp.sim.run import simulate
+from hqp.solvers.cascade import CascadeQPSolver
+from hqp.solvers.registry import SOLVERS, build_solver
+from hqp.tasks import TASK_TYPES, JointCompliance
+from hqp.tasks.base import Target, Task, TaskConfig
 
-PACKAGES = ("hqp", "tasks", "robots")
 #: what a solver module must not load: the simulator, plotting, the tasks, the robot loader,
 #: the configuration
-HEAVY = ("mujoco", "matplotlib", "tasks", "robots", "hqp.config", "hqp.build")
+HEAVY = (
+    "mujoco",
+    "matplotlib",
+    "hqp.tasks",
+    "hqp.robots",
+    "hqp.config.scenario",
+    "hqp.config.build",
+)
+
+#: the layers of ``hqp``, bottom up: a module may import its own folder and the layers below,
+#: never a layer above nor a sibling of its own rank (README, "Layout")
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("hqp.core",),
+    ("hqp.model", "hqp.solvers", "hqp.robots"),
+    ("hqp.tasks",),
+    ("hqp.runtime", "hqp._core"),
+    ("hqp.config",),
+    ("hqp.sim",),
+    ("hqp.viz",),
+    ("hqp.apps",),
+)
+RANK = {folder: rank for rank, folders in enumerate(LAYERS) for folder in folders}
+#: folders of one rank that may use each other (the compiled module is the runtime's)
+SAME_LAYER = {frozenset({"hqp.runtime", "hqp._core"})}
 
 
 @pytest.mark.parametrize(
-    "module", ["tasks", "hqp.projector", "hqp.cascade", "hqp.linalg", "hqp.solver"]
+    "module",
+    [
+        "hqp.tasks",
+        "hqp.solvers.projector",
+        "hqp.solvers.cascade",
+        "hqp.core.linalg",
+        "hqp.core.contract",
+    ],
 )
 def test_each_module_imports_on_its_own(module):
     code = f"import sys, {module}\nprint(','.join(m for m in {HEAVY!r} if m in sys.modules))"
@@ -39,10 +69,22 @@ def test_each_module_imports_on_its_own(module):
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=False
     )
     assert done.returncode == 0, done.stderr
-    if module != "tasks":  # a solver module loads none of them
+    if module != "hqp.tasks":  # a solver module loads none of them
         assert done.stdout.strip() == "", f"{module} loads {done.stdout.strip()}"
     else:  # the tasks need the state, not the simulator or the configuration
-        assert set(done.stdout.strip().split(",")) <= {"tasks", ""}
+        assert set(done.stdout.strip().split(",")) <= {"hqp.tasks", ""}
+
+
+def _library_files() -> list[Path]:
+    """hqp's modules, the task and robot folders through the package's links to them."""
+    top = ROOT / "hqp"
+    files = [p for p in top.rglob("*.py") if p.relative_to(top).parts[0] not in {"tasks", "robots"}]
+    for linked in ("tasks", "robots"):
+        assert (top / linked).resolve() == ROOT / linked, f"hqp/{linked} is not ../{linked}"
+        files += [
+            top / linked / p.relative_to(ROOT / linked) for p in (ROOT / linked).rglob("*.py")
+        ]
+    return files
 
 
 def _module_name(path: Path) -> str:
@@ -50,14 +92,17 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imports(path: Path, modules: set[str]) -> set[str]:
-    """The project modules ``path`` imports when it is imported: module-level imports, not
-    those under ``if TYPE_CHECKING`` or inside functions, with the packages that importing them
-    initialises first (``import hqp.state`` runs ``hqp/__init__.py``), except its own."""
+def _imports(path: Path, modules: set[str], everywhere: bool = False) -> set[str]:
+    """The project modules ``path`` imports: with ``everywhere`` every import statement of the
+    file (in functions and under ``if TYPE_CHECKING`` too), else those that run when it is
+    imported (module level), with the packages that importing them initialises first (``import
+    hqp.model.state`` runs ``hqp/__init__.py``), except its own."""
     name = _module_name(path)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    tree = ast.parse(path.read_text())
+    nodes = ast.walk(tree) if everywhere else iter(tree.body)
     found = set()
-    for node in ast.parse(path.read_text()).body:
+    for node in nodes:
         if isinstance(node, ast.Import):
             targets = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -76,11 +121,43 @@ def _imports(path: Path, modules: set[str]) -> set[str]:
     return (found | parents) - own
 
 
+def _layer(module: str) -> str | None:
+    """The layer folder of ``module`` (``hqp.solvers.cascade`` → ``hqp.solvers``); None for the
+    package's facade ``hqp`` itself."""
+    parts = module.split(".")
+    return ".".join(parts[:2]) if len(parts) > 1 else None
+
+
+def test_every_module_sits_in_a_layer():
+    modules = {_module_name(p) for p in _library_files()}
+    unplaced = sorted(m for m in modules if m != "hqp" and _layer(m) not in RANK)
+    assert not unplaced, f"modules outside the layers {sorted(RANK)}: {unplaced}"
+
+
+def test_a_module_imports_only_its_own_layer_and_those_below():
+    """Every import statement counts: module level, in functions and type-only ones."""
+    files = _library_files()
+    modules = {_module_name(p) for p in files} | {"hqp._core"}
+    wrong = []
+    for path in files:
+        name = _module_name(path)
+        layer = _layer(name)
+        if layer is None:  # the facade (hqp/__init__.py) exports from every layer, lazily
+            continue
+        for target in sorted(_imports(path, modules, everywhere=True)):
+            other = _layer(target)
+            if other is None or other == layer or frozenset({layer, other}) in SAME_LAYER:
+                continue
+            if RANK[other] >= RANK[layer]:
+                wrong.append(f"{name} ({layer}) imports {target} ({other})")
+    assert not wrong, "imports against the layers:\n" + "\n".join(wrong)
+
+
 def test_the_package_has_no_import_cycles():
-    files = [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")]
+    files = _library_files()
     modules = {_module_name(p) for p in files}
     graph = {_module_name(p): _imports(p, modules) for p in files}
-    assert graph["hqp.solver"] <= {"hqp.errors", "hqp.linalg"}  # the contract is a leaf
+    assert graph["hqp.core.contract"] <= {"hqp.core", "hqp.core.errors", "hqp.core.linalg"}
     state: dict[str, int] = {}  # 1: on the current path, 2: done
 
     def visit(node: str, path: list[str]) -> None:
@@ -121,10 +198,10 @@ def test_each_quantity_is_computed_once_per_tick(monkeypatch, solver):
     q0, v0 = hqp.initial_state(scenario)
     counts = {
         "pinocchio": _count_calls(monkeypatch, pin, "computeAllTerms"),
-        "row_basis": _count_calls(monkeypatch, hqp.linalg, "row_basis"),
+        "row_basis": _count_calls(monkeypatch, hqp.core.linalg, "row_basis"),
         "check": _count_calls(monkeypatch, type(controller.ranges), "check"),
-        "validated": _count_calls(monkeypatch, hqp.state.RobotState, "_validated"),
-        "dynamics": _count_calls(monkeypatch, sys.modules["hqp.controller"], "Dynamics"),
+        "validated": _count_calls(monkeypatch, hqp.model.state.RobotState, "_validated"),
+        "dynamics": _count_calls(monkeypatch, sys.modules["hqp.runtime.controller"], "Dynamics"),
     }
     ticks = 5
     for k in range(ticks):
@@ -169,7 +246,7 @@ class _ElbowHeight(Task):
 def test_a_task_is_its_kinematics_and_target_the_base_owns_the_law(paper_robot):
     rng = np.random.default_rng(7)
     model = paper_robot.pin_model
-    state = hqp.state.RobotState(model, ("tool_tip", "link_4"), paper_robot.tool_length)
+    state = hqp.model.state.RobotState(model, ("tool_tip", "link_4"), paper_robot.tool_length)
     config = _ElbowHeightConfig(
         name="elbow", type="elbow_height", height=0.4, stiffness=300.0, damping=20.0
     )
@@ -198,14 +275,14 @@ def test_a_task_is_its_kinematics_and_target_the_base_owns_the_law(paper_robot):
         # and it runs in a hierarchy with both solvers, which agree
         posture = JointCompliance(posture_config, state)
         terms = [term, posture.compute(state, 0.0)]
-        dyn = hqp.solver.Dynamics(state.M, state.M_chol, state.M_inv, state.h)
+        dyn = hqp.core.contract.Dynamics(state.M, state.M_chol, state.M_inv, state.h)
         limits = TorqueLimits(-1e4 * np.ones(7), 1e4 * np.ones(7))
         taus = [SolverCls([1, 7], limits).solve(terms, dyn).tau for SolverCls in _solver_classes()]
         np.testing.assert_allclose(taus[0], taus[1], rtol=1e-8, atol=1e-9)
 
 
 def _solver_classes():
-    from hqp.solver import solver_class
+    from hqp.solvers.registry import solver_class
 
     return [solver_class(name) for name in SOLVERS]
 

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import hqp
-from hqp.run import simulate
+from hqp.sim.run import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "src" / "hqp_core"
@@ -92,7 +92,7 @@ def _numbers(values) -> str:
 
 def _legs(part) -> list[str]:
     """The program's legs of one part of a point reference (tasks.references' built objects)."""
-    from tasks import references as refs
+    from hqp.tasks import references as refs
 
     if isinstance(part, refs._Line):
         return [f"line {_numbers([*part.start, *part.goal, part.t_start, part.t_end])}"]
@@ -109,10 +109,10 @@ def parameters(scenario: hqp.Scenario, controller: hqp.Controller) -> str:
     """The program's parameter file: the robot as the scenario sets it up (the program loads
     it from the MJCF itself), the controller's flags and each task's gains and reference read
     from the Python controller built from the scenario, so that both use the same numbers."""
-    from tasks import references as refs
-    from tasks.cartesian_impedance import CartesianImpedance
-    from tasks.joint_compliance import JointCompliance
-    from tasks.rcm import Rcm
+    from hqp.tasks import references as refs
+    from hqp.tasks.cartesian_impedance import CartesianImpedance
+    from hqp.tasks.joint_compliance import JointCompliance
+    from hqp.tasks.rcm import Rcm
 
     rc, cc = scenario.robot, scenario.controller
     robot = hqp.build_robot(rc)

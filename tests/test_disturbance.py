@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 import hqp
-from hqp.disturbance import ExternalTorqueCompensation
-from hqp.linalg import AugmentedJacobians
-from hqp.sim import Plant
-from hqp.state import RobotState
+from hqp.core.linalg import AugmentedJacobians
+from hqp.model.state import RobotState
+from hqp.runtime.disturbance import ExternalTorqueCompensation
+from hqp.sim.mujoco_plant import Plant
 
 
 def test_momentum_observer_recovers_a_constant_external_torque(paper_scenario):

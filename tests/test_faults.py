@@ -18,11 +18,11 @@ import yaml
 from conftest import CONFIGS, ROOT, interrupt_plant_at, reported_torque
 
 import hqp
-from hqp.cli import main as cli_main
-from hqp.controller import Q_RANGE_TOLERANCE, VELOCITY_RANGE_FACTOR, MeasurementError
-from hqp.run import simulate
-from hqp.sim import Plant
-from hqp.state import StateError
+from hqp.apps.cli import main as cli_main
+from hqp.model.state import StateError
+from hqp.runtime.controller import Q_RANGE_TOLERANCE, VELOCITY_RANGE_FACTOR, MeasurementError
+from hqp.sim.mujoco_plant import Plant
+from hqp.sim.run import simulate
 
 PAPER = yaml.safe_load((CONFIGS / "paper.yaml").read_text())
 IMPROVED = yaml.safe_load((CONFIGS / "paper_improved.yaml").read_text())
@@ -262,12 +262,13 @@ def no_polish(monkeypatch):
     """The cascade as ProxSuite alone, without its active-set polish, which would otherwise
     certify or rescue the starved QPs' answers (it finds the exact optimum from them), and
     without the dual active-set method, which would solve them first."""
-    from hqp.active_set import FAILED, Result
+    from hqp.solvers.active_set import FAILED, Result
 
-    monkeypatch.setattr("hqp.cascade.polish", lambda arrays, rank, x: None)
+    monkeypatch.setattr("hqp.solvers.cascade.polish", lambda arrays, rank, x: None)
     none = np.zeros(0, dtype=int)
     monkeypatch.setattr(
-        "hqp.cascade.dual_active_set", lambda *args, **kwargs: Result(FAILED, None, 0, none, none)
+        "hqp.solvers.cascade.dual_active_set",
+        lambda *args, **kwargs: Result(FAILED, None, 0, none, none),
     )
 
 
@@ -350,7 +351,7 @@ def test_a_diverging_run_keeps_its_log_and_exits_nonzero(tmp_path):
         [
             sys.executable,
             "-m",
-            "hqp.cli",
+            "hqp.apps.cli",
             "run",
             str(config),
             "--duration",

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from conftest import CONFIGS, without_events
 
-from hqp import plots
-from hqp.cli import main as cli_main
-from hqp.run import RunResult
-from hqp.sweep import SweepResult, summarize_sweep, sweep_figure
+from hqp.apps.cli import main as cli_main
+from hqp.apps.sweep import SweepResult, summarize_sweep, sweep_figure
+from hqp.sim.run import RunResult
+from hqp.viz import plots
 
 JOINTS = [f"A{j + 1}" for j in range(7)]
 LIMITS = (

@@ -8,12 +8,12 @@ import pytest
 from conftest import CONFIGS, random_configuration
 
 import hqp
-from hqp.cascade import CascadeQPSolver
-from hqp.projector import ProjectorSolver
-from hqp.run import simulate
-from hqp.solver import Dynamics, LevelStatus, TaskBound, TorqueLimits
-from hqp.state import TOOL_TIP, RobotState
-from tasks import PlaneFixture, RcmTolerance, SphereFixture
+from hqp.core.contract import Dynamics, LevelStatus, TaskBound, TorqueLimits
+from hqp.model.state import TOOL_TIP, RobotState
+from hqp.sim.run import simulate
+from hqp.solvers.cascade import CascadeQPSolver
+from hqp.solvers.projector import ProjectorSolver
+from hqp.tasks import PlaneFixture, RcmTolerance, SphereFixture
 
 
 def _state(robot, q, v, trocar=None):

@@ -10,8 +10,8 @@ the two backends accept and refuse the same calls, with the same error, and agre
 (within 1e-8 over a sequence; 1e-9 per state in tests/test_compiled.py, wherever both solve
 every level); and an
 input refused before the tick ran (``StateError``, ``TaskError``: the checks of
-``hqp.inputs``) changes nothing: a twin controller that never saw it gives bit for bit the same
-torques afterwards. A tick refused inside (a non-finite task term, a failed solve) is given to
+``hqp.model.inputs``) changes nothing: a twin controller that never saw it gives bit for bit the
+same torques afterwards. A tick refused inside (a non-finite task term, a failed solve) is given to
 the twin too: the tasks ran in both.
 
 Deterministic and bounded, as tests/test_properties.py: ``derandomize=True``, no database, a
@@ -33,7 +33,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import hqp
-from hqp.errors import HqpError, StateError, TaskError
+from hqp.core.errors import HqpError, StateError, TaskError
 
 SETTINGS = settings(
     max_examples=40,

@@ -8,14 +8,14 @@ import pytest
 from conftest import CONFIGS
 
 import hqp
-from hqp.cascade import CascadeQPSolver
-from hqp.errors import TaskError
-from hqp.joint_limits import JointLimits
-from hqp.linalg import nullspace_task_inertia
-from hqp.projector import ProjectorSolver
-from hqp.solver import AccelerationBounds, Dynamics, LevelStatus, TorqueLimits
-from hqp.summary import joint_limit_numbers
-from tasks.references import Circle, MinimumJerkWaypoints, PointReference, Sequence
+from hqp.core.contract import AccelerationBounds, Dynamics, LevelStatus, TorqueLimits
+from hqp.core.errors import TaskError
+from hqp.core.linalg import nullspace_task_inertia
+from hqp.sim.summary import joint_limit_numbers
+from hqp.solvers.cascade import CascadeQPSolver
+from hqp.solvers.joint_limits import JointLimits
+from hqp.solvers.projector import ProjectorSolver
+from hqp.tasks.references import Circle, MinimumJerkWaypoints, PointReference, Sequence
 
 DT = 0.001
 
@@ -53,7 +53,7 @@ def test_the_bounds_are_never_empty(beyond):
     rng = np.random.default_rng(1)
     scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")
     robot = hqp.build_robot(scenario.robot)
-    limits = hqp.build.joint_limits(scenario, robot)
+    limits = hqp.config.build.joint_limits(scenario, robot)
     assert limits is not None
     for _ in range(5000):
         q = rng.uniform(limits.q_lower - beyond, limits.q_upper + beyond)
@@ -121,7 +121,7 @@ class _Term:
 def lateral():
     scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")
     robot = hqp.build_robot(scenario.robot)
-    return scenario, robot, hqp.build.joint_limits(scenario, robot)
+    return scenario, robot, hqp.config.build.joint_limits(scenario, robot)
 
 
 @pytest.mark.parametrize("objective", [None, 1e-3])
@@ -219,7 +219,7 @@ def test_the_task_objective_misses_the_task_acceleration_least(lateral):
 
 
 def test_the_shipped_lateral_scenario_keeps_every_joint_in_range():
-    from hqp.run import simulate
+    from hqp.sim.run import simulate
 
     scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")
     controller = hqp.build_controller(scenario)
@@ -237,7 +237,7 @@ def test_the_shipped_lateral_scenario_keeps_every_joint_in_range():
 def test_the_shipped_lateral_scenario_meets_its_targets_over_its_whole_run(solver):
     """The circle and the collision on link 3 (5-6 s): what a surgeon needs, with either solver
     (no limit binds on the shipped run, so the two agree: README, "Joint limits")."""
-    from hqp.run import simulate
+    from hqp.sim.run import simulate
 
     result = simulate(hqp.load_scenario(CONFIGS / "lateral.yaml"), solver=solver)
     s = result.summary
@@ -253,7 +253,7 @@ def test_a_posture_beyond_a_limit_is_held_by_the_cascade_and_pushed_back_by_the_
     """A posture reference 10 deg beyond A7's range (a bad reference; A7 only rolls the tool):
     with the limits the cascade keeps A7 inside at no cost to the tip and the RCM; the projector's
     avoidance task above the posture holds it near the zone; without either it hits the stop."""
-    from hqp.run import simulate
+    from hqp.sim.run import simulate
 
     data = hqp.load_scenario(CONFIGS / "lateral.yaml").model_dump()
     data["events"] = []
@@ -361,8 +361,8 @@ def test_a_reference_set_online_drives_the_task(paper_scenario):
 def test_the_avoidance_tasks_force_and_hysteresis(paper_robot):
     """F = K (clip(q) − q) − d M_jj q̇ on the active joints (J = diag(active)); a joint becomes
     active inside the zone and lets go hysteresis_deg back out of it."""
-    from hqp.state import RobotState
-    from tasks import JointLimitAvoidance
+    from hqp.model.state import RobotState
+    from hqp.tasks import JointLimitAvoidance
 
     cfg = JointLimitAvoidance.Config(
         name="jl", type="joint_limit_avoidance", margin_deg=2.0, zone_deg=10.0,

@@ -1,4 +1,4 @@
-"""The run loop (``hqp.run``) computes what a plain step-by-step loop computes, to the last bit.
+"""The run loop (``hqp.sim.run``) computes what a plain step-by-step loop computes, to the last bit.
 
 The loop takes shortcuts for speed: the physics steps of a hold in one MuJoCo call where no
 obstacle's control changes, the plant's state read straight into the log, a cheap test before
@@ -18,13 +18,13 @@ import pytest
 from conftest import CONFIGS
 
 import hqp
-from hqp.compiled import load_core
-from hqp.controller import ControlOutput
-from hqp.run import DIVERGENCE_VELOCITY_FACTOR, _quick_state_check, _state_divergence, simulate
-from hqp.runlog import RunLog, segment_distance, segment_distances
-from hqp.sim import Plant
-from hqp.solver import LevelStatus, Solution
-from tasks.base import TaskTerm
+from hqp.core.contract import LevelStatus, Solution
+from hqp.runtime.compiled import load_core
+from hqp.runtime.controller import ControlOutput
+from hqp.sim.mujoco_plant import Plant
+from hqp.sim.run import DIVERGENCE_VELOCITY_FACTOR, _quick_state_check, _state_divergence, simulate
+from hqp.sim.runlog import RunLog, segment_distance, segment_distances
+from hqp.tasks.base import TaskTerm
 
 DURATION = 0.5  # [s]
 #: the collision, moved into the short run: placed at 0.1 s, pressing 0.15-0.25 s, gone at 0.3 s
@@ -42,7 +42,7 @@ def reference_run(scenario: hqp.Scenario) -> dict[str, np.ndarray]:
     """The closed loop, one physics step at a time, every quantity copied when measured. An
     observer on the reported torque (``observer_torque: reported``) gets, with tick k's
     measurement, the torque the plant held over the period before it: without a link, tick
-    k − 1's command (zeros at tick 0), as ``hqp.run._loop`` passes it."""
+    k − 1's command (zeros at tick 0), as ``hqp.sim.run._loop`` passes it."""
     sim = scenario.simulation
     robot = hqp.build_robot(scenario.robot)
     plant = Plant(scenario, robot)

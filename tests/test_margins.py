@@ -11,8 +11,8 @@ import yaml
 from conftest import CONFIGS, without_events
 
 import hqp
-from hqp.cli import main as cli_main
-from hqp.margins import (
+from hqp.apps.cli import main as cli_main
+from hqp.apps.margins import (
     MarginError,
     MarginOptions,
     Search,
@@ -263,12 +263,12 @@ def test_cli_margins_bad_arguments_exit_2_before_running(args, words, tmp_path, 
 
 
 def test_cli_margins_refuses_an_output_that_is_a_file(tmp_path, capsys, monkeypatch):
-    import hqp.margins
+    import hqp.apps.margins
 
     def never(*args, **kwargs):
         raise AssertionError("a simulation ran")
 
-    monkeypatch.setattr(hqp.margins, "measure_margins", never)
+    monkeypatch.setattr(hqp.apps.margins, "measure_margins", never)
     blocker = tmp_path / "file"
     blocker.write_text("")
     assert cli_main(["margins", str(IMPROVED), "--out", str(blocker), "--quiet"]) == 2

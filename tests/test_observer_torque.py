@@ -15,10 +15,10 @@ import pytest
 from conftest import CONFIGS
 
 import hqp
-from hqp.build import build_controller, initial_state
-from hqp.compiled import load_core
-from hqp.errors import MeasurementError, StateError
-from hqp.run import simulate
+from hqp.config.build import build_controller, initial_state
+from hqp.core.errors import MeasurementError, StateError
+from hqp.runtime.compiled import load_core
+from hqp.sim.run import simulate
 
 IMPROVED = CONFIGS / "paper_improved.yaml"
 BACKENDS = ["python", "compiled"] if load_core() is not None else ["python"]

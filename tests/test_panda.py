@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robots import load_robot
+from hqp.robots import load_robot
 
 # Franka's modified (Craig) DH parameters: a_{i-1} [m], d_i [m], alpha_{i-1} [rad]; the flange
 # last (d = 0.107 along link 7's z).

@@ -1,4 +1,4 @@
-"""hqp.polish: ProxSuite's answer of a QP made the exact KKT point, checked against an
+"""hqp.solvers.polish: ProxSuite's answer of a QP made the exact KKT point, checked against an
 independent solve (daqp, a dual active-set solver, with tight tolerances) and against the KKT
 conditions themselves."""
 
@@ -8,8 +8,8 @@ import numpy as np
 import qpsolvers
 from proxsuite import proxqp
 
-from hqp.levels import INFINITY
-from hqp.polish import polish
+from hqp.solvers.levels import INFINITY
+from hqp.solvers.polish import polish
 
 
 def random_qp(rng, n=7, n_eq=2, n_in=3):

@@ -7,9 +7,9 @@ import pytest
 from conftest import random_configuration
 
 import hqp
-from hqp.linalg import nullspace_projector, row_basis
-from hqp.projector import ProjectorSolver
-from hqp.solver import Dynamics
+from hqp.core.contract import Dynamics
+from hqp.core.linalg import nullspace_projector, row_basis
+from hqp.solvers.projector import ProjectorSolver
 
 
 def dynamics_of(state) -> Dynamics:
@@ -87,7 +87,7 @@ def test_one_level_is_the_transpose_jacobian_law():
     J = rng.normal(size=(3, 7))
     F = rng.normal(size=3)
 
-    class Term:  # the least a solver reads (``hqp.solver.Term``)
+    class Term:  # the least a solver reads (``hqp.core.contract.Term``)
         acceleration = bound = None
 
     term = Term()
@@ -166,7 +166,7 @@ def test_row_basis_is_whitened_orthogonal():
 
 def test_nullspace_task_inertia_is_the_inverse_of_the_projected_mobility():
     """Λ_{i|N} = (J_i M⁻¹ N_i J_iᵀ)⁻¹ against an explicit inverse; bounded where blocked."""
-    from hqp.linalg import nullspace_task_inertia
+    from hqp.core.linalg import nullspace_task_inertia
 
     rng = np.random.default_rng(16)
     for _ in range(50):

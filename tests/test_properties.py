@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import hqp
-from hqp.linalg import DEFAULT_RANK_TOL as RANK_TOL
-from hqp.linalg import nullspace_projector
+from hqp.core.linalg import DEFAULT_RANK_TOL as RANK_TOL
+from hqp.core.linalg import nullspace_projector
 
 PAPER = yaml.safe_load((CONFIGS / "paper.yaml").read_text())
 IMPROVED = yaml.safe_load((CONFIGS / "paper_improved.yaml").read_text())
@@ -113,7 +113,7 @@ def stack_scenario(
 def assert_strict_hierarchy(out, state, tol: float = 1e-8, floor: float = 0.0) -> None:
     """No level's torque accelerates a higher task: J_A M⁻¹ δ_i = 0, J_A the rows above i.
 
-    Up to what the truncated inverse guarantees (``hqp.linalg``): rows of J_A that are
+    Up to what the truncated inverse guarantees (``hqp.core.linalg``): rows of J_A that are
     dependent to within ``rank_tol`` σ₁ are dropped, so the acceleration along them is bounded
     by rank_tol · σ₁(J_A L⁻ᵀ) · ‖L⁻¹ δ_i‖, plus rounding (``tol``). A QP solver meets the
     equalities to its tolerance only, and clipping its answer into the box moves δ by up to
@@ -129,7 +129,7 @@ def assert_strict_hierarchy(out, state, tol: float = 1e-8, floor: float = 0.0) -
         assert accel <= bound, (i, accel, bound)
 
 
-#: (solver, backend) pairs: the compiled tick covers the projector (hqp.compiled)
+#: (solver, backend) pairs: the compiled tick covers the projector (hqp.runtime.compiled)
 SOLVER_BACKENDS = [(s, b) for s in ("projector", "cascade_qp") for b in ("python", "compiled")]
 
 

@@ -14,17 +14,17 @@ import pytest
 from conftest import CONFIGS, without_events
 
 import hqp
-from hqp.cli import main as cli_main
-from hqp.link import (
+from hqp.apps.cli import main as cli_main
+from hqp.robots import PAYLOAD
+from hqp.sim.link import (
     LOSS_CHUNK,
     burst_start_probability,
     lost_packets,
     max_packet_loss,
     mean_burst,
 )
-from hqp.run import simulate
-from hqp.sim import Plant
-from robots import PAYLOAD
+from hqp.sim.mujoco_plant import Plant
+from hqp.sim.run import simulate
 
 IMPROVED = CONFIGS / "paper_improved.yaml"
 SHORT = 0.3  # [s]: before the collision (3 s), after the insertion has started

@@ -1,4 +1,4 @@
-"""Videos, stills and the live viewer (hqp.render): the MP4 decodes with the frames expected
+"""Videos, stills and the live viewer (hqp.viz.render): the MP4 decodes with the frames expected
 and shows motion, the markers are in the scene, rendering leaves the run alone, and what
 keeps a picture from being made is one line and exit status 2. Short, small runs."""
 
@@ -12,10 +12,10 @@ import pytest
 from conftest import CONFIGS, without_events
 
 import hqp
-from hqp import render
-from hqp.cli import main as cli_main
-from hqp.run import simulate
-from hqp.sim import Plant
+from hqp.apps.cli import main as cli_main
+from hqp.sim.mujoco_plant import Plant
+from hqp.sim.run import simulate
+from hqp.viz import render
 
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
 

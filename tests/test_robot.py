@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from robots import PAYLOAD, Payload, RobotError, available_robots, load_robot
+from hqp.robots import PAYLOAD, Payload, RobotError, available_robots, load_robot
 
 PAPER_BASE = {"base_position": (0.0, 0.0, -0.34), "base_rpy_deg": (0.0, 0.0, 180.0)}
 #: each robot with a base placement that is not the identity (panda: configs/panda_rcm.yaml's)

@@ -25,8 +25,8 @@ from conftest import CONFIGS, ROOT
 from test_robot import _max_differences
 
 import hqp
-from hqp.run import simulate
-from robots import RobotError, load_robot
+from hqp.robots import RobotError, load_robot
+from hqp.sim.run import simulate
 
 PANDA = ROOT / "robots" / "panda" / "panda.xml"
 VELOCITY = [2.175] * 4 + [2.61] * 3
@@ -278,7 +278,7 @@ def test_the_cli_says_what_the_model_lacks_in_one_line(tmp_path):
     data["robot"]["model"] = "models/arm.xml"
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump(data))
     run = subprocess.run(
-        [sys.executable, "-m", "hqp.cli", "check", str(tmp_path / "bad.yaml")],
+        [sys.executable, "-m", "hqp.apps.cli", "check", str(tmp_path / "bad.yaml")],
         capture_output=True, text=True, cwd=ROOT,
     )  # fmt: skip
     assert run.returncode == 2
@@ -317,7 +317,7 @@ def test_the_model_s_own_damping_and_armature_are_kept_unless_the_scenario_sets_
 def test_the_reach_is_the_arm_s_own():
     """Over the joint ranges, not the q = 0 posture's (the Panda is not stretched at q = 0: its
     tool tip is 0.61 m from the shoulder there, against a reach of 1.04 m with a 0.2 m tool)."""
-    from hqp.ik import arm_reach
+    from hqp.config.ik import arm_reach
 
     rng = np.random.default_rng(3)
     for name, tool in (("iiwa7", 0.1742), ("panda", 0.2)):

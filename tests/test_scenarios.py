@@ -11,7 +11,7 @@ import pytest
 from conftest import CONFIGS, ROOT, without_events
 
 import hqp
-from hqp.run import simulate
+from hqp.sim.run import simulate
 
 
 def with_formulation(scenario: hqp.Scenario, formulation: str) -> hqp.Scenario:
@@ -127,7 +127,7 @@ def test_every_shipped_config_runs_shortened():
 def test_cli_run_writes_the_outputs(tmp_path):
     out = tmp_path / "run"
     config = without_events(CONFIGS / "paper.yaml", tmp_path)  # (0.3 s: before the collision)
-    cmd = [sys.executable, "-m", "hqp.cli", "run", str(config)]
+    cmd = [sys.executable, "-m", "hqp.apps.cli", "run", str(config)]
     run = subprocess.run(
         [*cmd, "--out", str(out), "--duration", "0.3", "--quiet"],
         capture_output=True,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import hqp
-from hqp.sim import Plant
+from hqp.sim.mujoco_plant import Plant
 
 
 @pytest.fixture(scope="module")

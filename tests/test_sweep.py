@@ -15,13 +15,11 @@ import yaml
 from conftest import CONFIGS, ROOT, without_events
 
 import hqp
-import hqp.run
-import hqp.sweep
-import hqp.sweep.runner
-from hqp.cli import main as cli_main
-from hqp.config import NoiseConfig
-from hqp.run import simulate
-from hqp.sweep import (
+import hqp.apps.sweep
+import hqp.apps.sweep.runner
+import hqp.sim.run
+from hqp.apps.cli import main as cli_main
+from hqp.apps.sweep import (
     IK_MARGIN,
     Perturbations,
     SweepError,
@@ -31,6 +29,8 @@ from hqp.sweep import (
     summarize_sweep,
     write_sweep,
 )
+from hqp.config.scenario import NoiseConfig
+from hqp.sim.run import simulate
 
 IMPROVED_PATH = CONFIGS / "paper_improved.yaml"
 SHORT = 0.02  # [s] run length for the plumbing tests: 20 control ticks
@@ -221,7 +221,7 @@ def test_process_pool_and_dask_give_the_same_rows_as_one_process(improved, seria
 
 
 def test_an_unreachable_dask_scheduler_is_a_clear_error(improved, monkeypatch, capsys):
-    monkeypatch.setattr(hqp.sweep.runner, "DASK_CONNECT_TIMEOUT", "1s")
+    monkeypatch.setattr(hqp.apps.sweep.runner, "DASK_CONNECT_TIMEOUT", "1s")
     status = cli_main(
         ["sweep", str(IMPROVED_PATH), "--runs", "1", "--dask", "tcp://127.0.0.1:9", "--quiet"]
     )
@@ -286,7 +286,7 @@ def test_a_run_that_raises_is_a_row_not_a_crash(improved, monkeypatch, tmp_path,
     def broken(*args, **kwargs):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(hqp.run, "simulate", broken)
+    monkeypatch.setattr(hqp.sim.run, "simulate", broken)
     (variant,) = make_variants(improved, 1)
     row = run_variant(variant)
     assert row["error"] and not row["stable"]
@@ -310,7 +310,7 @@ def test_a_run_that_raises_is_a_row_not_a_crash(improved, monkeypatch, tmp_path,
 
 
 def test_an_interrupted_sweep_keeps_the_runs_that_finished(improved, monkeypatch, tmp_path, capsys):
-    real = hqp.sweep.run_variant
+    real = hqp.apps.sweep.run_variant
 
     def interrupted_at_run_2(variant, duration=None, solver=None):
         row = real(variant, SHORT, solver)
@@ -318,7 +318,7 @@ def test_an_interrupted_sweep_keeps_the_runs_that_finished(improved, monkeypatch
             row["stop_reason"] = "interrupted at t = 0.010 s"  # what simulate() reports
         return row
 
-    monkeypatch.setattr(hqp.sweep.runner, "run_variant", interrupted_at_run_2)
+    monkeypatch.setattr(hqp.apps.sweep.runner, "run_variant", interrupted_at_run_2)
     status = cli_main(
         [
             "sweep",
@@ -348,7 +348,7 @@ def test_cli_sweep_writes_the_table_and_prints_the_summary(tmp_path):
         [
             sys.executable,
             "-m",
-            "hqp.cli",
+            "hqp.apps.cli",
             "sweep",
             str(without_events(IMPROVED_PATH, tmp_path)),  # (SHORT: before the collision)
             "--runs",
@@ -394,7 +394,7 @@ def test_cli_sweep_bad_config_exits_2_naming_the_file_and_key(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(data))
     run = subprocess.run(
-        [sys.executable, "-m", "hqp.cli", "sweep", str(bad), "--runs", "2", "--quiet"],
+        [sys.executable, "-m", "hqp.apps.cli", "sweep", str(bad), "--runs", "2", "--quiet"],
         capture_output=True,
         text=True,
         cwd=ROOT,
@@ -404,7 +404,7 @@ def test_cli_sweep_bad_config_exits_2_naming_the_file_and_key(tmp_path):
 
 
 def test_a_circles_radius_and_phase_are_drawn_through_its_start():
-    from tasks.references import circle_start
+    from hqp.tasks.references import circle_start
 
     scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")
     original = scenario.controller.stack[1].reference.segments[1]
@@ -456,7 +456,7 @@ def test_real_arm_draws_come_after_the_others_and_stay_within_their_ranges(impro
     data = improved.model_dump()
     data["robot"]["payload"] = {"mass": 0.8, "com": [0.0, 0.0, 0.06]}
     with_payload = hqp.parse_scenario(data, "payload")
-    real = Perturbations(**hqp.sweep.REAL_ARM)
+    real = Perturbations(**hqp.apps.sweep.REAL_ARM)
     plain = make_variants(with_payload, 20, seed=0)
     varied = make_variants(with_payload, 20, seed=0, perturbations=real)
     seeds, latencies = set(), set()

@@ -8,9 +8,9 @@ import pinocchio as pin
 import pytest
 from conftest import ROOT, random_configuration
 
-from hqp.state import TOOL_TIP, RobotState
-from tasks import CartesianImpedance, JointCompliance, Rcm
-from tasks.references import PointReference
+from hqp.model.state import TOOL_TIP, RobotState
+from hqp.tasks import CartesianImpedance, JointCompliance, Rcm
+from hqp.tasks.references import PointReference
 
 N_CONFIGS = 25
 EPS = 1e-6
@@ -187,7 +187,7 @@ def test_joint_compliance_force_and_latch(arm):
 
 
 def test_minimum_jerk_reference():
-    from tasks.references import MinimumJerkLine
+    from hqp.tasks.references import MinimumJerkLine
 
     cfg = MinimumJerkLine(
         type="min_jerk_line", start=[0, 0.5, 0.1], goal=[0, 0.55, 0.05], t_start=0.5, t_end=2.5
@@ -209,7 +209,7 @@ def test_minimum_jerk_reference():
 
 
 def test_tool_roll_angle_jacobian_and_force(arm):
-    from tasks import ToolRoll
+    from hqp.tasks import ToolRoll
 
     rng = np.random.default_rng(21)
     cfg = ToolRoll.Config(
@@ -244,7 +244,7 @@ def test_tool_roll_turns_the_tool_without_moving_the_tip_or_the_shaft(paper_scen
     """paper_improved with a roll task above the posture: the tool turns by 30 deg about its
     shaft; the RCM and the tip do not notice."""
     import hqp
-    from hqp.run import simulate
+    from hqp.sim.run import simulate
 
     scenario = hqp.load_scenario(ROOT / "configs" / "paper_improved.yaml")
     data = scenario.model_dump()
@@ -267,7 +267,7 @@ class ToolRollStart:
     def at_q0(scenario) -> float:
         """The roll [deg] of the tool about its shaft at q0, against W's x axis."""
         import hqp
-        from tasks import ToolRoll
+        from hqp.tasks import ToolRoll
 
         robot = hqp.build_robot(scenario.robot)
         st = make_state(robot, hqp.initial_state(scenario)[0])

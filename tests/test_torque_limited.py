@@ -11,7 +11,7 @@ import pytest
 from conftest import CONFIGS, ROOT, without_events
 
 import hqp
-from hqp.compare import compare
+from hqp.apps.compare import compare
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +48,7 @@ def test_the_cascade_keeps_the_rcm_where_the_clipped_projector_loses_it(limited)
 def test_cli_compare_writes_its_outputs(tmp_path):
     out = tmp_path / "cmp"
     run = subprocess.run(
-        [sys.executable, "-m", "hqp.cli", "compare", str(without_events(CONFIGS / "paper.yaml",
+        [sys.executable, "-m", "hqp.apps.cli", "compare", str(without_events(CONFIGS / "paper.yaml",
          tmp_path)), "--out", str(out), "--duration", "1.0", "--quiet"],
         capture_output=True, text=True, cwd=ROOT,
     )  # fmt: skip

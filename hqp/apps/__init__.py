@@ -1,0 +1,1 @@
+"""Applications: the CLI, compare, bench, sweep and margins."""

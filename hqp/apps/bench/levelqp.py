@@ -1,0 +1,145 @@
+"""The cascade's level QPs, as the cascade built and solved them, and the reference each is
+checked against.
+
+In a replay of the cascade, ``CascadeQPSolver.recorder`` hands over every level's QP as the
+cascade built it (``hqp.solvers.cascade.level_problem``: nothing is rebuilt here)::
+
+    min ½ δᵀ H δ − (H g_i)ᵀ δ    s.t.  A δ = 0,  lb ≤ δ ≤ ub
+    H = M⁻¹,  g_i = J_iᵀ F_i,  A = rows B M⁻¹ / σ (``hqp.core.linalg.row_basis``),
+    lb, ub = τ_min − ĥ − τ_{i−1}, τ_max − ĥ − τ_{i−1}   (the cascade's pinning included)
+
+with the cascade's own δ_i. The reference is the closed form N_i g_i when it lies in the box
+(it is then the QP's unique optimum), else the KKT point of the active set found by the QP
+solvers (``hqp.apps.bench.shootout``), polished by a direct solve and verified (primal
+feasibility, multiplier signs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hqp.apps.bench.settings import BenchError
+from hqp.apps.bench.ticks import Recording, replay
+from hqp.runtime.controller import Controller, ControlOutput
+from hqp.solvers.cascade import CascadeQPSolver, LevelProblem
+
+
+@dataclass
+class LevelQP:
+    """One level QP of the cascade at one tick (see the module docstring); n = joints."""
+
+    tick: int
+    level: int
+    H: np.ndarray  # (n, n) [1/(kg m²)]
+    q: np.ndarray  # (n,) linear term −H g [rad/s²]
+    A: np.ndarray  # (k, n) independent equality rows, b = 0
+    n_eq: int  # the cascade's (zero-padded) equality count for this level
+    lb: np.ndarray | None  # (n,) [N m]
+    ub: np.ndarray | None
+    free: np.ndarray  # (n,) the closed form N_i g_i [N m]
+    cascade: np.ndarray  # (n,) the cascade's δ_i in the loop [N m]
+    solutions: dict[str, np.ndarray | None] = field(default_factory=dict)
+    reference: np.ndarray | None = None
+    reference_kind: str = ""
+
+
+def capture_level_qps(
+    controller: Controller, rec: Recording, warmup: int, ticks: int
+) -> tuple[list[LevelQP], int]:
+    """Replay the cascade and keep every level QP of the timed ticks as the cascade solved it.
+    Ticks where a level was not solved are skipped (their δ is a fallback, not a QP solution);
+    returns (QPs, skipped ticks)."""
+    solver = controller.solver
+    if not isinstance(solver, CascadeQPSolver):
+        raise BenchError(f"capturing level QPs needs the cascade, got {solver.name}")
+    qps: list[LevelQP] = []
+    pending: list[tuple[int, LevelProblem, np.ndarray]] = []
+    skipped = 0
+
+    def record(level: int, problem: LevelProblem, delta: np.ndarray) -> None:
+        pending.append((level, problem, np.array(delta, dtype=float)))
+
+    def close_tick(k: int, out: ControlOutput) -> None:
+        nonlocal skipped
+        if k >= warmup and not out.solution.solved:
+            skipped += 1
+        elif k >= warmup:  # (the shoot-out covers levels with a box and equalities only)
+            qps.extend(
+                _level_qp(k, level, p, delta)
+                for level, p, delta in pending
+                if p.C is None and p.slack is None
+            )
+        pending.clear()
+
+    solver.recorder = record
+    try:
+        replay(controller, rec, warmup + ticks, close_tick)
+    finally:
+        solver.recorder = None
+    return qps, skipped
+
+
+def _level_qp(tick: int, level: int, p: LevelProblem, delta: np.ndarray) -> LevelQP:
+    H = p.H.copy()
+    A = p.A[: p.rank].copy()
+    lb = None if p.lb is None else p.lb.copy()
+    ub = None if p.ub is None else p.ub.copy()
+    return LevelQP(tick, level, H, -H @ p.g, A, p.A.shape[0], lb, ub, p.free.copy(), delta)
+
+
+def _kkt_point(qp: LevelQP, lower: np.ndarray, upper: np.ndarray):
+    """The minimiser with the bounds ``lower``/``upper`` (boolean masks) active, by one direct
+    KKT solve, and its multipliers r = Hx + q + Aᵀλ on the fixed entries."""
+    assert qp.lb is not None and qp.ub is not None  # (only QPs with a box get here)
+    n = qp.H.shape[0]
+    fixed = lower | upper
+    x = np.zeros(n)
+    x[lower], x[upper] = qp.lb[lower], qp.ub[upper]
+    free = ~fixed
+    k = qp.A.shape[0]
+    Hf = qp.H[np.ix_(free, free)]
+    Af = qp.A[:, free]
+    K = np.block([[Hf, Af.T], [Af, np.zeros((k, k))]])
+    rhs = np.concatenate(
+        [-(qp.q[free] + qp.H[np.ix_(free, fixed)] @ x[fixed]), -qp.A[:, fixed] @ x[fixed]]
+    )
+    sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+    x[free] = sol[: free.sum()]
+    lam = sol[free.sum() :]
+    r = qp.H @ x + qp.q + qp.A.T @ lam
+    return x, r
+
+
+def _certified(qp: LevelQP, x: np.ndarray, tol: float = 1e-9) -> np.ndarray | None:
+    """Polish a candidate solution on its active set and return it if it meets the KKT
+    conditions of the (strictly convex, hence uniquely solved) QP; else None."""
+    assert qp.lb is not None and qp.ub is not None  # (only QPs with a box get here)
+    scale = max(1.0, float(np.abs(qp.lb).max()), float(np.abs(qp.ub).max()))
+    lower = np.abs(x - qp.lb) <= 1e-7 * scale
+    upper = (np.abs(x - qp.ub) <= 1e-7 * scale) & ~lower
+    y, r = _kkt_point(qp, lower, upper)
+    gscale = max(1.0, float(np.abs(qp.q).max()))
+    ok = (
+        np.all(y >= qp.lb - tol * scale)
+        and np.all(y <= qp.ub + tol * scale)
+        and (qp.A.shape[0] == 0 or np.abs(qp.A @ y).max() <= tol * gscale)
+        and np.all(np.abs(r[~(lower | upper)]) <= 1e-7 * gscale)  # stationarity where free
+        and np.all(r[lower] >= -1e-7 * gscale)  # lower bound pushes up
+        and np.all(r[upper] <= 1e-7 * gscale)
+    )
+    return y if ok else None
+
+
+def _reference(qp: LevelQP) -> None:
+    if qp.lb is None or (np.all(qp.free >= qp.lb) and np.all(qp.free <= qp.ub)):
+        qp.reference, qp.reference_kind = qp.free, "closed form"
+        return
+    for x in qp.solutions.values():
+        if x is not None:
+            y = _certified(qp, x)
+            if y is not None:
+                qp.reference, qp.reference_kind = y, "KKT"
+                return
+    qp.reference_kind = "none"

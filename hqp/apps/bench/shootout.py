@@ -1,0 +1,270 @@
+"""QP shootout: the cascade's level QPs (``hqp.apps.bench.levelqp``) on each QP solver.
+
+Each captured QP is solved by ProxSuite through its own API (one dense QP per level, allocated
+once: ``update`` + warm start, and cold ``init``) and by every installed qpsolvers backend of
+``BACKEND_SETTINGS``. A backend is *correct* when it solved every QP with a max abs error below
+``QP_TOLERANCE`` against the reference. The solvers run interleaved (``interleave``), ``CHUNK``
+QPs at a time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, TypeAlias
+
+import numpy as np
+
+from hqp.apps.bench.levelqp import LevelQP, _reference
+from hqp.apps.bench.settings import (
+    BACKEND_SETTINGS,
+    PROXSUITE_COLD,
+    PROXSUITE_SETTINGS,
+    PROXSUITE_WARM,
+    PROXSUITE_WARM_KEEP,
+    QP_TOLERANCE,
+)
+from hqp.apps.bench.ticks import _stats, interleave
+
+Solve: TypeAlias = Callable[[LevelQP], np.ndarray | None]
+"""A solver of one level QP: its solution, or None when it failed."""
+_CASCADE = "cascade (in the loop)"  # the cascade's own δ_i, in the results as a solver
+
+
+def _qpsolvers_solve(name: str, qp: LevelQP, settings: dict) -> np.ndarray | None:
+    import qpsolvers
+
+    A = qp.A if qp.A.shape[0] else None
+    b = np.zeros(qp.A.shape[0]) if A is not None else None
+    try:
+        x = qpsolvers.solve_qp(qp.H, qp.q, A=A, b=b, lb=qp.lb, ub=qp.ub, solver=name, **settings)
+    except Exception:  # a backend that fails raises its own exception types
+        return None
+    return None if x is None or not np.all(np.isfinite(x)) else np.asarray(x, dtype=float)
+
+
+class ProxSuiteLevels:
+    """ProxSuite dense QPs through its own API, one per level, allocated once (as the cascade).
+
+    ``warm``: ``update`` + ``WARM_START_WITH_PREVIOUS_RESULT`` (``warm_max_iter`` outer
+    iterations), then a cold retry; not warm: ``init`` with the equality-constrained initial
+    guess every time. ``keep_scaling``: ``update`` keeps the preconditioner of the last ``init``.
+    ``solve`` returns the solution or None and the iterations."""
+
+    def __init__(self, warm: bool, keep_scaling: bool = False) -> None:
+        from proxsuite import proxqp
+
+        self.proxqp, self.warm, self.keep_scaling = proxqp, warm, keep_scaling
+        self.qps: dict[int, Any] = {}  # proxqp.dense.QP (proxsuite ships no type information)
+        self.ready: dict[int, bool] = {}
+
+    def _qp(self, qp: LevelQP) -> Any:
+        level = self.qps.get(qp.level)
+        if level is None:
+            n = qp.H.shape[0]
+            level = self.proxqp.dense.QP(n, qp.n_eq, 0, qp.lb is not None)
+            s = level.settings
+            s.eps_abs, s.eps_rel = PROXSUITE_SETTINGS["eps_abs"], PROXSUITE_SETTINGS["eps_rel"]
+            s.verbose, s.max_iter_in = False, 50
+            s.eps_primal_inf = s.eps_dual_inf = -1.0  # as the cascade: feasible by construction
+            self.qps[qp.level], self.ready[qp.level] = level, False
+        return level
+
+    def solve(self, qp: LevelQP) -> tuple[np.ndarray | None, int]:
+        IG = self.proxqp.InitialGuess
+        level = self._qp(qp)
+        n = qp.H.shape[0]
+        A = np.zeros((qp.n_eq, n))
+        A[: qp.A.shape[0]] = qp.A
+        args: tuple[np.ndarray | None, ...] = (qp.H, qp.q, A, np.zeros(qp.n_eq), None, None, None)
+        args += (qp.lb, qp.ub) if qp.lb is not None else ()
+        iterations = 0
+        attempts = (True, False) if self.warm and self.ready[qp.level] else (False,)
+        for warm in attempts:
+            if warm:
+                level.update(*args, update_preconditioner=not self.keep_scaling)
+            else:
+                level.cleanup()
+                level.init(*args)
+            s = level.settings
+            s.initial_guess = (
+                IG.WARM_START_WITH_PREVIOUS_RESULT
+                if warm
+                else IG.EQUALITY_CONSTRAINED_INITIAL_GUESS
+            )
+            s.max_iter = (
+                PROXSUITE_SETTINGS["warm_max_iter"] if warm else PROXSUITE_SETTINGS["max_iter"]
+            )
+            level.solve()
+            info, x = level.results.info, level.results.x
+            iterations += int(info.iter)
+            solved = info.status == self.proxqp.QPSolverOutput.PROXQP_SOLVED
+            self.ready[qp.level] = bool(solved and np.all(np.isfinite(x)))
+            if self.ready[qp.level]:
+                return np.array(x), iterations
+        return None, iterations
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence the C libraries' own prints on stdout (OSQP's polishing notes), at the fd level."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+class _QPJob:
+    """One solver through the QPs in order (``interleave`` it with the others): a chunk of
+    consecutive QPs at a time, so a solver runs warm as in a controller."""
+
+    def __init__(self, name: str, solve: Solve, qps: list[LevelQP]) -> None:
+        self.name, self.solve, self.qps = name, solve, qps
+        self.times = np.zeros(len(qps))
+        self.j = 0
+
+    @property
+    def done(self) -> bool:
+        return self.j >= len(self.qps)
+
+    def step(self, count: int) -> None:
+        perf, name, solve = time.perf_counter_ns, self.name, self.solve
+        stop = min(self.j + count, len(self.qps))
+        for j in range(self.j, stop):
+            qp = self.qps[j]
+            start = perf()
+            qp.solutions[name] = solve(qp)
+            self.times[j] = perf() - start
+        self.j = stop
+
+
+def qp_shootout(qps: list[LevelQP], backends: Sequence[str]) -> dict:
+    """Solve every captured QP with ProxSuite's own API (warm and cold) and each backend;
+    per solver: times [us], failures, max abs error [N m] against the reference."""
+    iterations: dict[str, list[int]] = {}
+    solvers = {**_proxsuite_solvers(iterations), **_backend_solvers(backends)}
+    times = _time_solvers(solvers, qps)
+    for qp in qps:
+        qp.solutions[_CASCADE] = qp.cascade
+        _reference(qp)
+    kinds = [qp.reference_kind for qp in qps]
+    referenced = [(qp, qp.reference) for qp in qps if qp.reference is not None]
+    results = {
+        name: _solver_entry(name, qps, referenced, times.get(name), iterations.get(name))
+        for name in [*solvers, _CASCADE]
+    }
+    timed = [name for name in solvers if results[name]["correct"]]
+    fastest = min(timed, key=lambda name: results[name]["qp_solve_us_median"]) if timed else None
+    capture = [float(np.abs(qp.cascade - reference).max()) for qp, reference in referenced]
+    return {
+        "qp_count": len(qps),
+        "qp_tolerance_nm": QP_TOLERANCE,
+        "reference_kinds": {kind: kinds.count(kind) for kind in sorted(set(kinds))},
+        "qps_with_active_bound": _active_bound_count(referenced),
+        "capture_max_abs_diff_nm": max(capture) if capture else float("nan"),
+        "fastest_correct": fastest,
+        "backends": results,
+    }
+
+
+def _proxsuite_solvers(iterations: dict[str, list[int]]) -> dict[str, Solve]:
+    """ProxSuite's own API, warm, warm keeping the scaling and cold; each solve appends its
+    iteration count to ``iterations[name]``."""
+    variants = {
+        PROXSUITE_WARM: ProxSuiteLevels(warm=True),
+        PROXSUITE_WARM_KEEP: ProxSuiteLevels(warm=True, keep_scaling=True),
+        PROXSUITE_COLD: ProxSuiteLevels(warm=False),
+    }
+    iterations.update({name: [] for name in variants})
+
+    def proxsuite(levels: ProxSuiteLevels, name: str) -> Solve:
+        def solve(qp: LevelQP) -> np.ndarray | None:
+            x, its = levels.solve(qp)
+            iterations[name].append(its)
+            return x
+
+        return solve
+
+    return {name: proxsuite(levels, name) for name, levels in variants.items()}
+
+
+def _backend_solvers(backends: Sequence[str]) -> dict[str, Solve]:
+    """The qpsolvers ``backends``, each with its ``BACKEND_SETTINGS``."""
+
+    def backend(name: str, settings: dict) -> Solve:
+        return lambda qp: _qpsolvers_solve(name, qp, settings)
+
+    return {name: backend(name, BACKEND_SETTINGS[name]) for name in backends}
+
+
+def _time_solvers(solvers: dict[str, Solve], qps: list[LevelQP]) -> dict[str, np.ndarray]:
+    """Run every solver through ``qps`` (interleaved, quietly) and record each solution in
+    ``qp.solutions``; returns the solve times [ns] per solver."""
+    jobs = {name: _QPJob(name, solve, qps) for name, solve in solvers.items()}
+    with warnings.catch_warnings(), _quiet_stdout():
+        warnings.simplefilter("ignore")  # qpsolvers' notes on dense → sparse conversions
+        interleave(list(jobs.values()))
+    return {name: job.times for name, job in jobs.items()}
+
+
+def _solver_entry(
+    name: str,
+    qps: list[LevelQP],
+    referenced: list[tuple[LevelQP, np.ndarray]],
+    times: np.ndarray | None,
+    iterations: list[int] | None,
+) -> dict[str, Any]:
+    """One solver's results: errors against the references, failures, whether it is correct,
+    and (when it was timed) its times, settings and interface, and ProxSuite's iterations."""
+    errors = [
+        float(np.abs(x - reference).max())
+        for qp, reference in referenced
+        if (x := qp.solutions[name]) is not None
+    ]
+    failed = sum(qp.solutions[name] is None for qp in qps)
+    max_error = max(errors) if errors else float("nan")
+    entry: dict[str, Any] = {
+        "qp_max_abs_error": max_error,
+        "qp_median_abs_error": float(np.median(errors)) if errors else float("nan"),
+        "failed": int(failed),
+        "correct": bool(failed == 0 and errors and max_error < QP_TOLERANCE),
+    }
+    if times is not None:
+        entry.update({f"qp_solve_us_{k}": v for k, v in _stats(times).items()})
+        entry["settings"] = (
+            dict(PROXSUITE_SETTINGS) if name.startswith("proxsuite") else BACKEND_SETTINGS[name]
+        )
+        entry["interface"] = (
+            "proxsuite.proxqp.dense.QP" if name.startswith("proxsuite") else "qpsolvers"
+        )
+    if iterations:
+        entry["iterations_median"] = float(np.median(iterations))
+        entry["iterations_max"] = int(np.max(iterations))
+    return entry
+
+
+def _active_bound_count(referenced: list[tuple[LevelQP, np.ndarray]]) -> int:
+    """How many QPs have their reference on a bound (within 1e-9 N m)."""
+    return sum(
+        1
+        for qp, reference in referenced
+        if qp.lb is not None
+        and qp.ub is not None
+        and (np.any(reference <= qp.lb + 1e-9) or np.any(reference >= qp.ub - 1e-9))
+    )
+
+
+def _installed_backends() -> list[str]:
+    import qpsolvers
+
+    return [name for name in BACKEND_SETTINGS if name in qpsolvers.available_solvers]

@@ -1,0 +1,475 @@
+"""The compiled tick (``hqp._core``, C++ in ``src/hqp_core/``): the Python side.
+
+``controller.backend: compiled`` (or ``--backend compiled``) runs the tick of a Python
+``Controller`` in C++: the state update (Pinocchio, Coal), the tasks' terms, ĥ, the projector
+and the clip to the torque box, one call per tick. The Python tick stays the reference: the
+compiled one is built from the Python controller's own objects (its Pinocchio model, serialised;
+its tasks' gains and references; its flags), so the two compute the same thing, and
+``tests/test_compiled.py`` holds them to 1e-9 of each other.
+
+What the compiled tick covers so far (``unsupported`` says why a controller is not covered, and
+``hqp.config.build`` then runs it wholly in Python, with a one-line notice):
+
+- both solvers: the ``projector``, and the ``cascade_qp`` (ProxSuite's dense QP in C++, one per
+  level and shape, allocated once; the torque box, the joint limits, inequality levels, the
+  active-set polish, the warm and cold solves, the statuses and their messages);
+- the task types ``rcm`` (both forms), ``cartesian_impedance`` (every point reference, the
+  feed-forward, references set online), ``joint_compliance`` (every posture reference),
+  ``joint_limit_avoidance``, ``tool_roll`` and the virtual fixtures ``plane_fixture``,
+  ``sphere_fixture`` and ``rcm_tolerance`` (as the projector runs them: an equality while
+  active; the cascade keeps their exact rows, ``TaskTerm.bound``);
+- gravity, Coriolis and known joint friction in ĥ, and the external-torque compensation
+  (the momentum observer or the low-passed sensor, ``hqp.runtime.disturbance``).
+
+The inputs are checked as the Python tick checks them: their types and shapes, t and tau_ext
+by ``hqp.model.inputs.tick_inputs`` (in Python, before the call: the C++ sees only float64 arrays of
+shape (n,)), the values (``JointRanges``' fast test) in C++; a measurement the C++ refuses is
+handed to the Python check, which raises the same error with the same message. A task whose
+term is not finite stops the tick after the tasks, in both backends, with the same error. The
+Python ``RobotState`` of a compiled controller is not updated by its ticks.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hqp.core.contract import LevelStatus, Solution
+from hqp.core.errors import ControllerError, StateError, TaskError
+from hqp.model.inputs import applied_input, seconds, tick_inputs
+
+if TYPE_CHECKING:
+    from hqp.runtime.controller import Controller, ControlOutput
+
+
+#: per level, the doubles after ``dropped`` in the buffer (tick.hpp's ``Tick::write``)
+LEVEL_FIELDS = 6
+#: cascade.hpp's LevelStatus, in its order
+_STATUSES = [
+    LevelStatus.SOLVED, LevelStatus.SATURATED, LevelStatus.NOT_CONVERGED,
+    LevelStatus.INVALID_INPUT, LevelStatus.SKIPPED,
+]  # fmt: skip
+
+
+def _proxsuite_statuses() -> list[str]:
+    from proxsuite import proxqp
+
+    return list(proxqp.QPSolverOutput.__members__)  # (in the C++ enum's order)
+
+
+_PROXSUITE_STATUS = _proxsuite_statuses()
+
+
+def load_core():
+    """The extension module, or None if it is not built (a source tree without its build)."""
+    import pinocchio  # noqa: F401  (loads libpinocchio first, whatever the RPATH finds)
+
+    try:
+        from hqp import _core
+    except ImportError:
+        return None
+    return _core
+
+
+def unsupported(controller: Controller) -> str | None:
+    """Why ``controller`` cannot run compiled (None: it can)."""
+    from hqp.tasks.cartesian_impedance import CartesianImpedance
+    from hqp.tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
+    from hqp.tasks.joint_compliance import JointCompliance
+    from hqp.tasks.joint_limit_avoidance import JointLimitAvoidance
+    from hqp.tasks.rcm import Rcm
+    from hqp.tasks.tool_roll import ToolRoll
+
+    covered = (
+        Rcm, CartesianImpedance, JointCompliance, JointLimitAvoidance, ToolRoll, PlaneFixture,
+        SphereFixture, RcmTolerance,
+    )  # fmt: skip
+    if load_core() is None:
+        return "the compiled module hqp._core is not built"
+    from hqp.solvers.cascade import CascadeQPSolver
+    from hqp.solvers.projector import ProjectorSolver
+
+    solver = controller.solver
+    if type(solver) not in (ProjectorSolver, CascadeQPSolver):
+        return f"the {solver.name} solver has no compiled version yet"
+    if isinstance(solver, CascadeQPSolver):
+        box, limits = solver.limits, controller.limits
+        if box is None or not (
+            np.array_equal(box.lower, limits.lower) and np.array_equal(box.upper, limits.upper)
+        ):
+            return "a cascade whose torque box is not the controller's has no compiled version"
+    for task in controller.tasks:
+        if type(task) not in covered:
+            return f"task {task.name!r} ({type(task).__name__}) has no compiled version yet"
+    # the sizes the C++ types hold (tick.hpp's required_size)
+    fixture_types = (PlaneFixture, SphereFixture, RcmTolerance)
+    need = load_core().required_size(
+        controller.state.n,
+        [task.dim for task in controller.tasks],
+        [isinstance(task, fixture_types) for task in controller.tasks],
+        isinstance(solver, CascadeQPSolver),
+    )
+    if need > load_core().MAX_SIZE:
+        return (
+            f"the stack needs {need} rows and columns, more than the compiled tick's "
+            f"{load_core().MAX_SIZE}"
+        )
+    return None
+
+
+def _legs(part) -> list:
+    """The C++ legs of one part of a point reference (tasks.references' built objects)."""
+    from hqp.tasks import references as refs
+
+    core = load_core()
+    if isinstance(part, refs._Line):
+        return [core.line(part.start, part.goal, part.t_start, part.t_end)]
+    if isinstance(part, refs._Waypoints):
+        return [leg for line in part.legs for leg in _legs(line)]
+    if isinstance(part, refs._Circle):
+        c = part
+        return [
+            core.circle(
+                c.e1,
+                c.e2,
+                c.centre,
+                c.radius,
+                float(c.phase),
+                c.t_start,
+                c.t_end,
+                float(c.omega),
+                c.ramp,
+            )
+        ]
+    raise ControllerError(f"no compiled version of the reference {type(part).__name__}")
+
+
+def point_reference(reference):
+    """The C++ ``PointReference`` of a ``tasks.references.PointReference``."""
+    from hqp.tasks import references as refs
+
+    core = load_core()
+    built = reference._reference
+    parts = built.parts if isinstance(built, refs._Sequence) else [(None, built)]
+    out = core.PointReference()
+    for start, part in parts:
+        out.add_part(0.0 if start is None else float(start), _legs(part))  # (a lone part: any)
+    return out
+
+
+def _fixture(task) -> dict[str, float]:
+    """ω, the activation margin and the hysteresis of a virtual fixture."""
+    return {"omega": task.omega, "margin": task.margin, "hysteresis": task.hysteresis}
+
+
+def _gain(K, m: int) -> np.ndarray:
+    return np.asarray(K, dtype=float) * (np.eye(m) if np.ndim(K) == 0 else 1.0)
+
+
+class CompiledTick:
+    """The C++ tick of ``controller`` (``unsupported(controller)`` must be None)."""
+
+    def __init__(self, controller: Controller) -> None:
+        from hqp.tasks.cartesian_impedance import CartesianImpedance
+        from hqp.tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
+        from hqp.tasks.joint_compliance import JointCompliance
+        from hqp.tasks.joint_limit_avoidance import JointLimitAvoidance
+        from hqp.tasks.rcm import Rcm
+        from hqp.tasks.tool_roll import ToolRoll
+
+        core = load_core()
+        st = controller.state
+        self.controller = controller
+        self.n = st.n
+        self.tick = core.Tick(
+            st.model.saveToString(),
+            list(st.frames),
+            st.tool_length or 0.0,
+            None if st.trocar is None else st.trocar,
+            controller.limits.lower,
+            controller.limits.upper,
+            controller.gravity,
+            controller.coriolis,
+            controller.friction,
+            controller.solver.rank_tol,
+        )
+        for task in controller.tasks:
+            if isinstance(task, Rcm):
+                m = task.dim
+                self.tick.add_rcm(
+                    task.name,
+                    task.formulation == "vector",
+                    _gain(task.K, m),
+                    _gain(task.D, m),
+                    task.eps,
+                )
+            elif isinstance(task, CartesianImpedance):
+                self.tick.add_cartesian_impedance(
+                    task.name,
+                    task.frame,
+                    task.K,
+                    task.D,
+                    task.feedforward_enabled,
+                    point_reference(task.reference),
+                )
+            elif isinstance(task, JointCompliance):
+                self.tick.add_joint_compliance(
+                    task.name, task.K, task.d, task.q_fixed, task.t_latch
+                )
+            elif isinstance(task, JointLimitAvoidance):
+                self.tick.add_joint_limit_avoidance(
+                    task.name, task.zone_lower, task.zone_upper, task.hysteresis, task.K, task.d
+                )
+            elif isinstance(task, ToolRoll):
+                self.tick.add_tool_roll(task.name, task.axis, task.theta_d, task.K, task.D)
+            elif isinstance(task, PlaneFixture):
+                self.tick.add_fixture(
+                    task.name, "plane", frame=task.frame, point=task.point, normal=task.normal,
+                    **_fixture(task),
+                )  # fmt: skip
+            elif isinstance(task, SphereFixture):
+                self.tick.add_fixture(
+                    task.name, "sphere", frame=task.frame, centre=task.centre,
+                    radius=task.radius, **_fixture(task),
+                )  # fmt: skip
+            elif isinstance(task, RcmTolerance):
+                self.tick.add_fixture(
+                    task.name, "rcm_tolerance", tolerance=task.tolerance, eps=task.eps,
+                    **_fixture(task),
+                )  # fmt: skip
+            else:  # (``unsupported`` said so already)
+                raise ControllerError(f"task {task.name!r} has no compiled version")
+        from hqp.solvers.cascade import CascadeQPSolver
+
+        solver = controller.solver
+        if isinstance(solver, CascadeQPSolver):
+            self.tick.set_cascade(
+                solver.rank_tol,
+                solver.max_iter,
+                solver.eps_abs,
+                solver.task_weight,
+                solver.active_set,
+            )
+            if controller.joint_limits is not None:
+                jl = controller.joint_limits
+                self.tick.set_joint_limits(
+                    jl.q_lower, jl.q_upper, jl.velocity, jl.deceleration, jl.period
+                )
+        self.cascade = isinstance(solver, CascadeQPSolver)
+        if controller.ranges is not None:
+            r = controller.ranges
+            self.tick.set_ranges(
+                r.q_lower - r.q_tolerance,
+                r.q_upper + r.q_tolerance,
+                r.velocity_factor * r.velocity,
+                r.tau_ext_max,
+            )
+        external = controller.external
+        #: the C++ tick compensates a measured external torque: tau_ext is required
+        self.needs_tau_ext = external is not None and external.needs_measurement
+        #: the C++ tick's observer integrates the torque the drives report: tau_applied required
+        self.needs_applied = external is not None and external.needs_reported_torque
+        if external is not None:
+            self.tick.set_external(
+                external.levels,
+                external.gain,
+                external.period,
+                external.needs_measurement,
+                external.needs_reported_torque,
+            )
+        self._views(controller)
+        from hqp.runtime.controller import ControlOutput
+
+        self._output = ControlOutput  # (an import in the tick would cost ~1 us a call)
+
+    def _views(self, controller: Controller) -> None:
+        """One output buffer for the C++ tick to write into, and the views of it that the
+        tick's output hands out (hqp._core's ``Tick.write`` gives the layout)."""
+        from hqp.core.contract import TaskBound
+        from hqp.tasks.base import TaskTerm
+
+        n = controller.state.n
+        self.out = np.zeros(self.tick.output_size)
+        out, k = self.out, 0
+
+        def take(size: int, shape: tuple[int, ...] | None = None) -> np.ndarray:
+            nonlocal k
+            view = out[k : k + size]
+            k += size
+            view.flags.writeable = False
+            return view if shape is None else view.reshape(shape)
+
+        self._tau_c, self._tau, self._h = take(n), take(n), take(n)
+        # clipped, the rows dropped over all levels, whether every level is plain
+        self._clipped, self._dropped_total, self._plain = 3 * n, 3 * n + 1, 3 * n + 2
+        k += 3
+        self.terms, levels, self._dropped, self._level_fields = [], [], [], []
+        for task in controller.tasks:
+            m = task.dim
+            value, reference, error, F = take(m), take(m), take(m), take(m)
+            has_acceleration = task.is_inequality or getattr(task, "feedforward_enabled", False)
+            k += 1
+            acceleration = take(m)
+            J = take(m * n, (m, n))
+            levels.append(take(n))
+            self._dropped.append(k)
+            k += 1
+            self._level_fields.append(k)
+            k += LEVEL_FIELDS
+            bound = None
+            if task.is_inequality:
+                bound = TaskBound(take(m * n, (m, n)), take(m))
+            self.terms.append(
+                TaskTerm(
+                    J, F, error, reference, value, acceleration if has_acceleration else None, bound
+                )
+            )
+        assert k == out.size
+        levels_count = len(levels)
+        self.solution = Solution(
+            self._tau, levels, [LevelStatus.SOLVED] * levels_count, [0] * levels_count,
+            [0.0] * levels_count, [0.0] * levels_count, [0] * levels_count,
+        )  # fmt: skip
+        # whether the solution's per-level lists hold the values of a tick with no row dropped
+        # (every level plain): then a tick that is so again leaves them as they are
+        self._no_drops = self._plain_levels = True
+
+    def reset(self) -> None:
+        self.tick.reset()
+
+    def set_reference(self, index: int, target) -> None:
+        """Task ``index``'s online reference: the ``tasks.base.Target`` its Python task built
+        from what ``Controller.set_reference`` was given (and checked: ``hqp.model.inputs``)."""
+        zeros = np.zeros(3)
+        velocity, acceleration = target.velocity, target.acceleration
+        try:
+            self.tick.set_reference(
+                index,
+                target.value,
+                zeros if velocity is None else velocity,
+                zeros if acceleration is None else acceleration,
+            )
+        except (TypeError, ValueError, IndexError) as error:
+            raise TaskError(f"task {self.controller.tasks[index].name!r}: {error}") from None
+
+    def compute(
+        self,
+        t: float,
+        q: np.ndarray,
+        qdot: np.ndarray,
+        tau_ext: np.ndarray | None = None,
+        tau_applied: np.ndarray | None = None,
+    ) -> ControlOutput:
+        """The tick at time t [s] (the inputs as ``Controller.compute`` takes them): its
+        output's ``terms`` and ``solution`` are views of one buffer, valid until the next tick
+        (as the Python tick's terms are views of its state); τ_c, τ and ĥ are copies.
+
+        The usual tick (t a float, q, qdot and any tau_ext or tau_applied arrays) goes to the
+        C++ as it is: its binding takes only float64 arrays, the C++ checks their size and
+        values, and that what the controller needs is given (``noconvert``: anything else is a
+        TypeError, not a silent conversion); only a refused or unusual input takes
+        ``hqp.model.inputs``' checks and conversions (a subclass of ndarray, a masked array among
+        them, always does), which then say why or convert."""
+        out, step = self.out, self.tick.step
+        code = -1
+        if (
+            type(t) is float
+            and type(q) is np.ndarray
+            and type(qdot) is np.ndarray
+            and (tau_ext is None or type(tau_ext) is np.ndarray)
+            and (tau_applied is None or type(tau_applied) is np.ndarray)
+        ):
+            try:
+                code = step(t, q, qdot, out, tau_ext, tau_applied)
+            except TypeError:  # (a dtype, a layout or a dimension the binding refuses)
+                pass
+            except (ValueError, RuntimeError) as error:
+                raise self._failed(t, error) from error
+        if code < 0:  # refused, or not the usual tick: the checks say why, or give inputs it takes
+            t, q, qdot, tau_ext = tick_inputs(t, q, qdot, tau_ext, self.n, self.needs_tau_ext)
+            tau_applied = applied_input(tau_applied, self.n, self.needs_applied)
+            try:
+                code = step(t, q, qdot, out, tau_ext, tau_applied)
+            except (TypeError, ValueError, RuntimeError) as error:
+                raise self._failed(t, error) from error
+        if code:  # (0: computed; -1: a measurement refused; 1 + i: task i's term non-finite)
+            if code < 0:
+                self._refuse(q, qdot, tau_ext, tau_applied)
+            from hqp.runtime.controller import non_finite_term_error
+
+            raise non_finite_term_error(self.controller.tasks[code - 1].name, t)
+        solution = self.solution
+        if out.item(self._dropped_total) or not self._no_drops:
+            solution.rank_dropped[:] = [int(out.item(i)) for i in self._dropped]
+            self._no_drops = not out.item(self._dropped_total)
+        if self.cascade and not (out.item(self._plain) and self._plain_levels):
+            self._cascade_solution(solution)
+            self._plain_levels = bool(out.item(self._plain))
+        return self._output(
+            self._tau_c.copy(), self._tau.copy(), self._h.copy(), self.terms, solution,
+            out.item(self._clipped) != 0.0,
+        )  # fmt: skip
+
+    def _failed(self, t: float, error: Exception) -> ControllerError:
+        """The error of a tick the C++ could not compute (a valid t [s])."""
+        return ControllerError(
+            f"the compiled {self.controller.solver.name} failed at t = {seconds(t)}: {error}"
+        )
+
+    def _cascade_solution(self, solution: Solution) -> None:
+        """The cascade's per-level statuses, counts and message, from the buffer."""
+        out, notes = self.out, []
+        for i, k in enumerate(self._level_fields):
+            status, iterations, primal, dual, note, value = out[k : k + LEVEL_FIELDS]
+            solution.status[i] = _STATUSES[int(status)]
+            solution.iterations[i] = int(iterations)
+            solution.primal_residuals[i] = float(primal)
+            solution.dual_residuals[i] = float(dual)
+            if note:
+                notes.append(self._note(i, int(note), float(value), int(iterations)))
+        solution.message = "; ".join(notes)
+
+    def _note(self, i: int, kind: int, value: float, iterations: int) -> str:
+        """Level i's message, in the Python cascade's words (cascade.hpp's ``Note``)."""
+        from hqp import cascade
+
+        if kind == 1:
+            return cascade.invalid_note(i)
+        if kind == 2:
+            return cascade.not_converged_note(i, _PROXSUITE_STATUS[int(value)], iterations)
+        if kind == 3:
+            limits = self.controller.limits
+            lo, hi = limits.lower - self._h, limits.upper - self._h
+            return cascade.saturation_note(i, value, lo, hi)
+        if kind == 4:
+            return cascade.missed_bound_note(i, value)
+        if kind == 5:
+            return cascade.widened_note(value)
+        if kind == 7:
+            return cascade.infeasible_note(i, int(value))
+        return cascade.INVALID_DYNAMICS_NOTE
+
+    @property
+    def estimate(self) -> np.ndarray | None:
+        """The external-torque estimate τ̂_ext [N m] (None before the first tick, or without)."""
+        return self.tick.estimate
+
+    def _refuse(
+        self,
+        q: np.ndarray,
+        qdot: np.ndarray,
+        tau_ext: np.ndarray | None,
+        tau_applied: np.ndarray | None,
+    ) -> None:
+        """Raise the Python tick's error for a measurement the compiled tick did not accept
+        (t passed ``tick_inputs``, and the torques their type, shape and finiteness checks: it
+        is q, qdot or a torque's range)."""
+        controller = self.controller
+        if controller.ranges is not None:
+            q, qdot = controller.ranges.check(q, qdot)
+            for name, torque in (("tau_ext", tau_ext), ("tau_applied", tau_applied)):
+                if torque is not None:
+                    controller.ranges.check_torque(torque, name)
+        controller.state._validated(q, qdot)
+        raise StateError(f"q and qdot must be {self.n} finite numbers each")
