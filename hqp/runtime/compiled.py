@@ -432,7 +432,7 @@ class CompiledTick:
 
     def _note(self, i: int, kind: int, value: float, iterations: int) -> str:
         """Level i's message, in the Python cascade's words (cascade.hpp's ``Note``)."""
-        from hqp import cascade
+        from hqp.solvers import cascade
 
         if kind == 1:
             return cascade.invalid_note(i)
