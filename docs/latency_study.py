@@ -90,7 +90,7 @@ import hqp
 from hqp.config.build import build_controller
 from hqp.core.linalg import whiten
 from hqp.sim.mujoco_plant import Plant
-from hqp.sim.mujoco_plant import run as runmod
+from hqp.sim import run as runmod
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "latency_study.json"

@@ -17,7 +17,7 @@ type is one module plus one line in ``tasks.TASK_TYPES``.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -70,6 +70,19 @@ class TaskTerm:
     bound: TaskBound | None = None
 
 
+@dataclass(frozen=True)
+class CompiledTwin:
+    """How the compiled tick builds a task's C++ twin: the ``hqp._core.Tick`` method that adds
+    it (``add_rcm``, ``add_fixture``, ...) and its arguments, read from the task's own
+    parameters so that the two ticks compute with the same numbers. A point reference among the
+    arguments is a ``tasks.references.PointReference``; the compiled seam turns it into its C++
+    counterpart (``PointReference.compiled_parts``)."""
+
+    method: str
+    args: tuple[Any, ...] = ()
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+
 class TaskConfig(Strict):
     """Base of every task's YAML schema: unknown keys are errors, values are not coerced."""
 
@@ -101,6 +114,9 @@ class Task(ABC):
     stands_in_for_joint_limits: ClassVar[bool] = False
     #: whether the task is a set of rows h ≥ 0 to keep (``tasks.fixtures``), not a target
     is_inequality: ClassVar[bool] = False
+    #: why a stack with this task runs in Python, for a task type with no C++ twin
+    #: (``compiled_twin`` returns None); every registered type has a twin or this notice
+    python_only: ClassVar[str | None] = None
     #: operational frames whose placement and Jacobian the task reads
     frames: tuple[str, ...] = ()
     K: Gain
@@ -167,6 +183,11 @@ class Task(ABC):
     def reset(self) -> None:  # noqa: B027 (a hook: most tasks hold no state)
         """Forget any latched or online reference (a new run starts)."""
 
+    def compiled_twin(self) -> CompiledTwin | None:
+        """How the compiled tick builds this task's C++ twin, or None: the type has none (the
+        stack then runs in Python, saying ``python_only`` or that it has no compiled version)."""
+        return None
+
 
 def frame_problems(frame: str, robot: RobotDescription) -> list[Problem]:
     """[("frame", message)] if ``frame`` is not a frame of the robot's model."""
@@ -174,6 +195,11 @@ def frame_problems(frame: str, robot: RobotDescription) -> list[Problem]:
     if frame in frames:
         return []
     return [("frame", f"unknown frame {frame!r}; available: {', '.join(frames)}")]
+
+
+def gain_as_matrix(gain: Gain, m: int) -> np.ndarray:
+    """(m, m) the gain as a matrix: a scalar times the identity."""
+    return np.asarray(gain, dtype=float) * (np.eye(m) if np.ndim(gain) == 0 else 1.0)
 
 
 def _times(gain: Gain, x: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import numpy as np
 from hqp.model.inputs import as_reference
 from hqp.model.state import TOOL_TIP, RobotState
 
-from .base import Problem, Target, Task, TaskConfig, frame_problems
+from .base import CompiledTwin, Problem, Target, Task, TaskConfig, frame_problems
 from .gains import GainSpec, gain_matrix, gain_size_problem
 from .references import PointReference, ReferenceConfig
 
@@ -49,6 +49,10 @@ class CartesianImpedance(Task):
         self.D = gain_matrix(config.damping, 3, "damping")
         self.reference = PointReference(config.reference, initial.frame_position(config.frame))
         self._online: Target | None = None  # set_reference's, in place of ``reference``
+
+    def compiled_twin(self) -> CompiledTwin:
+        arguments = (self.name, self.frame, self.K, self.D, self.feedforward_enabled)
+        return CompiledTwin("add_cartesian_impedance", (*arguments, self.reference))
 
     @classmethod
     def check(cls, config: CartesianImpedanceConfig, robot: RobotDescription) -> list[Problem]:

@@ -32,7 +32,7 @@ from hqp.core.errors import TaskError
 from hqp.core.schema import NonNegative, Positive, Vec3
 from hqp.model.state import TOOL_TIP, RobotState
 
-from .base import Problem, Target, Task, TaskConfig, TaskTerm, frame_problems
+from .base import CompiledTwin, Problem, Target, Task, TaskConfig, TaskTerm, frame_problems
 
 if TYPE_CHECKING:
     from hqp.robots import RobotDescription
@@ -68,6 +68,12 @@ class InequalityTask(Task):
 
     def reset(self) -> None:
         self.active[:] = False
+
+    def _twin(self, shape: str, **parameters) -> CompiledTwin:
+        """The compiled tick's fixture of ``shape`` with its parameters, ω, the activation
+        margin and the hysteresis."""
+        timing = {"omega": self.omega, "margin": self.margin, "hysteresis": self.hysteresis}
+        return CompiledTwin("add_fixture", (self.name, shape), {**parameters, **timing})
 
     def compute(self, state: RobotState, t: float) -> TaskTerm:
         """The exact bound, and the projector's equality approximation (module docstring)."""
@@ -123,6 +129,9 @@ class PlaneFixture(_FrameFixture):
         self.point = np.asarray(config.point, dtype=float)
         super().__init__(config, initial, "plane")
 
+    def compiled_twin(self) -> CompiledTwin:
+        return self._twin("plane", frame=self.frame, point=self.point, normal=self.normal)
+
     def constraint(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = state.frame_position(self.frame)
         J = state.frame_jacobian(self.frame)[:3]
@@ -149,6 +158,9 @@ class SphereFixture(_FrameFixture):
         self.centre = np.asarray(config.centre, dtype=float)
         self.radius = config.radius
         super().__init__(config, initial, "sphere")
+
+    def compiled_twin(self) -> CompiledTwin:
+        return self._twin("sphere", frame=self.frame, centre=self.centre, radius=self.radius)
 
     def constraint(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r = state.frame_position(self.frame) - self.centre
@@ -181,6 +193,9 @@ class RcmTolerance(InequalityTask):
         self.tolerance, self.eps = config.tolerance, config.singular_distance
         self._n = initial.n
         super().__init__(config, initial)
+
+    def compiled_twin(self) -> CompiledTwin:
+        return self._twin("rcm_tolerance", tolerance=self.tolerance, eps=self.eps)
 
     @property
     def dim(self) -> int:

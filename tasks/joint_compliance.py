@@ -21,7 +21,7 @@ from hqp.core.errors import TaskError
 from hqp.core.schema import Finite, NonNegative, Strict
 from hqp.model.state import RobotState
 
-from .base import Problem, Target, Task, TaskConfig
+from .base import CompiledTwin, Problem, Target, Task, TaskConfig
 from .gains import GainSpec, gain_matrix, gain_size_problem
 
 if TYPE_CHECKING:
@@ -87,6 +87,10 @@ class JointCompliance(Task):
     @property
     def dim(self) -> int:
         return self._n
+
+    def compiled_twin(self) -> CompiledTwin:
+        arguments = (self.name, self.K, self.d, self.q_fixed, self.t_latch)
+        return CompiledTwin("add_joint_compliance", arguments)
 
     def reset(self) -> None:
         self._latched = None

@@ -26,7 +26,7 @@ import numpy as np
 from hqp.core.schema import NonNegative, Positive
 from hqp.model.state import RobotState
 
-from .base import Target, Task, TaskConfig
+from .base import CompiledTwin, Target, Task, TaskConfig
 
 
 class JointLimitAvoidanceConfig(TaskConfig):
@@ -57,6 +57,10 @@ class JointLimitAvoidance(Task):
     @property
     def dim(self) -> int:
         return self._n
+
+    def compiled_twin(self) -> CompiledTwin:
+        arguments = (self.zone_lower, self.zone_upper, self.hysteresis, self.K, self.d)
+        return CompiledTwin("add_joint_limit_avoidance", (self.name, *arguments))
 
     def reset(self) -> None:
         self.active[:] = False

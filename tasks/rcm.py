@@ -34,7 +34,7 @@ from hqp.core.errors import TaskError
 from hqp.core.schema import NonNegative
 from hqp.model.state import RobotState, ShaftGeometry
 
-from .base import Target, Task, TaskConfig, TaskTerm
+from .base import CompiledTwin, Target, Task, TaskConfig, TaskTerm, gain_as_matrix
 
 # u × r row by row with np.cross's own formula (a₁b₂ − a₂b₁, ...: the same values), without
 # its shape handling per call
@@ -67,6 +67,11 @@ class Rcm(Task):
     @property
     def dim(self) -> int:
         return 1 if self.formulation == "distance" else 2
+
+    def compiled_twin(self) -> CompiledTwin:
+        m, vector = self.dim, self.formulation == "vector"
+        K, D = gain_as_matrix(self.K, m), gain_as_matrix(self.D, m)
+        return CompiledTwin("add_rcm", (self.name, vector, K, D, self.eps))
 
     def _shaft(self, state: RobotState) -> ShaftGeometry:
         if state.shaft is None:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -146,6 +145,11 @@ ReferenceConfig = Annotated[
 REFERENCE_TYPES = ("constant", "min_jerk_line", "min_jerk_waypoints", "circle", "sequence")
 
 
+#: one leg of a point reference as the compiled tick builds it: its kind ("line", "circle")
+#: and the arguments of ``hqp._core``'s function of that name
+Leg = tuple[str, tuple[Any, ...]]
+
+
 def _min_jerk(tau: float, T: float) -> tuple[float, float, float]:
     """s(τ), ds/dt, d²s/dt² of the minimum-jerk law s = 10τ³ − 15τ⁴ + 6τ⁵ over a duration T."""
     s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
@@ -167,6 +171,9 @@ class _Line:
         held = self._held.get(tau)
         return held if held is not None else self._at(tau)
 
+    def compiled_legs(self) -> list[Leg]:
+        return [("line", (self.start, self.goal, self.t_start, self.t_end))]
+
     def _at(self, tau: float) -> Target:
         s, ds, dds = _min_jerk(tau, self.t_end - self.t_start)
         delta = self._delta
@@ -184,6 +191,9 @@ class _Waypoints:
     def __call__(self, t: float) -> Target:
         leg = next((leg for leg in self.legs if t < leg.t_end), self.legs[-1])
         return leg(t)
+
+    def compiled_legs(self) -> list[Leg]:
+        return [leg for line in self.legs for leg in line.compiled_legs()]
 
 
 def _ramp_integral(tau: float) -> float:
@@ -257,9 +267,17 @@ class _Circle:
             R * alpha * tangent - R * omega**2 * radial,
         )
 
+    def compiled_legs(self) -> list[Leg]:
+        arguments = (self.e1, self.e2, self.centre, self.radius, float(self.phase))
+        return [("circle", (*arguments, self.t_start, self.t_end, float(self.omega), self.ramp))]
+
+
+#: a part of a point reference: a segment of a sequence, or a whole reference
+_Part = _Line | _Waypoints | _Circle
+
 
 class _Sequence:
-    def __init__(self, parts: list[tuple[float, Callable[[float], Target]]]) -> None:
+    def __init__(self, parts: list[tuple[float, _Part]]) -> None:
         self.parts = parts
 
     def __call__(self, t: float) -> Target:
@@ -270,8 +288,20 @@ class _Sequence:
         return current(t)
 
 
-def _build(config: Any, initial: np.ndarray) -> tuple[float, Callable[[float], Target]]:
+def _build(config: Any, initial: np.ndarray) -> tuple[float, _Part | _Sequence]:
     """(start time, the reference) of a validated reference configuration."""
+    if isinstance(config, Sequence):
+        return _sequence(config, initial)
+    return _build_part(config, initial)
+
+
+def _sequence(config: Sequence, initial: np.ndarray) -> tuple[float, _Sequence]:
+    parts = [_build_part(segment, initial) for segment in config.segments]
+    return parts[0][0], _Sequence(parts)
+
+
+def _build_part(config: Any, initial: np.ndarray) -> tuple[float, _Part]:
+    """(start time, the reference) of a reference that is not a sequence."""
 
     def resolve(p: Any) -> np.ndarray:
         return np.array(initial if p == "initial" else p, dtype=float)
@@ -286,10 +316,7 @@ def _build(config: Any, initial: np.ndarray) -> tuple[float, Callable[[float], T
         return config.t_start, line
     if isinstance(config, MinimumJerkWaypoints):
         return config.times[0], _Waypoints([resolve(p) for p in config.points], config.times)
-    if isinstance(config, Circle):
-        return config.t_start, _Circle(config)
-    parts = [_build(segment, initial) for segment in config.segments]
-    return parts[0][0], _Sequence(parts)
+    return config.t_start, _Circle(config)
 
 
 class PointReference:
@@ -302,6 +329,16 @@ class PointReference:
 
     def __call__(self, t: float) -> Target:
         return self._reference(t)
+
+    def compiled_parts(self) -> list[tuple[float, list[Leg]]]:
+        """The reference as the compiled tick's ``PointReference`` holds it: its parts (a
+        sequence's segments, else the one part, which then holds from any time) as (start time
+        [s], legs), a leg being ("line", (start, goal, t_start, t_end)) or ("circle", (e₁, e₂,
+        centre, radius, phase, t_start, t_end, ω, ramp)) in the units of ``_Line``, ``_Circle``."""
+        built = self._reference
+        if isinstance(built, _Sequence):
+            return [(float(start), part.compiled_legs()) for start, part in built.parts]
+        return [(0.0, built.compiled_legs())]
 
 
 def _read_only(target: Target) -> Target:

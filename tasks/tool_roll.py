@@ -24,7 +24,7 @@ from hqp.core.errors import TaskError
 from hqp.core.schema import NonNegative, Vec3
 from hqp.model.state import TOOL_TIP, RobotState
 
-from .base import Target, Task, TaskConfig, TaskTerm
+from .base import CompiledTwin, Target, Task, TaskConfig, TaskTerm
 
 
 class ToolRollConfig(TaskConfig):
@@ -57,6 +57,10 @@ class ToolRoll(Task):
         else:
             self.theta_d = float(np.deg2rad(roll))
         self._target = Target(np.array([self.theta_d]), np.zeros(1))
+
+    def compiled_twin(self) -> CompiledTwin:
+        arguments = (self.name, self.axis, self.theta_d, self.K, self.D)
+        return CompiledTwin("add_tool_roll", arguments)
 
     @property
     def dim(self) -> int:

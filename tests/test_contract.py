@@ -200,7 +200,7 @@ def test_each_quantity_is_computed_once_per_tick(monkeypatch, solver):
         "pinocchio": _count_calls(monkeypatch, pin, "computeAllTerms"),
         "row_basis": _count_calls(monkeypatch, hqp.core.linalg, "row_basis"),
         "check": _count_calls(monkeypatch, type(controller.ranges), "check"),
-        "validated": _count_calls(monkeypatch, hqp.model.state.RobotState, "_validated"),
+        "validated": _count_calls(monkeypatch, hqp.model.state.RobotState, "validated"),
         "dynamics": _count_calls(monkeypatch, sys.modules["hqp.runtime.controller"], "Dynamics"),
     }
     ticks = 5
@@ -291,6 +291,52 @@ def test_every_registered_task_declares_its_schema_and_checks():
     for name, cls in TASK_TYPES.items():
         assert cls.Config.model_fields["type"].annotation == Literal[name]  # type: ignore[comparison-overlap]
         assert issubclass(cls, Task) and callable(cls.check)
+
+
+def test_every_registered_task_has_a_cpp_twin_or_says_why_not():
+    """A task type either declares its compiled twin (``Task.compiled_twin``) or carries the
+    notice (``python_only``) that a stack with it runs in Python."""
+    missing = [
+        name
+        for name, cls in TASK_TYPES.items()
+        if cls.compiled_twin is Task.compiled_twin and not cls.python_only
+    ]
+    assert not missing, f"task types with neither a C++ twin nor a notice: {missing}"
+
+
+def test_each_shipped_tasks_twin_names_a_method_of_the_compiled_tick():
+    from hqp.runtime.compiled import load_core
+
+    core = load_core()
+    if core is None:
+        pytest.skip("the compiled module hqp._core is not built")
+    seen = set()
+    for config in sorted(CONFIGS.glob("*.yaml")):
+        controller = hqp.build_controller(hqp.load_scenario(config), backend="python")
+        for task in controller.tasks:
+            twin = task.compiled_twin()
+            assert twin is not None and hasattr(core.Tick, twin.method), (config.name, task.name)
+            seen.add(type(task).__name__)
+    # (tests/test_compiled.py builds every type in the compiled tick against the Python one)
+    assert seen >= {"Rcm", "CartesianImpedance", "JointCompliance", "PlaneFixture"}
+
+
+def test_a_task_without_a_twin_runs_in_python_with_its_notice(paper_scenario):
+    from hqp.runtime.compiled import unsupported
+
+    controller = hqp.build_controller(paper_scenario, backend="python")
+    task = controller.tasks[1]
+
+    class NoTwin(type(task)):  # type: ignore[misc]
+        python_only = "is written in Python only (a test's task)"
+
+        def compiled_twin(self):
+            return None
+
+    task.__class__ = NoTwin
+    reason = unsupported(controller)
+    if reason != "the compiled module hqp._core is not built":
+        assert reason == f"task {task.name!r} (NoTwin) is written in Python only (a test's task)"
 
 
 def test_solver_registry_and_factory(paper_scenario):

@@ -12,10 +12,6 @@ from hqp.core.linalg import nullspace_projector, row_basis
 from hqp.solvers.projector import ProjectorSolver
 
 
-def dynamics_of(state) -> Dynamics:
-    return Dynamics(state.M, state.M_chol, state.M_inv, state.h)
-
-
 def random_paper_ticks(scenario, count: int, seed: int):
     """(controller, output) at random states: q within limits, random q̇ and t."""
     rng = np.random.default_rng(seed)

@@ -149,7 +149,7 @@ class RobotState:
         ``validate=False``: the caller has checked that q and v are finite float arrays of
         shape (n,) (the controller does, once per tick, against the joints' ranges)."""
         if validate:
-            q, v = self._validated(q, v)
+            q, v = self.validated(q, v)
         model, data = self.model, self.data
         self.q[:] = q
         self.v[:] = v
@@ -172,7 +172,7 @@ class RobotState:
             self._update_shaft()
         return self
 
-    def _validated(self, q, v) -> tuple[np.ndarray, np.ndarray]:
+    def validated(self, q, v) -> tuple[np.ndarray, np.ndarray]:
         """q, v as float64 arrays of shape (n,) with finite entries, else ``StateError`` (what
         an input may be: ``hqp.model.inputs``)."""
         q, v = as_measurement(q, self.n, "q"), as_measurement(v, self.n, "qdot")

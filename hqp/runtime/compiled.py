@@ -41,6 +41,8 @@ from hqp.model.inputs import applied_input, seconds, tick_inputs
 
 if TYPE_CHECKING:
     from hqp.runtime.controller import Controller, ControlOutput
+    from hqp.tasks import Task
+    from hqp.tasks.references import PointReference
 
 
 #: per level, the doubles after ``dropped`` in the buffer (tick.hpp's ``Tick::write``)
@@ -74,17 +76,6 @@ def load_core():
 
 def unsupported(controller: Controller) -> str | None:
     """Why ``controller`` cannot run compiled (None: it can)."""
-    from hqp.tasks.cartesian_impedance import CartesianImpedance
-    from hqp.tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
-    from hqp.tasks.joint_compliance import JointCompliance
-    from hqp.tasks.joint_limit_avoidance import JointLimitAvoidance
-    from hqp.tasks.rcm import Rcm
-    from hqp.tasks.tool_roll import ToolRoll
-
-    covered = (
-        Rcm, CartesianImpedance, JointCompliance, JointLimitAvoidance, ToolRoll, PlaneFixture,
-        SphereFixture, RcmTolerance,
-    )  # fmt: skip
     if load_core() is None:
         return "the compiled module hqp._core is not built"
     from hqp.solvers.cascade import CascadeQPSolver
@@ -100,14 +91,14 @@ def unsupported(controller: Controller) -> str | None:
         ):
             return "a cascade whose torque box is not the controller's has no compiled version"
     for task in controller.tasks:
-        if type(task) not in covered:
-            return f"task {task.name!r} ({type(task).__name__}) has no compiled version yet"
+        if task.compiled_twin() is None:
+            why = type(task).python_only or "has no compiled version yet"
+            return f"task {task.name!r} ({type(task).__name__}) {why}"
     # the sizes the C++ types hold (tick.hpp's required_size)
-    fixture_types = (PlaneFixture, SphereFixture, RcmTolerance)
     need = load_core().required_size(
         controller.state.n,
         [task.dim for task in controller.tasks],
-        [isinstance(task, fixture_types) for task in controller.tasks],
+        [task.is_inequality for task in controller.tasks],
         isinstance(solver, CascadeQPSolver),
     )
     if need > load_core().MAX_SIZE:
@@ -118,66 +109,32 @@ def unsupported(controller: Controller) -> str | None:
     return None
 
 
-def _legs(part) -> list:
-    """The C++ legs of one part of a point reference (tasks.references' built objects)."""
-    from hqp.tasks import references as refs
-
+def point_reference(reference: PointReference):
+    """The C++ ``PointReference`` of a ``tasks.references.PointReference``: its parts, each leg
+    built by the ``hqp._core`` function its kind names (``line``, ``circle``)."""
     core = load_core()
-    if isinstance(part, refs._Line):
-        return [core.line(part.start, part.goal, part.t_start, part.t_end)]
-    if isinstance(part, refs._Waypoints):
-        return [leg for line in part.legs for leg in _legs(line)]
-    if isinstance(part, refs._Circle):
-        c = part
-        return [
-            core.circle(
-                c.e1,
-                c.e2,
-                c.centre,
-                c.radius,
-                float(c.phase),
-                c.t_start,
-                c.t_end,
-                float(c.omega),
-                c.ramp,
-            )
-        ]
-    raise ControllerError(f"no compiled version of the reference {type(part).__name__}")
-
-
-def point_reference(reference):
-    """The C++ ``PointReference`` of a ``tasks.references.PointReference``."""
-    from hqp.tasks import references as refs
-
-    core = load_core()
-    built = reference._reference
-    parts = built.parts if isinstance(built, refs._Sequence) else [(None, built)]
     out = core.PointReference()
-    for start, part in parts:
-        out.add_part(0.0 if start is None else float(start), _legs(part))  # (a lone part: any)
+    for start, legs in reference.compiled_parts():
+        out.add_part(start, [getattr(core, kind)(*arguments) for kind, arguments in legs])
     return out
 
 
-def _fixture(task) -> dict[str, float]:
-    """ω, the activation margin and the hysteresis of a virtual fixture."""
-    return {"omega": task.omega, "margin": task.margin, "hysteresis": task.hysteresis}
+def add_task(tick, task: Task) -> None:
+    """Add ``task``'s C++ twin to ``tick`` (``Task.compiled_twin``; ``unsupported`` said that it
+    has one), its point references turned into the C++ ones."""
+    from hqp.tasks.references import PointReference
 
-
-def _gain(K, m: int) -> np.ndarray:
-    return np.asarray(K, dtype=float) * (np.eye(m) if np.ndim(K) == 0 else 1.0)
+    twin = task.compiled_twin()
+    if twin is None:
+        raise ControllerError(f"task {task.name!r} has no compiled version")
+    arguments = [point_reference(a) if isinstance(a, PointReference) else a for a in twin.args]
+    getattr(tick, twin.method)(*arguments, **twin.kwargs)
 
 
 class CompiledTick:
     """The C++ tick of ``controller`` (``unsupported(controller)`` must be None)."""
 
     def __init__(self, controller: Controller) -> None:
-        from hqp.tasks.cartesian_impedance import CartesianImpedance
-        from hqp.tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
-        from hqp.tasks.joint_compliance import JointCompliance
-        from hqp.tasks.joint_limit_avoidance import JointLimitAvoidance
-        from hqp.tasks.rcm import Rcm
-        from hqp.tasks.tool_roll import ToolRoll
-
         core = load_core()
         st = controller.state
         self.controller = controller
@@ -195,51 +152,7 @@ class CompiledTick:
             controller.solver.rank_tol,
         )
         for task in controller.tasks:
-            if isinstance(task, Rcm):
-                m = task.dim
-                self.tick.add_rcm(
-                    task.name,
-                    task.formulation == "vector",
-                    _gain(task.K, m),
-                    _gain(task.D, m),
-                    task.eps,
-                )
-            elif isinstance(task, CartesianImpedance):
-                self.tick.add_cartesian_impedance(
-                    task.name,
-                    task.frame,
-                    task.K,
-                    task.D,
-                    task.feedforward_enabled,
-                    point_reference(task.reference),
-                )
-            elif isinstance(task, JointCompliance):
-                self.tick.add_joint_compliance(
-                    task.name, task.K, task.d, task.q_fixed, task.t_latch
-                )
-            elif isinstance(task, JointLimitAvoidance):
-                self.tick.add_joint_limit_avoidance(
-                    task.name, task.zone_lower, task.zone_upper, task.hysteresis, task.K, task.d
-                )
-            elif isinstance(task, ToolRoll):
-                self.tick.add_tool_roll(task.name, task.axis, task.theta_d, task.K, task.D)
-            elif isinstance(task, PlaneFixture):
-                self.tick.add_fixture(
-                    task.name, "plane", frame=task.frame, point=task.point, normal=task.normal,
-                    **_fixture(task),
-                )  # fmt: skip
-            elif isinstance(task, SphereFixture):
-                self.tick.add_fixture(
-                    task.name, "sphere", frame=task.frame, centre=task.centre,
-                    radius=task.radius, **_fixture(task),
-                )  # fmt: skip
-            elif isinstance(task, RcmTolerance):
-                self.tick.add_fixture(
-                    task.name, "rcm_tolerance", tolerance=task.tolerance, eps=task.eps,
-                    **_fixture(task),
-                )  # fmt: skip
-            else:  # (``unsupported`` said so already)
-                raise ControllerError(f"task {task.name!r} has no compiled version")
+            add_task(self.tick, task)
         from hqp.solvers.cascade import CascadeQPSolver
 
         solver = controller.solver
@@ -471,5 +384,5 @@ class CompiledTick:
             for name, torque in (("tau_ext", tau_ext), ("tau_applied", tau_applied)):
                 if torque is not None:
                     controller.ranges.check_torque(torque, name)
-        controller.state._validated(q, qdot)
+        controller.state.validated(q, qdot)
         raise StateError(f"q and qdot must be {self.n} finite numbers each")
