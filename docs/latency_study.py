@@ -89,8 +89,8 @@ import yaml
 import hqp
 from hqp.config.build import build_controller
 from hqp.core.linalg import whiten
-from hqp.sim.mujoco_plant import Plant
 from hqp.sim import run as runmod
+from hqp.sim.mujoco_plant import Plant
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "latency_study.json"

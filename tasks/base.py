@@ -185,8 +185,15 @@ class Task(ABC):
 
     def compiled_twin(self) -> CompiledTwin | None:
         """How the compiled tick builds this task's C++ twin, or None: the type has none (the
-        stack then runs in Python, saying ``python_only`` or that it has no compiled version)."""
+        stack then runs in Python, saying ``python_only`` or that it has no compiled version).
+        A twin is the declaring class's own: a subclass (which may change the math) runs in
+        Python until it declares ``compiled_twin`` itself (``has_compiled_twin``)."""
         return None
+
+    @classmethod
+    def has_compiled_twin(cls) -> bool:
+        """Whether this very class declares its C++ twin (not only inherits one)."""
+        return "compiled_twin" in vars(cls) and cls.compiled_twin is not Task.compiled_twin
 
 
 def frame_problems(frame: str, robot: RobotDescription) -> list[Problem]:

@@ -299,7 +299,7 @@ def test_every_registered_task_has_a_cpp_twin_or_says_why_not():
     missing = [
         name
         for name, cls in TASK_TYPES.items()
-        if cls.compiled_twin is Task.compiled_twin and not cls.python_only
+        if not cls.has_compiled_twin() and not cls.python_only
     ]
     assert not missing, f"task types with neither a C++ twin nor a notice: {missing}"
 

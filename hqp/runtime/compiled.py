@@ -91,7 +91,7 @@ def unsupported(controller: Controller) -> str | None:
         ):
             return "a cascade whose torque box is not the controller's has no compiled version"
     for task in controller.tasks:
-        if task.compiled_twin() is None:
+        if not type(task).has_compiled_twin() or task.compiled_twin() is None:
             why = type(task).python_only or "has no compiled version yet"
             return f"task {task.name!r} ({type(task).__name__}) {why}"
     # the sizes the C++ types hold (tick.hpp's required_size)
