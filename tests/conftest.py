@@ -39,18 +39,19 @@ def reported_torque(controller: hqp.Controller) -> np.ndarray | None:
 
 
 def interrupt_plant_at(monkeypatch, step_number: int) -> None:
-    """Make the plant's ``step_number``-th step raise KeyboardInterrupt (as Ctrl-C would)."""
-    from hqp.sim.mujoco_plant import Plant
+    """Make the plant's ``step_number``-th period (``advance``) raise KeyboardInterrupt (as
+    Ctrl-C would)."""
+    from hqp.sim.mujoco_plant import MujocoPlant
 
-    original, calls = Plant.step, {"n": 0}
+    original, calls = MujocoPlant.advance, {"n": 0}
 
-    def step(self, tau_c, substeps, t):
+    def advance(self):
         calls["n"] += 1
         if calls["n"] == step_number:
             raise KeyboardInterrupt
-        original(self, tau_c, substeps, t)
+        original(self)
 
-    monkeypatch.setattr(Plant, "step", step)
+    monkeypatch.setattr(MujocoPlant, "advance", advance)
 
 
 @pytest.fixture(scope="session")

@@ -8,14 +8,14 @@ import hqp
 from hqp.core.linalg import AugmentedJacobians
 from hqp.model.state import RobotState
 from hqp.runtime.disturbance import ExternalTorqueCompensation
-from hqp.sim.mujoco_plant import Plant
+from hqp.sim.mujoco_plant import MujocoPlant
 
 
 def test_momentum_observer_recovers_a_constant_external_torque(paper_scenario):
     """The plant is pushed by a known joint torque; the observer, which sees only q̇, the
     model and the commanded torque, converges to it at the rate K_O."""
     robot = hqp.build_robot(paper_scenario.robot)
-    plant = Plant(paper_scenario, robot)
+    plant = MujocoPlant(paper_scenario, robot)
     q0, v0 = hqp.initial_state(paper_scenario)
     plant.reset(q0, v0)
     state = RobotState(robot.pin_model, tool_length=robot.tool_length)

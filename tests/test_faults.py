@@ -21,7 +21,7 @@ import hqp
 from hqp.apps.cli import main as cli_main
 from hqp.model.state import StateError
 from hqp.runtime.controller import Q_RANGE_TOLERANCE, VELOCITY_RANGE_FACTOR, MeasurementError
-from hqp.sim.mujoco_plant import Plant
+from hqp.sim.mujoco_plant import MujocoPlant
 from hqp.sim.run import simulate
 
 PAPER = yaml.safe_load((CONFIGS / "paper.yaml").read_text())
@@ -396,14 +396,15 @@ def test_an_interrupted_run_keeps_its_log(monkeypatch, tmp_path):
 
 def test_a_run_that_mujoco_resets_is_reported_as_diverged(monkeypatch, paper_scenario):
     """MuJoCo resets the state to q0 on a bad qacc; without a check the run would go on."""
-    original = Plant.step
+    original = MujocoPlant.advance
 
-    def step(self, tau_c, substeps, t):
-        original(self, tau_c, substeps, t)
+    def advance(self):
+        t = self.tick * self.period  # (the period's start)
+        original(self)
         if t >= 0.0195:
             self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number += 1
 
-    monkeypatch.setattr(Plant, "step", step)
+    monkeypatch.setattr(MujocoPlant, "advance", advance)
     result = simulate(paper_scenario, duration=0.1)
     assert result.stop_reason == (
         "diverged at t = 0.021 s: MuJoCo found a bad qacc and reset the simulation"

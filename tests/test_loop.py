@@ -1,4 +1,4 @@
-"""The run loop (``hqp.sim.run``) computes what a plain step-by-step loop computes, to the last bit.
+"""The run loop (``hqp.sim.loop``) computes what a plain step-by-step loop computes, bit for bit.
 
 The loop takes shortcuts for speed: the physics steps of a hold in one MuJoCo call where no
 obstacle's control changes, the plant's state read straight into the log, a cheap test before
@@ -11,18 +11,21 @@ placement, ramps, hold and retreat.
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import mujoco
 import numpy as np
 import pytest
-from conftest import CONFIGS
+from conftest import CONFIGS, ROOT
 
 import hqp
 from hqp.core.contract import LevelStatus, Solution
 from hqp.runtime.compiled import load_core
 from hqp.runtime.controller import ControlOutput
-from hqp.sim.mujoco_plant import Plant
-from hqp.sim.run import DIVERGENCE_VELOCITY_FACTOR, _quick_state_check, _state_divergence, simulate
+from hqp.sim.loop import DIVERGENCE_VELOCITY_FACTOR, quick_state_check, state_divergence
+from hqp.sim.mujoco_plant import MujocoPlant
+from hqp.sim.run import simulate
 from hqp.sim.runlog import RunLog, segment_distance, segment_distances
 from hqp.tasks.base import TaskTerm
 
@@ -42,10 +45,10 @@ def reference_run(scenario: hqp.Scenario) -> dict[str, np.ndarray]:
     """The closed loop, one physics step at a time, every quantity copied when measured. An
     observer on the reported torque (``observer_torque: reported``) gets, with tick k's
     measurement, the torque the plant held over the period before it: without a link, tick
-    k − 1's command (zeros at tick 0), as ``hqp.sim.run._loop`` passes it."""
+    k − 1's command (zeros at tick 0), as ``hqp.sim.loop.run_loop`` passes it."""
     sim = scenario.simulation
     robot = hqp.build_robot(scenario.robot)
-    plant = Plant(scenario, robot)
+    plant = MujocoPlant(scenario, robot)
     controller = hqp.build_controller(scenario, robot=robot)
     plant.reset(*hqp.initial_state(scenario))
     m, d = plant.model, plant.data
@@ -65,7 +68,7 @@ def reference_run(scenario: hqp.Scenario) -> dict[str, np.ndarray]:
         q, v = d.qpos[plant.qpos_adr].copy(), d.qvel[plant.dof_adr].copy()
         tau_ext = np.zeros(robot.nq)
         wrench, jacp = np.zeros(6), np.zeros((3, m.nv))
-        for i in range(d.ncon):  # (Plant.external_torque, written out)
+        for i in range(d.ncon):  # (MujocoPlant.external_torque, written out)
             c = d.contact[i]
             b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
             if (b1 in plant.robot_bodies) == (b2 in plant.robot_bodies):
@@ -139,10 +142,10 @@ def test_a_noisy_run_gives_the_step_by_step_trajectory_bit_for_bit():
 
 
 def test_a_held_step_is_the_same_as_the_substeps_one_by_one():
-    """Plant.step in one MuJoCo call (no obstacle moving) or step by step: the same state."""
+    """MujocoPlant.step in one MuJoCo call (no obstacle moving) or step by step: the same state."""
     scenario = _shortened("paper.yaml")
     robot = hqp.build_robot(scenario.robot)
-    plants = [Plant(scenario, robot) for _ in range(2)]
+    plants = [MujocoPlant(scenario, robot) for _ in range(2)]
     controller = hqp.build_controller(scenario, robot=robot)
     q0, v0 = hqp.initial_state(scenario)
     for plant in plants:
@@ -171,7 +174,7 @@ def test_a_held_step_is_the_same_as_the_substeps_one_by_one():
 
 def test_the_steps_skip_collision_detection_only_where_no_contact_is_possible(paper_scenario):
     robot = hqp.build_robot(paper_scenario.robot)
-    plant = Plant(paper_scenario, robot)
+    plant = MujocoPlant(paper_scenario, robot)
     m = plant.model
     assert plant.contact_free_until_placed  # obstacle against robot only, parked 10 m down
     (ob,) = plant.obstacles
@@ -185,7 +188,7 @@ def test_the_steps_skip_collision_detection_only_where_no_contact_is_possible(pa
     assert not plant._contacts_need_a_placed_obstacle()
     data = paper_scenario.model_dump()
     data["events"] = [data["events"][0], {**data["events"][0], "link": "link_5"}]
-    plant = Plant(hqp.parse_scenario(data, "two obstacles"), robot)
+    plant = MujocoPlant(hqp.parse_scenario(data, "two obstacles"), robot)
     assert plant.contact_free_until_placed
     plant.model.geom_contype[plant.obstacles[0].geom] = 1  # the two, parked at one point, touch
     assert not plant._contacts_need_a_placed_obstacle()
@@ -205,10 +208,10 @@ def test_the_batched_segment_distances_are_the_scalar_ones_to_the_last_bit():
 
 def test_the_quick_state_check_passes_only_states_that_have_not_diverged(paper_scenario):
     robot = hqp.build_robot(paper_scenario.robot)
-    plant = Plant(paper_scenario, robot)
+    plant = MujocoPlant(paper_scenario, robot)
     plant.reset(*hqp.initial_state(paper_scenario))
     bound = DIVERGENCE_VELOCITY_FACTOR * robot.velocity_limits
-    check = _quick_state_check(bound)
+    check = quick_state_check(bound)
     rng = np.random.default_rng(1)
     passed = 0
     for i in range(500):
@@ -221,7 +224,7 @@ def test_the_quick_state_check_passes_only_states_that_have_not_diverged(paper_s
             quick = check(q, v)
         if quick:
             passed += 1
-            assert _state_divergence(plant, 0.0, bound) is None
+            assert state_divergence(plant.q, plant.qdot, 0.0, bound, robot.joint_names) is None
     assert passed > 100
 
 
@@ -261,3 +264,77 @@ def test_a_log_of_terms_that_are_views_of_one_buffer_is_the_log_of_their_copies(
     terms[1] = TaskTerm(t.J, t.F, t.error, t.reference, t.value.copy())
     with pytest.raises(RuntimeError, match="replaced its terms"):
         fast.arrays()
+
+
+class FrozenArm:
+    """A plant without MuJoCo (``hqp.sim.plant.Plant``): the arm holds still at q0 whatever it
+    is given, on its own clock, with a fixed flange and tool tip; it faults at ``fault_at``."""
+
+    def __init__(self, q0: np.ndarray, period: float, fault_at: int | None = None) -> None:
+        self.q0, self.period, self.fault_at = q0, period, fault_at
+        self.tick, self.given, self.closed = 0, [], False
+        self.points = np.array([[0.0, 0.5, 0.6], [0.0, 0.5, 0.3]])  # [m] flange, tool tip
+
+    def fault(self) -> str | None:
+        if self.tick == self.fault_at:
+            return f"stopped by the robot at t = {self.tick * self.period:.3f} s: a reflex"
+        return None
+
+    def read(self, into) -> None:
+        into.t = self.tick * self.period
+        into.q[:], into.qdot[:], into.tau_ext[:] = self.q0, 0.0, 0.0
+        into.points[:] = self.points
+
+    def apply(self, tau_c: np.ndarray) -> None:
+        self.given.append(np.array(tau_c))
+
+    def advance(self) -> None:
+        self.tick += 1
+
+    def facts(self) -> dict:
+        return {"plant": "frozen arm"}
+
+    def close(self) -> None:
+        self.closed = True
+
+
+@pytest.mark.parametrize("fault_at", [None, 7])
+def test_the_loop_runs_a_plant_without_mujoco_and_logs_and_summarises_it(paper_scenario, fault_at):
+    from hqp.sim.run import run_plant
+
+    robot = hqp.build_robot(paper_scenario.robot)
+    controller = hqp.build_controller(paper_scenario, robot=robot)
+    q0, _ = hqp.initial_state(paper_scenario)
+    period = paper_scenario.simulation.control_period
+    plant = FrozenArm(np.array(q0), period, fault_at)
+    run = run_plant(plant, controller, paper_scenario, robot, duration=0.02)
+    ticks = 20 if fault_at is None else fault_at
+    assert plant.closed and len(plant.given) == ticks
+    assert run.stop_reason == (
+        "completed" if fault_at is None else "stopped by the robot at t = 0.007 s: a reflex"
+    )
+    assert run.summary["ticks"] == ticks and run.summary["stable"] is (fault_at is None)
+    assert run.summary["plant"] == "frozen arm"  # the plant's facts
+    log = run.log
+    np.testing.assert_array_equal(log["t"], np.arange(ticks) * period)  # the plant's clock
+    np.testing.assert_array_equal(log["q"], np.repeat(plant.q0[None], ticks, axis=0))
+    np.testing.assert_array_equal(log["tau_c"], np.array(plant.given))  # what it was given
+    np.testing.assert_array_equal(log["tau_applied"], log["tau_c"])
+    np.testing.assert_array_equal(log["tooltip"], np.repeat(plant.points[1:], ticks, axis=0))
+    trocar = np.array(paper_scenario.scene.trocar)
+    D = segment_distance(trocar, *plant.points)
+    np.testing.assert_array_equal(log["rcm_distance"], np.full(ticks, D))
+    assert run.summary["rcm_distance_max_m"] == D
+    assert np.abs(log["tau_c"]).max() > 1.0  # (the controller did act: gravity, at least)
+
+
+def test_the_loop_its_log_and_summary_do_not_import_mujoco():
+    code = (
+        "import sys, hqp.sim.loop, hqp.sim.plant, hqp.sim.runlog, hqp.sim.summary; "
+        "assert 'mujoco' not in sys.modules, 'mujoco imported'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+    source = (ROOT / "hqp" / "sim" / "run.py").read_text() + (
+        ROOT / "hqp" / "sim" / "loop.py"
+    ).read_text()
+    assert "import mujoco" not in source

@@ -23,7 +23,7 @@ from hqp.sim.link import (
     max_packet_loss,
     mean_burst,
 )
-from hqp.sim.mujoco_plant import Plant
+from hqp.sim.mujoco_plant import MujocoPlant
 from hqp.sim.run import simulate
 
 IMPROVED = CONFIGS / "paper_improved.yaml"
@@ -52,15 +52,15 @@ def _with(scenario: hqp.Scenario, *, robot=None, **simulation) -> hqp.Scenario:
 
 # -- the fieldbus: latency ------------------------------------------------------------------
 def _recording_plant_steps(monkeypatch) -> list[np.ndarray]:
-    """Copies of every torque ``Plant.step`` is given, in order."""
+    """Copies of every torque ``MujocoPlant.apply`` is given, in order."""
     given: list[np.ndarray] = []
-    original = Plant.step
+    original = MujocoPlant.apply
 
-    def step(self, tau_c, substeps, t):
+    def apply(self, tau_c):
         given.append(np.array(tau_c))
-        original(self, tau_c, substeps, t)
+        original(self, tau_c)
 
-    monkeypatch.setattr(Plant, "step", step)
+    monkeypatch.setattr(MujocoPlant, "apply", apply)
     return given
 
 
@@ -188,12 +188,12 @@ FRICTION = [0.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.5]  # [N m] per joint
 def frictional(improved):
     """paper_improved's robot with dry friction only (no viscous friction, no gravity)."""
     scenario = _with(improved, robot={"joint_damping": 0.0}, plant={"coulomb_friction": FRICTION})
-    plant = Plant(scenario, hqp.build_robot(scenario.robot))
+    plant = MujocoPlant(scenario, hqp.build_robot(scenario.robot))
     plant.model.opt.gravity[:] = 0.0
     return scenario, plant
 
 
-def _creep(plant: Plant, joint: int, torque: float) -> float:
+def _creep(plant: MujocoPlant, joint: int, torque: float) -> float:
     """[rad/s] how fast MuJoCo's soft friction constraint lets a joint creep under ``torque``
     below its friction: v = R τ / b with the constraint's regulariser R = A (1 − d)/d (A: the
     approximate inverse inertia MuJoCo takes for the row, ``dof_invweight0``; d: the impedance,
@@ -273,7 +273,7 @@ def test_sliding_at_a_constant_slow_speed_takes_the_coulomb_friction(frictional,
 
 def test_coulomb_friction_is_the_plants_only(improved):
     scenario = _with(improved, plant={"coulomb_friction": 1.0})
-    plant = Plant(scenario, hqp.build_robot(scenario.robot))
+    plant = MujocoPlant(scenario, hqp.build_robot(scenario.robot))
     dofs = plant.dof_adr
     np.testing.assert_array_equal(plant.model.dof_frictionloss[dofs], np.ones(7))
     a = hqp.build_controller(scenario, backend="python")
@@ -290,7 +290,7 @@ def test_coulomb_friction_is_the_plants_only(improved):
 
 
 # -- the payload ------------------------------------------------------------------------------
-def _payload_gravity(plant: Plant, q: np.ndarray, mass: float, com) -> np.ndarray:
+def _payload_gravity(plant: MujocoPlant, q: np.ndarray, mass: float, com) -> np.ndarray:
     """m g (a_j × (p − o_j))·ẑ per joint [N m]: the gravity torque of a point mass ``mass`` at
     ``com`` (flange frame) on each joint (axis a_j through o_j), the plant posed at q."""
     m, d = plant.model, plant.data
@@ -303,7 +303,7 @@ def _payload_gravity(plant: Plant, q: np.ndarray, mass: float, com) -> np.ndarra
     return np.array([mass * g * np.cross(d.xaxis[j], p - d.xanchor[j])[2] for j in joints])
 
 
-def _bias(plant: Plant, q: np.ndarray) -> np.ndarray:
+def _bias(plant: MujocoPlant, q: np.ndarray) -> np.ndarray:
     """MuJoCo's C q̇ + g of the plant's arm at q, at rest: its gravity torque [N m]."""
     d = plant.data
     d.qpos[plant.qpos_adr], d.qvel[:] = q, 0.0
@@ -315,14 +315,14 @@ def test_a_payload_error_changes_the_plants_gravity_by_m_g_lever_arm(improved, b
     nominal = _with(improved, robot={"payload": PAYLOAD_ENTRY})
     error = _with(nominal, plant={"payload_error": {"mass": 0.16, "com": [0.0, 0.0, 0.0]}})
     robot = hqp.build_robot(nominal.robot)
-    known, heavier = Plant(nominal, robot), Plant(error, robot)
+    known, heavier = MujocoPlant(nominal, robot), MujocoPlant(error, robot)
     assert heavier.model.body(PAYLOAD).mass[0] == pytest.approx(0.96)
     q = np.deg2rad([20.0, 40.0, -30.0, 70.0, 10.0, -50.0, 30.0])
     expected = _payload_gravity(known, q, 0.16, PAYLOAD_ENTRY["com"])
     assert np.abs(expected).max() > 0.1  # [N m] (a posture with lever arms)
     np.testing.assert_allclose(_bias(heavier, q) - _bias(known, q), expected, rtol=0, atol=1e-12)
     # the whole payload is m g lever arm too, and the plant without one carries none
-    none = Plant(bare, hqp.build_robot(bare.robot))
+    none = MujocoPlant(bare, hqp.build_robot(bare.robot))
     np.testing.assert_allclose(
         _bias(known, q) - _bias(none, q), _payload_gravity(known, q, 0.8, PAYLOAD_ENTRY["com"]),
         rtol=0, atol=1e-12,
@@ -341,7 +341,7 @@ def test_the_controller_knows_the_nominal_payload_on_both_backends(improved, bar
             controller = hqp.build_controller(scenario, backend=backend)
             out = controller.compute(0.0, q, v, None, np.zeros(7))  # (tau_applied: tick 0)
             h[name, backend] = out.h.copy()
-    none = Plant(bare, hqp.build_robot(bare.robot))
+    none = MujocoPlant(bare, hqp.build_robot(bare.robot))
     added = _payload_gravity(none, q, 0.8, PAYLOAD_ENTRY["com"])
     for backend in ("python", "compiled"):
         np.testing.assert_allclose(h["nominal", backend] - h["bare", backend], added, atol=1e-9)
@@ -351,7 +351,7 @@ def test_the_controller_knows_the_nominal_payload_on_both_backends(improved, bar
 
 def test_a_payload_the_controller_does_not_know_and_a_negative_mass(improved, bare):
     unknown = _with(bare, plant={"payload_error": {"mass": 0.3, "com": [0.0, 0.0, 0.05]}})
-    plant = Plant(unknown, hqp.build_robot(unknown.robot))
+    plant = MujocoPlant(unknown, hqp.build_robot(unknown.robot))
     assert plant.model.body(PAYLOAD).mass[0] == pytest.approx(0.3)
     assert hqp.build_robot(unknown.robot).payload is None
     with pytest.raises(hqp.ConfigError) as info:
@@ -361,7 +361,7 @@ def test_a_payload_the_controller_does_not_know_and_a_negative_mass(improved, ba
     assert "negative mass: no robot.payload + -0.1 kg = -0.1 kg" in problem[1]
     # the shipped file's 1 kg: lighter by up to all of it, not more
     lighter = _with(improved, plant={"payload_error": {"mass": -1.0}})
-    assert Plant(lighter, hqp.build_robot(lighter.robot)).model.body(PAYLOAD).mass[0] == 0.0
+    assert MujocoPlant(lighter, hqp.build_robot(lighter.robot)).model.body(PAYLOAD).mass[0] == 0.0
     with pytest.raises(hqp.ConfigError) as info:
         _with(improved, plant={"payload_error": {"mass": -1.1}})
     (problem,) = info.value.problems

@@ -13,7 +13,7 @@ from conftest import CONFIGS, without_events
 
 import hqp
 from hqp.apps.cli import main as cli_main
-from hqp.sim.mujoco_plant import Plant
+from hqp.sim.mujoco_plant import MujocoPlant
 from hqp.sim.run import simulate
 from hqp.viz import render
 
@@ -94,7 +94,7 @@ def test_hqp_compare_video_puts_both_solvers_side_by_side(renderer_works, tmp_pa
 def test_the_markers_are_in_the_scene(renderer_works):
     scenario = hqp.load_scenario(CONFIGS / "virtual_fixture.yaml")
     robot = hqp.build_robot(scenario.robot)
-    plant = Plant(scenario, robot)
+    plant = MujocoPlant(scenario, robot)
     plant.reset(*hqp.initial_state(scenario))
     controller = hqp.build_controller(scenario, None, robot)
     out = controller.compute(0.0, plant.q, plant.qdot, None, np.zeros(7))  # (tau_applied: tick 0)

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 import hqp
-from hqp.sim.mujoco_plant import Plant
+from hqp.sim.mujoco_plant import MujocoPlant
 
 
 @pytest.fixture(scope="module")
 def pressed_plant(paper_scenario):
     """The paper's robot, held by its controller, with the obstacle pressing on link 3."""
     robot = hqp.build_robot(paper_scenario.robot)
-    plant = Plant(paper_scenario, robot)
+    plant = MujocoPlant(paper_scenario, robot)
     controller = hqp.build_controller(paper_scenario, robot=robot)
     q0, v0 = hqp.initial_state(paper_scenario)
     plant.reset(q0, v0)
@@ -65,7 +65,7 @@ def test_collision_stiffness_maps_the_papers_rotational_stiffness(pressed_plant,
 
 def test_zero_order_hold_keeps_the_torque_over_the_substeps(paper_scenario):
     robot = hqp.build_robot(paper_scenario.robot)
-    plant = Plant(paper_scenario, robot)
+    plant = MujocoPlant(paper_scenario, robot)
     plant.reset(*hqp.initial_state(paper_scenario))
     tau = np.linspace(-1.0, 1.0, 7)
     steps = paper_scenario.simulation.substeps

@@ -1,5 +1,6 @@
 """The fieldbus between the controller and the drives (``simulation.link``): latencies and lost
-command packets, in whole control periods.
+command packets, in whole control periods; and the noise on the measurements the controller
+receives (``simulation.noise``).
 
 A torque-controlled arm is commanded over a fieldbus at the control rate (1 kHz): the torque
 arrives a cycle or two late, the measurements are a cycle or two old, and packets get lost,
@@ -24,10 +25,16 @@ tick's measurement the controller sees (``Fieldbus.seen``):
   tick k − d); the drive holds the command of the last packet it received.
 
 Units: ticks (control periods) throughout; the loop turns them into seconds.
+
+The model sits in the loop, between the plant (``hqp.sim.plant``) and the controller, not inside
+a plant: the log keeps what the plant measured and what the drives held at each tick, which is
+what the delayed and lost packets are taken from, beside what the controller saw. A real arm's
+fieldbus is real: its run has neither model (``Fieldbus.active`` False, no noise).
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,11 +42,12 @@ import numpy as np
 from hqp.config.scenario import max_packet_loss, mean_burst
 
 if TYPE_CHECKING:
-    from hqp.config.scenario import LinkConfig
+    from hqp.config.scenario import LinkConfig, NoiseConfig
 
 __all__ = [
     "LOSS_CHUNK",
     "Fieldbus",
+    "MeasurementNoise",
     "burst_start_probability",
     "command_sources",
     "lost_packets",
@@ -110,3 +118,20 @@ class Fieldbus:
     def packets_lost(self, done: int) -> int:
         """How many of the first ``done`` ticks' packets were lost."""
         return int(np.count_nonzero(self.lost[:done]))
+
+
+class MeasurementNoise:
+    """Seeded Gaussian noise on the (q, q̇) the controller receives (``NoiseConfig``; None: no
+    noise, ``rng`` None): one draw of n for q [rad], then one of n for q̇ [rad/s], per tick."""
+
+    def __init__(self, noise: NoiseConfig | None) -> None:
+        self.rng = None if noise is None else np.random.default_rng(noise.seed)
+        self.q_std = 0.0 if noise is None else math.radians(noise.q_std_deg)  # [rad]
+        self.v_std = 0.0 if noise is None else math.radians(noise.qdot_std_deg_s)  # [rad/s]
+
+    def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.rng is None:
+            return q, v
+        return q + self.rng.normal(0.0, self.q_std, q.size), v + self.rng.normal(
+            0.0, self.v_std, v.size
+        )

@@ -1,24 +1,19 @@
 """Closed-loop simulation in MuJoCo: the plant is MuJoCo's robot, the controller Pinocchio's.
 
-Timing: the controller runs every ``control_period`` (1 ms) on the measured (q, q̇) and its
-torque is held (zero-order hold) over the ``substeps = control_period / timestep`` physics
-steps in between, as on a real robot's fieldbus. Where no obstacle's control changes over a
-hold (no collision under way), the substeps are one ``mj_step(model, data, substeps)`` call:
-the same steps, without a return to Python between them. Until the first obstacle is placed
-no contact is possible (the model's only collidable pairs are an obstacle against something
-else, and an obstacle waits at ``PARKED``, out of reach; ``Plant`` checks both), and those
-steps skip MuJoCo's collision detection, which would find nothing: the same physics, ~2.5 µs
-of ~20 µs cheaper a tick.
+``MujocoPlant`` implements the plant protocol (``hqp.sim.plant.Plant``). Timing: the controller
+runs every ``control_period`` (1 ms) on the measured (q, q̇) and its torque is held (zero-order
+hold) over the ``substeps = control_period / timestep`` physics steps in between, as on a real
+robot's fieldbus; the plant's clock is its count of periods times ``control_period``. Where no
+obstacle's control changes over a hold (no collision under way), the substeps are one
+``mj_step(model, data, substeps)`` call: the same steps, without a return to Python between
+them. Until the first obstacle is placed no contact is possible (the model's only collidable
+pairs are an obstacle against something else, and an obstacle waits at ``PARKED``, out of
+reach; ``hqp.sim.obstacles`` checks both), and those steps skip MuJoCo's collision detection,
+which would find nothing: the same physics, ~2.5 µs of ~20 µs cheaper a tick.
 
-Collisions (``events``) are physical: a sphere of the operating room on a slide joint, driven
-by a position actuator — a spring of stiffness k [N/m] whose rest point moves along the approach
-direction — presses into the link through MuJoCo's (stiff) contact and retreats. The paper gives
-the environment's stiffness about the joints, k_e [N m/rad]; a push at lever arm r about the
-first joint's axis (the vertical base axis: A1 of the iiwa, joint1 of the Panda) maps it to
-k = k_e / r², so that the torque about that axis per radian of its rotation is k r² = k_e. r is
-measured when the obstacle is placed (at the event's start, touching the link's capsule at its
-middle). The external joint torque the contact produces, τ_ext = Σ J_cᵀ f_c over the robot's
-contacts, is logged.
+Collisions (``events``) are physical obstacles (``hqp.sim.obstacles``). The external joint
+torque the contact produces, τ_ext = Σ J_cᵀ f_c over the robot's contacts, is what the plant
+measures.
 
 What the plant has beyond the controller's model (``simulation.plant``): the joints' dry
 (Coulomb) friction, MuJoCo's ``frictionloss`` (a friction constraint of MuJoCo's solver: the
@@ -37,67 +32,52 @@ friction force of a sliding joint is the set magnitude.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import mujoco
 import numpy as np
 
-from hqp.config.scenario import CollisionEvent, Scenario
+from hqp.config.scenario import Scenario
 from hqp.robots import Payload, RobotDescription, mount_payload
+from hqp.sim.obstacles import (
+    OBSTACLE_RGBA,
+    PARKED,
+    Obstacle,
+    add_obstacle,
+    contacts_need_a_placed_obstacle,
+    find_obstacle,
+    held_controls,
+    place,
+)
+from hqp.sim.plant import Measurement
 
-OBSTACLE_MASS = 0.5  # [kg], the moving part of the environment
-OBSTACLE_RGBA = (0.2, 0.8, 0.2, 0.6)  # how pictures show it (``hqp.viz.render``)
-APPROACH_GAP = 0.0005  # [m], clearance between obstacle and link when the obstacle is placed
-RETREAT = 0.05  # [m], how far the obstacle withdraws after the contact
-#: [m] where an obstacle waits until its event places it, out of the robot's reach
-PARKED = (0.0, 0.0, -10.0)
-#: [m] slack on a parked obstacle's position (its slide joint is at rest there)
-PARKED_SLACK = 1.0
+__all__ = [
+    "FRICTION_SOLIMP",
+    "INTEGRATORS",
+    "OBSTACLE_RGBA",
+    "PARKED",
+    "MujocoPlant",
+    "plant_coulomb_friction",
+    "plant_joint_damping",
+    "plant_payload",
+]
+
 #: the impedance (MuJoCo's solimp: d0, d_width, width, midpoint, power) of the friction
 #: constraint of a joint whose dry friction the scenario sets: d = 0.9999 keeps a joint below
 #: its friction stuck to ~2e-5 rad/s (see the module's docstring)
 FRICTION_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
-#: [m] a push whose line of action passes closer to the first joint's axis than this (link 1,
-#: say) is mapped with this lever arm, so that k = k_e / r² stays finite
-MIN_LEVER_ARM = 0.05
 _NO_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-_TURNING = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_BALL))
+#: MuJoCo's warnings after which it has reset the simulation to its initial state (a NaN or a
+#: huge value in qpos, qvel or qacc): the run has diverged, whatever the state looks like now
+RESET_WARNINGS = {
+    "qpos": int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    "qvel": int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    "qacc": int(mujoco.mjtWarning.mjWARN_BADQACC),
+}
 INTEGRATORS = {
     "Euler": mujoco.mjtIntegrator.mjINT_EULER,
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
     "RK4": mujoco.mjtIntegrator.mjINT_RK4,
 }
-
-
-@dataclass
-class Obstacle:
-    """A collision event's bodies in the MuJoCo model and its motion, set when it is placed."""
-
-    event: CollisionEvent
-    mocap: int  # mocap index of the obstacle's base
-    actuator: int  # the spring's actuator
-    geom: int
-    link_geom: int
-    placed: bool = False
-    travel: float = 0.0  # [m] the spring's rest point at full advance
-    lever_arm: float = 0.0  # [m]
-    stiffness: float = 0.0  # [N/m]
-
-    def target(self, t: float) -> float:
-        """Rest point of the spring along the approach direction [m] at time t [s]."""
-        e = self.event
-        if t <= e.t_start:
-            return 0.0
-        if t >= e.t_end:
-            return -RETREAT
-        rise = min((t - e.t_start) / e.ramp, 1.0) if e.ramp > 0 else 1.0
-        fall = min((e.t_end - t) / e.ramp, 1.0) if e.ramp > 0 else 1.0
-        s = min(rise, fall)
-        s = s * s * (3.0 - 2.0 * s)  # smooth step
-        if t < e.t_end - e.ramp:
-            return s * self.travel  # pressing in: rest point from contact to ``depth`` beyond
-        return -RETREAT + s * (self.travel + RETREAT)  # letting go: back past the contact
 
 
 def _index(addresses: np.ndarray) -> slice | np.ndarray:
@@ -139,59 +119,55 @@ def plant_payload(scenario: Scenario) -> Payload | None:
                    base.radius)  # fmt: skip
 
 
-class Plant:
+def _scene_spec(scenario: Scenario, robot: RobotDescription, plant: MujocoPlant) -> mujoco.MjSpec:
+    """The robot's MJCF spec with the plant's friction and payload (``simulation.plant``,
+    ``robot.joint_damping``), the integrator, the trocar marker and the parked obstacles."""
+    spec = robot.make_spec()
+    if scenario.robot.joint_damping is not None:
+        for name, b in zip(robot.joint_names, plant.joint_damping, strict=True):
+            # viscous friction; MuJoCo 4 takes three coefficients
+            spec.joint(name).damping = [float(b), 0.0, 0.0]
+    if scenario.simulation.plant.coulomb_friction is not None:
+        for name, f in zip(robot.joint_names, plant.coulomb_friction, strict=True):
+            joint = spec.joint(name)
+            joint.frictionloss = float(f)
+            joint.solimp_friction = list(FRICTION_SOLIMP)
+    if plant.payload is not None and plant.payload != robot.payload:
+        mount_payload(spec, robot.flange_body, plant.payload)
+    sim = scenario.simulation
+    spec.option.timestep = sim.timestep
+    spec.option.integrator = INTEGRATORS[sim.integrator]
+    if scenario.scene.trocar is not None:
+        spec.worldbody.add_site(
+            name="trocar", pos=scenario.scene.trocar, size=[0.006, 0, 0], rgba=[0, 0.6, 1, 1]
+        )
+    for i, event in enumerate(scenario.events):
+        add_obstacle(spec, f"{event.name}_{i}", event)
+    return spec
+
+
+class MujocoPlant:
     """The MuJoCo model of a scenario: robot, trocar marker, collision obstacles; the plant's
-    own joint friction and payload (``simulation.plant``)."""
+    own joint friction and payload (``simulation.plant``). A ``hqp.sim.plant.Plant``: its clock
+    counts control periods from ``reset``."""
 
     def __init__(self, scenario: Scenario, robot: RobotDescription) -> None:
         self.robot = robot
-        spec = robot.make_spec()
+        sim = scenario.simulation
+        #: [s] the control period, and the physics steps each holds a torque over
+        self.period, self.substeps = sim.control_period, sim.substeps
+        self.tick = 0  #: the control periods since ``reset`` (the plant's time: tick · period)
         #: [N m s/rad] the plant's viscous joint friction: the scenario's, else the model's own
         self.joint_damping = plant_joint_damping(scenario, robot)
-        if scenario.robot.joint_damping is not None:
-            for name, b in zip(robot.joint_names, self.joint_damping, strict=True):
-                # viscous friction; MuJoCo 4 takes three coefficients
-                spec.joint(name).damping = [float(b), 0.0, 0.0]
         #: [N m] the plant's dry joint friction: the scenario's, else the model's own
         self.coulomb_friction = plant_coulomb_friction(scenario, robot)
-        if scenario.simulation.plant.coulomb_friction is not None:
-            for name, f in zip(robot.joint_names, self.coulomb_friction, strict=True):
-                joint = spec.joint(name)
-                joint.frictionloss = float(f)
-                joint.solimp_friction = list(FRICTION_SOLIMP)
         #: the plant's payload (None: none); where it is not the robot's, the body is changed
         self.payload = plant_payload(scenario)
-        if self.payload is not None and self.payload != robot.payload:
-            mount_payload(spec, robot.flange_body, self.payload)
-        sim = scenario.simulation
-        spec.option.timestep = sim.timestep
-        spec.option.integrator = INTEGRATORS[sim.integrator]
-        if scenario.scene.trocar is not None:
-            spec.worldbody.add_site(
-                name="trocar", pos=scenario.scene.trocar, size=[0.006, 0, 0], rgba=[0, 0.6, 1, 1]
-            )
-        names = []
-        for i, event in enumerate(scenario.events):
-            name = f"{event.name}_{i}"
-            names.append(name)
-            base = spec.worldbody.add_body(name=f"{name}_base", mocap=True, pos=PARKED)
-            body = base.add_body(name=name, gravcomp=1.0)
-            body.add_joint(name=f"{name}_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
-            body.add_geom(
-                name=f"{name}_geom",
-                type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                size=[event.radius, 0, 0],
-                mass=OBSTACLE_MASS,
-                contype=0,
-                conaffinity=1,
-                rgba=list(OBSTACLE_RGBA),
-            )
-            act = spec.add_actuator(name=f"{name}_spring", target=f"{name}_slide")
-            act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-            act.dyntype = mujoco.mjtDyn.mjDYN_NONE
-            act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-            act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        self.model = spec.compile()
+        self._sources = {  # where the friction comes from, for the summary
+            "damping": "scenario" if scenario.robot.joint_damping is not None else "robot model",
+            "coulomb": ("scenario" if sim.plant.coulomb_friction is not None else "robot model"),
+        }
+        self.model = _scene_spec(scenario, robot, self).compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.nq = robot.nq
@@ -208,15 +184,11 @@ class Plant:
         self._ctrl = self._view(self.data.ctrl, self._ctrl_index)
         self.robot_bodies = {m.body(b).id for b in robot.link_names}
         self.tool_tip_site = m.site("tool_tip").id
-        self.obstacles = [
-            Obstacle(
-                event=event,
-                mocap=m.body_mocapid[m.body(f"{name}_base").id],
-                actuator=m.actuator(f"{name}_spring").id,
-                geom=m.geom(f"{name}_geom").id,
-                link_geom=m.geom(robot.collision_geoms[event.link]).id,
-            )
-            for name, event in zip(names, scenario.events, strict=True)
+        self._flange_site = m.site("flange").id
+        self._warnings = self.data.warning.number  # (a view: MuJoCo's counters as it counts)
+        self.obstacles: list[Obstacle] = [
+            find_obstacle(m, f"{event.name}_{i}", event, robot)
+            for i, event in enumerate(scenario.events)
         ]
         self._jacp = np.zeros((3, m.nv))
         self._first_start = min((ob.event.t_start for ob in self.obstacles), default=np.inf)
@@ -226,11 +198,13 @@ class Plant:
 
     # -- state --------------------------------------------------------------------------------
     def reset(self, q0: np.ndarray, v0: np.ndarray) -> None:
+        """Back to time 0 at the joint state (q0 [rad], v0 [rad/s]), the obstacles parked."""
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self.qpos_adr] = q0
         self.data.qvel[self.dof_adr] = v0
         for ob in self.obstacles:
             ob.placed = False
+        self.tick = 0
         mujoco.mj_forward(self.model, self.data)
 
     @property
@@ -255,72 +229,132 @@ class Plant:
     def _view(array: np.ndarray, index: slice | np.ndarray) -> np.ndarray | None:
         return array[index] if isinstance(index, slice) else None
 
-    # -- collisions ---------------------------------------------------------------------------
-    def _place(self, ob: Obstacle) -> None:
-        """Put the obstacle next to the link, at rest, aimed along its approach direction."""
-        m, d = self.model, self.data
-        g = ob.link_geom
-        link_radius, half_length = m.geom_size[g][:2]
-        axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
-        centre = d.geom_xpos[g] + (2.0 * ob.event.at - 1.0) * half_length * axis
-        a1 = d.xanchor[m.joint(self.robot.joint_names[0]).id]
-        a1_axis = d.xaxis[m.joint(self.robot.joint_names[0]).id]
-        radial = centre - a1 - a1_axis * ((centre - a1) @ a1_axis)
-        if ob.event.direction is not None:
-            direction = np.asarray(ob.event.direction, dtype=float)
+    def tool_tip(self) -> np.ndarray:
+        return self.data.site_xpos[self.tool_tip_site].copy()
+
+    # -- the plant protocol (hqp.sim.plant.Plant) ---------------------------------------------
+    def fault(self) -> str | None:
+        """Whether MuJoCo has reset the simulation (a bad qpos, qvel or qacc): then the run has
+        diverged, at the plant's time, whatever the state looks like now."""
+        warnings = self._warnings
+        for key, w in RESET_WARNINGS.items():
+            if warnings[w]:  # MuJoCo has already reset the state: the next tick would be from q0
+                t = self.tick * self.period
+                return (
+                    f"diverged at t = {t:.3f} s: MuJoCo found a bad {key} and reset the simulation"
+                )
+        return None
+
+    def read(self, into: Measurement) -> None:
+        """The robot's joint state, the contacts' τ_ext (``external_torque``), the flange and
+        the tool tip (sites ``flange``, ``tool_tip``), at the plant's time."""
+        into.t = self.tick * self.period
+        self.read_state(into.q, into.qdot)
+        if self.data.ncon:
+            into.tau_ext[:] = self.external_torque()
         else:
-            direction = self._default_direction(ob, axis, a1_axis, radial)
-        direction /= np.linalg.norm(direction)
-        # lever arm of this push about the first joint (A1): its line of action's distance from
-        # the axis
-        moment = np.cross(radial, direction) @ a1_axis
-        ob.lever_arm = max(abs(moment), MIN_LEVER_ARM)
-        ob.stiffness = ob.event.stiffness / ob.lever_arm**2
-        start = centre - direction * (link_radius + ob.event.radius + APPROACH_GAP)
-        quat = np.zeros(4)
-        mujoco.mju_quatZ2Vec(quat, direction)  # the slide joint's axis (body z) → direction
-        d.mocap_pos[ob.mocap] = start
-        d.mocap_quat[ob.mocap] = quat
-        ob.travel = APPROACH_GAP + ob.event.depth
-        b = 2.0 * ob.event.damping_ratio * np.sqrt(ob.stiffness * OBSTACLE_MASS)
-        a = ob.actuator
-        m.actuator_gainprm[a, 0] = ob.stiffness
-        m.actuator_biasprm[a, :3] = [0.0, -ob.stiffness, -b]
-        joint = m.actuator_trnid[a, 0]
-        d.qpos[m.jnt_qposadr[joint]] = 0.0
-        d.qvel[m.jnt_dofadr[joint]] = 0.0
-        ob.placed = True
+            into.tau_ext[:] = 0.0
+        sites, flange, tip = self.data.site_xpos, self._flange_site, self.tool_tip_site
+        if tip == flange + 1:
+            into.points[:] = sites[flange : tip + 1]
+        else:
+            into.points[0], into.points[1] = sites[flange], sites[tip]
 
-    def _default_direction(self, ob, axis, a1_axis, radial) -> np.ndarray:
-        """Normal to the plane of the link and the next link (a push from the side that does
-        not wedge the obstacle between them), turned so that it rotates the arm about the first
-        joint (A1) in the positive sense; tangential about it when the two links are aligned (or
-        the next link has no collision geometry)."""
-        m, d = self.model, self.data
-        names = list(self.robot.link_names)
-        index = names.index(ob.event.link)
-        tangential = np.cross(a1_axis, radial)
-        child_geom = (
-            self.robot.collision_geoms.get(names[index + 1]) if index + 1 < len(names) else None
-        )
-        if child_geom is not None:
-            child = m.geom(child_geom).id
-            normal = np.cross(axis, d.geom_xmat[child].reshape(3, 3)[:, 2])
-            if np.linalg.norm(normal) > 1e-3:
-                return normal if normal @ tangential >= 0 else -normal
-        # the links are aligned: push tangentially about the first joint, but square to the link,
-        # so that the obstacle meets the link's side and not the next link's end
-        side = tangential - (tangential @ axis) * axis
-        if np.linalg.norm(side) < 1e-6:
-            side = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
-        return side
+    def apply(self, tau_c: np.ndarray) -> None:
+        """Set the robot's actuators to tau_c [N m], held until the next ``apply``."""
+        if self._ctrl is not None:
+            self._ctrl[:] = tau_c
+        else:
+            self.data.ctrl[self._ctrl_index] = tau_c
 
+    def advance(self) -> None:
+        """Step over one control period (``substeps`` physics steps) from the plant's time."""
+        self._hold(self.substeps, self.tick * self.period)
+        self.tick += 1
+
+    def facts(self) -> dict:
+        """The obstacles placed (``collision_record``), the plant's viscous and dry joint
+        friction and where they come from (the scenario, or the robot's model), the payload
+        (mass [kg], centre [m] in the flange frame) the models were built with and the plant's."""
+
+        def payload(p: Payload | None) -> dict | None:
+            if p is None:
+                return None
+            return {"mass_kg": float(p.mass), "com_m": [float(x) for x in p.com]}
+
+        return {
+            "collisions": self.collision_record(),
+            "plant_joint_damping": [float(b) for b in self.joint_damping],
+            "plant_joint_damping_from": self._sources["damping"],
+            "plant_coulomb_friction_nm": [float(f) for f in self.coulomb_friction],
+            "plant_coulomb_friction_from": self._sources["coulomb"],
+            "payload": payload(self.robot.payload),
+            "plant_payload": payload(self.payload),
+        }
+
+    def close(self) -> None:
+        """Nothing to release: the model and data live as long as the plant."""
+
+    # -- stepping -----------------------------------------------------------------------------
+    def step(self, tau_c: np.ndarray, substeps: int, t: float) -> None:
+        """Hold tau_c [N m] for ``substeps`` physics steps (zero-order hold), from time t [s]
+        (``apply`` and ``advance`` at a chosen time and hold; the plant's clock stays)."""
+        self.apply(tau_c)
+        self._hold(substeps, t)
+
+    def _hold(self, substeps: int, t: float) -> None:
+        """Take ``substeps`` physics steps from time t [s] with the actuators as set.
+
+        The obstacles are driven before each step, at t + k·dt; where that gives every
+        obstacle the same control at all the steps (``_held_controls``), the control is set
+        once and MuJoCo takes the steps in one call, which is the same computation; before
+        every obstacle's window, with none placed, without collision detection (see the
+        module's docstring)."""
+        held = self._held_controls(t, substeps)
+        if held is None:
+            dt = self.model.opt.timestep
+            for k in range(substeps):
+                self.drive_obstacles(t + k * dt)
+                mujoco.mj_step(self.model, self.data)
+            return
+        for ob, value in zip(self.obstacles, held, strict=True):
+            self.data.ctrl[ob.actuator] = value
+        if held is self._no_controls and self.contact_free_until_placed and self._none_placed():
+            opt = self.model.opt
+            flags = opt.disableflags
+            opt.disableflags = flags | _NO_CONTACT
+            try:
+                mujoco.mj_step(self.model, self.data, substeps)
+            finally:
+                opt.disableflags = flags
+        else:
+            mujoco.mj_step(self.model, self.data, substeps)
+
+    # -- collisions ---------------------------------------------------------------------------
     def drive_obstacles(self, t: float) -> None:
+        """Each obstacle's spring at time t [s], placing those whose event starts by then."""
         for ob in self.obstacles:
             if not ob.placed and t >= ob.event.t_start:
                 mujoco.mj_forward(self.model, self.data)
-                self._place(ob)
+                place(self.model, self.data, ob, self.robot)
             self.data.ctrl[ob.actuator] = ob.target(t) if ob.placed else 0.0
+
+    def _held_controls(self, t: float, substeps: int) -> list[float] | None:
+        """``hqp.sim.obstacles.held_controls`` for a hold of ``substeps`` steps from t [s]."""
+        if not self.obstacles:
+            return self._no_controls
+        last = t + (substeps - 1) * self.model.opt.timestep  # (the loop's last step time)
+        return held_controls(self.obstacles, t, last, self._first_start, self._no_controls)
+
+    def _none_placed(self) -> bool:
+        for ob in self.obstacles:
+            if ob.placed:
+                return False
+        return True
+
+    def _contacts_need_a_placed_obstacle(self) -> bool:
+        """``hqp.sim.obstacles.contacts_need_a_placed_obstacle`` of this plant's model."""
+        return contacts_need_a_placed_obstacle(self.model, self.obstacles)
 
     def external_torque(self) -> np.ndarray:
         """τ_ext [N m]: the joint torque the contacts with the scene exert on the robot (zero
@@ -355,121 +389,3 @@ class Plant:
             for ob in self.obstacles
             if ob.placed
         ]
-
-    def step(self, tau_c: np.ndarray, substeps: int, t: float) -> None:
-        """Hold tau_c [N m] for ``substeps`` physics steps (zero-order hold), from time t [s].
-
-        The obstacles are driven before each step, at t + k·dt; where that gives every
-        obstacle the same control at all the steps (``_held_controls``), the control is set
-        once and MuJoCo takes the steps in one call, which is the same computation; before
-        every obstacle's window, with none placed, without collision detection (see the
-        module's docstring)."""
-        if self._ctrl is not None:
-            self._ctrl[:] = tau_c
-        else:
-            self.data.ctrl[self._ctrl_index] = tau_c
-        held = self._held_controls(t, substeps)
-        if held is None:
-            dt = self.model.opt.timestep
-            for k in range(substeps):
-                self.drive_obstacles(t + k * dt)
-                mujoco.mj_step(self.model, self.data)
-            return
-        for ob, value in zip(self.obstacles, held, strict=True):
-            self.data.ctrl[ob.actuator] = value
-        if held is self._no_controls and self.contact_free_until_placed and self._none_placed():
-            opt = self.model.opt
-            flags = opt.disableflags
-            opt.disableflags = flags | _NO_CONTACT
-            try:
-                mujoco.mj_step(self.model, self.data, substeps)
-            finally:
-                opt.disableflags = flags
-        else:
-            mujoco.mj_step(self.model, self.data, substeps)
-
-    def _held_controls(self, t: float, substeps: int) -> list[float] | None:
-        """Each obstacle's control, if ``drive_obstacles`` would set the same one at every
-        step of a hold from time t [s] and place none; else None. (``_no_controls`` itself
-        where the hold ends before every obstacle's window.)
-
-        That is so for an obstacle whose start is after the hold's last step (its target
-        before the start is 0, placed or not; it is not placed before it), and for one placed
-        whose window ended by t (its target is then the constant retreat); during the window
-        its rest point moves, and it is driven step by step."""
-        if not self.obstacles:
-            return self._no_controls
-        last = t + (substeps - 1) * self.model.opt.timestep  # (the loop's last step time)
-        if last < self._first_start:  # before every window
-            return self._no_controls
-        values = []
-        for ob in self.obstacles:
-            e = ob.event
-            if last < e.t_start:
-                values.append(0.0)
-            elif ob.placed and t >= e.t_end:  # (t_end > t_start: the target is the retreat)
-                values.append(ob.target(t))
-            else:
-                return None
-        return values
-
-    def _none_placed(self) -> bool:
-        for ob in self.obstacles:
-            if ob.placed:
-                return False
-        return True
-
-    def _contacts_need_a_placed_obstacle(self) -> bool:
-        """Whether no contact is possible while every obstacle waits at ``PARKED``: then the
-        collision detection of those steps finds none, and may be skipped.
-
-        So when (1) every geom pair the contact filter (contype, conaffinity) lets through,
-        and every explicit pair, has exactly one obstacle geom, and (2) a parked obstacle's
-        geom lies farther from the world's origin than any other geom can reach. (2) is a
-        static bound: the sum of every other body's offset from its parent (plus twice each
-        hinge's or ball's anchor offset, about which it turns), plus the largest of a geom's
-        offset, bounding radius and margin; slide, free or mocap bodies (other than the
-        obstacles') or flexes make it False."""
-        m = self.model
-        mine = {ob.geom for ob in self.obstacles}
-        ours = np.array([g in mine for g in range(m.ngeom)])
-        contype, conaffinity = m.geom_contype, m.geom_conaffinity
-        collide = ((contype[:, None] & conaffinity[None, :]) != 0) | (
-            (contype[None, :] & conaffinity[:, None]) != 0
-        )
-        np.fill_diagonal(collide, False)  # (a geom does not touch itself)
-        if np.any(collide & (ours[:, None] == ours[None, :])):  # a pair with none, or two
-            return False
-        if any(ours[m.pair_geom1[i]] == ours[m.pair_geom2[i]] for i in range(m.npair)):
-            return False
-        if m.nflex:
-            return False
-        obstacle_bodies = {int(m.geom_bodyid[g]) for g in mine}
-        obstacle_bodies |= {int(m.body_parentid[b]) for b in obstacle_bodies}  # (the bases)
-        reach = 0.0
-        for b in range(1, m.nbody):
-            if b in obstacle_bodies:
-                continue
-            if m.body_mocapid[b] >= 0:
-                return False
-            reach += float(np.linalg.norm(m.body_pos[b]))
-            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
-                if m.jnt_type[j] not in _TURNING:
-                    return False
-                reach += 2.0 * float(np.linalg.norm(m.jnt_pos[j]))
-        others = [g for g in range(m.ngeom) if not ours[g]]
-        reach += max(
-            (np.linalg.norm(m.geom_pos[g]) + m.geom_rbound[g] + m.geom_margin[g] for g in others),
-            default=0.0,
-        )
-        for g in mine:
-            body = m.geom_bodyid[g]
-            base = m.body_parentid[body]
-            extent = np.linalg.norm(m.body_pos[body]) + np.linalg.norm(m.geom_pos[g])
-            extent += m.geom_rbound[g] + m.geom_margin[g] + PARKED_SLACK
-            if np.linalg.norm(m.body_pos[base]) - extent <= reach:
-                return False
-        return True
-
-    def tool_tip(self) -> np.ndarray:
-        return self.data.site_xpos[self.tool_tip_site].copy()

@@ -1,8 +1,9 @@
-"""Run a scenario in closed loop: the plant (``hqp.sim.mujoco_plant``), the controller, the log
-(``hqp.sim.runlog``) and the summary (``hqp.sim.summary``), and the files a run writes.
+"""Run a scenario in closed loop: ``simulate`` in MuJoCo (``hqp.sim.mujoco_plant``), or
+``run_plant`` on any plant (``hqp.sim.plant.Plant``); the loop (``hqp.sim.loop``), the log
+(``hqp.sim.runlog``) and the summary (``hqp.sim.summary``).
 
-The run stops early, keeping the log up to the last completed tick, when the plant diverges,
-the controller refuses a tick (``HqpError``, e.g. a measurement out of range) or on
+The run stops early, keeping the log up to the last completed tick, when the plant diverges or
+faults, the controller refuses a tick (``HqpError``, e.g. a measurement out of range) or on
 KeyboardInterrupt; ``stop_reason`` (also in the summary) says which, and when.
 """
 
@@ -15,31 +16,37 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
-import mujoco
 import numpy as np
 from tqdm import tqdm
 
 from hqp.config.build import build_controller, build_robot, initial_state
 from hqp.config.checks import Problem, event_window_problems
 from hqp.config.scenario import Scenario
-from hqp.core.errors import ConfigError, HqpError, RenderError
+from hqp.core.errors import ConfigError
 from hqp.runtime.controller import Controller
-from hqp.sim.link import Fieldbus
-from hqp.sim.mujoco_plant import Plant
+from hqp.sim.link import Fieldbus, MeasurementNoise
+from hqp.sim.loop import BAR_TICKS, DIVERGENCE_VELOCITY_FACTOR, run_loop
+from hqp.sim.mujoco_plant import MujocoPlant
 from hqp.sim.runlog import RunLog, segment_distance
 from hqp.sim.summary import (
     cpu_model,
+    fixture_penetration,
     format_summary,
     joint_limit_numbers,
+    link_numbers,
     machine_description,
     summarize,
     torque_limit_numbers,
 )
 
 if TYPE_CHECKING:
+    from hqp.robots import RobotDescription
     from hqp.runtime.controller import ControlOutput
+    from hqp.sim.plant import Plant
 
 __all__ = [
+    "BAR_TICKS",
+    "DIVERGENCE_VELOCITY_FACTOR",
     "FrameSink",
     "RunResult",
     "check_log_memory",
@@ -48,25 +55,15 @@ __all__ = [
     "duration_problems",
     "format_summary",
     "machine_description",
+    "run_plant",
     "segment_distance",
     "simulate",
     "with_duration",
 ]
 
-#: |q̇| above this many times the data sheet's velocity limit is taken as divergence
-DIVERGENCE_VELOCITY_FACTOR = 10.0
-#: the progress bar moves by this many ticks at a time (a call per tick costs ~1 % of a tick)
-BAR_TICKS = 100
 #: the share of the memory available when a run starts that its log may take: a run that
 #: would need more is refused before it starts (``check_log_memory``)
 LOG_MEMORY_SHARE = 0.5
-#: MuJoCo's warnings after which it has reset the simulation to its initial state (a NaN or a
-#: huge value in qpos, qvel or qacc): the run has diverged, whatever the state looks like now
-_RESET_WARNINGS = {
-    "qpos": mujoco.mjtWarning.mjWARN_BADQPOS,
-    "qvel": mujoco.mjtWarning.mjWARN_BADQVEL,
-    "qacc": mujoco.mjtWarning.mjWARN_BADQACC,
-}
 
 
 @dataclass
@@ -115,162 +112,6 @@ class FrameSink(Protocol):
     def close(self) -> None:
         """The run is over (completed or not)."""
         ...
-
-
-class _Noise:
-    """Seeded Gaussian noise on the (q, q̇) the controller receives (``simulation.noise``)."""
-
-    def __init__(self, scenario: Scenario) -> None:
-        noise = scenario.simulation.noise
-        self.rng = None if noise is None else np.random.default_rng(noise.seed)
-        self.q_std = 0.0 if noise is None else math.radians(noise.q_std_deg)  # [rad]
-        self.v_std = 0.0 if noise is None else math.radians(noise.qdot_std_deg_s)  # [rad/s]
-
-    def __call__(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self.rng is None:
-            return q, v
-        return q + self.rng.normal(0.0, self.q_std, q.size), v + self.rng.normal(
-            0.0, self.v_std, v.size
-        )
-
-
-def _state_divergence(plant: Plant, t: float, velocity_bound: np.ndarray) -> str | None:
-    """Why the plant's joint state at time t [s] counts as diverged, or None."""
-    q, v = plant.q, plant.qdot
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-        return f"diverged at t = {t:.3f} s: non-finite joint state"
-    fast = np.abs(v) > velocity_bound
-    if np.any(fast):
-        j = int(np.argmax(fast))
-        return (
-            f"diverged at t = {t:.3f} s: joint {plant.robot.joint_names[j]} at "
-            f"{math.degrees(v[j]):.0f} deg/s, over {DIVERGENCE_VELOCITY_FACTOR:g}x its limit"
-        )
-    return None
-
-
-def _reset_divergence(plant: Plant, t: float) -> str | None:
-    """Whether MuJoCo has reset the simulation by time t [s] (then the run has diverged)."""
-    reset = [key for key, w in _RESET_WARNINGS.items() if plant.data.warning[w].number]
-    if reset:  # MuJoCo has already reset the state: the next tick would be from q0
-        return f"diverged at t = {t:.3f} s: MuJoCo found a bad {reset[0]} and reset the simulation"
-    return None
-
-
-def _loop(
-    plant: Plant,
-    controller: Controller,
-    log: RunLog,
-    scenario: Scenario,
-    ticks: int,
-    bar,
-    sink: FrameSink | None = None,
-    link: Fieldbus | None = None,
-) -> str:
-    """Run ``ticks`` control ticks, recording each in ``log``; the stop reason.
-
-    Per tick, in order: the divergence checks on the plant's state, the controller's tick on
-    it, the log, the sink (at the ticks it asks for), the physics steps. The plant's state is
-    read straight into the log's rows, which are the arrays the controller receives; the
-    divergence checks run as a cheap test that is sufficient for "not diverged"
-    (``_quick_state_check``), the exact ones (and their messages) only where it fails.
-
-    With a ``link`` that delays or loses something (``Fieldbus.active``, decided once for the
-    run; ``log`` then made with ``applied``), the controller receives the rows of tick
-    ``link.seen[k]`` and the plant holds the command of tick ``link.source[k]``, written into
-    ``tau_applied``; otherwise the loop is what it was without the link. A controller whose
-    observer integrates the reported torque gets, with the measurement of tick j, the torque
-    the plant held over the period before it (``tau_applied`` of tick j − 1, or ``tau_c``
-    without a link).
-    """
-    period, substeps = scenario.simulation.control_period, scenario.simulation.substeps
-    velocity_bound = DIVERGENCE_VELOCITY_FACTOR * plant.robot.velocity_limits
-    quick_check = _quick_state_check(velocity_bound)
-    noise = _Noise(scenario)
-    noisy = noise.rng is not None
-    external = bool(controller.external)
-    warnings = plant.data.warning.number  # (a view: MuJoCo's counters as it updates them)
-    w_qpos, w_qvel, w_qacc = (int(w) for w in _RESET_WARNINGS.values())
-    data, sites = plant.data, plant.data.site_xpos
-    flange, tip = plant.model.site("flange").id, plant.tool_tip_site
-    pair = sites[flange : tip + 1] if tip == flange + 1 else None  # (both in one view)
-    compute, step, record = controller.compute, plant.step, log.record_output
-    Q, V, TAU_EXT, POINTS = log.q, log.qdot, log.tau_ext, log.points
-    linked = link is not None and link.active
-    if linked and not log.applied:
-        raise ValueError("a run with an active link needs a RunLog that records tau_applied")
-    seen, source = (link.seen, link.source) if link is not None and linked else ([], [])
-    TAU_C, APPLIED = log.tau_c, log.tau_applied
-    # the torque the drives report having applied over the period before a measurement, for an
-    # observer that integrates it (``observer_torque: reported``): the held command, which the
-    # link delays or holds (``tau_applied``), else the command itself; at tick 0 zeros (unused)
-    reported = external and controller.external.needs_reported_torque  # type: ignore[union-attr]
-    REPORTED, NONE_YET = (APPLIED if linked else TAU_C), np.zeros(plant.nq)
-    next_frame = -1 if sink is None else sink.start(plant, controller, scenario, ticks)
-    try:
-        for k in range(ticks):
-            t = k * period
-            if warnings[w_qpos] or warnings[w_qvel] or warnings[w_qacc]:
-                diverged = _reset_divergence(plant, t)
-                if diverged:
-                    return diverged
-            q, v = Q[k], V[k]
-            plant.read_state(q, v)
-            if not quick_check(q, v):
-                diverged = _state_divergence(plant, t, velocity_bound)
-                if diverged:
-                    return diverged
-            tau_ext = TAU_EXT[k]  # what the joint-torque sensors see (zeros: no contact)
-            if data.ncon:
-                tau_ext[:] = plant.external_torque()
-            if linked:  # the measurements of tick seen[k] (itself without measurement latency)
-                j = seen[k]
-                q, v, tau_ext = Q[j], V[j], TAU_EXT[j]
-            q_seen, v_seen = noise(q, v) if noisy else (q, v)
-            if reported:
-                j = seen[k] if linked else k  # (the tick whose measurement the controller sees)
-                echo = REPORTED[j - 1] if j else NONE_YET
-                out = compute(t, q_seen, v_seen, tau_ext, echo)
-            else:
-                out = compute(t, q_seen, v_seen, tau_ext if external else None)
-            if pair is not None:
-                POINTS[k] = pair
-            else:
-                POINTS[k] = sites[flange], sites[tip]
-            record(k, t, out)
-            if k == next_frame and sink is not None:
-                next_frame = sink(k, t, out)
-            if linked:  # the drives hold tick source[k]'s command: delayed, or the last received
-                applied = APPLIED[k]
-                applied[:] = TAU_C[source[k]]
-                step(applied, substeps, t)
-            else:
-                step(out.tau_c, substeps, t)
-            log.done = k + 1
-            if not log.done % BAR_TICKS:
-                bar.update(BAR_TICKS)
-        return _reset_divergence(plant, ticks * period) or "completed"
-    except RenderError:
-        raise  # (the sink's, not the controller's: the run cannot go on as asked)
-    except HqpError as error:
-        return f"controller stopped at t = {log.done * period:.3f} s: {error}"
-    except KeyboardInterrupt:
-        return f"interrupted at t = {log.done * period:.3f} s"
-    finally:
-        bar.update(log.done % BAR_TICKS)
-
-
-def _quick_state_check(velocity_bound: np.ndarray):
-    """A test of (q, q̇) that passes only where ``_state_divergence`` finds nothing: q finite
-    (|q|² is finite) and |q̇| within half the smallest bound (|q̇|² ≤ (b_min/2)², which NaN
-    fails), one dot product each (no floating-point warning: ∞·∞ and NaN·NaN raise none).
-    It may fail where the state has not diverged (a fast joint): the exact check decides."""
-    speed2 = (0.5 * float(np.min(velocity_bound))) ** 2
-
-    def check(q: np.ndarray, v: np.ndarray) -> bool:
-        return math.isfinite(q.dot(q)) and bool(v.dot(v) <= speed2)
-
-    return check
 
 
 def duration_problems(
@@ -384,7 +225,7 @@ def simulate(
     sim = scenario.simulation
     duration = sim.duration if duration is None else duration
     robot = build_robot(scenario.robot)
-    plant = Plant(scenario, robot)
+    plant = MujocoPlant(scenario, robot)
     controller = build_controller(scenario, solver, robot)
     plant.reset(*initial_state(scenario))
     problem = log_memory_problem(
@@ -394,6 +235,26 @@ def simulate(
     if problem:  # (before anything runs; the CLI says so with the file's name first)
         key = "simulation.duration" if duration == sim.duration else "duration"
         raise ConfigError(scenario.name, [(key, problem)])
+    return run_plant(plant, controller, scenario, robot, duration, progress, sink)
+
+
+def run_plant(
+    plant: Plant,
+    controller: Controller,
+    scenario: Scenario,
+    robot: RobotDescription,
+    duration: float | None = None,
+    progress: bool = False,
+    sink: FrameSink | None = None,
+) -> RunResult:
+    """Run ``controller`` on ``plant``, at its initial state, for ``duration`` [s] (None:
+    ``simulation.duration``) in control periods of ``simulation.control_period``, with the
+    scenario's fieldbus model and measurement noise between them (``hqp.sim.link``); the log
+    and the summary, the plant's ``facts`` in it. ``robot`` is the controller's model of the
+    plant (its joint names and velocity limits for the divergence checks). ``sink`` and then
+    the plant are closed when the run ends, however it ends."""
+    sim = scenario.simulation
+    duration = sim.duration if duration is None else duration
     ticks = round(duration / sim.control_period)
     trocar = None if scenario.scene.trocar is None else np.array(scenario.scene.trocar)
     link = Fieldbus(sim.link, ticks)
@@ -404,65 +265,29 @@ def simulate(
     try:
         with tqdm(total=ticks, desc=desc, unit="tick", disable=not progress, mininterval=0.5,
                   leave=False) as bar:  # fmt: skip
-            stop_reason = _loop(plant, controller, log, scenario, ticks, bar, sink, link)
+            watch = None if sink is None else (sink, sink.start(plant, controller, scenario, ticks))
+            stop_reason = run_loop(plant, controller, log, robot, sim.control_period, bar, link,
+                                   MeasurementNoise(sim.noise), watch)  # fmt: skip
     finally:
-        if sink is not None:
-            sink.close()
+        try:
+            if sink is not None:
+                sink.close()
+        finally:
+            plant.close()
     wall = time.perf_counter() - start
     arrays = log.arrays()
-    steps = log.done * sim.substeps
-    summary = summarize(scenario, name, arrays, duration, wall, steps, stop_reason)
+    summary = summarize(scenario, name, arrays, duration, wall, log.done * sim.substeps,
+                        stop_reason)  # fmt: skip
     summary["backend"] = controller.backend  # where the tick ran: "python" or "compiled"
     summary["solver_first_failure"] = log.first_failure
     summary.update(torque_limit_numbers(arrays, controller.limits))
     summary.update(joint_limit_numbers(arrays, robot))
     summary["fixture_penetration_max_m"] = fixture_penetration(arrays, controller.tasks)
-    summary["collisions"] = plant.collision_record()
-    # the plant's viscous joint friction and where it comes from: the scenario
-    # (robot.joint_damping) or the robot's model
-    summary["plant_joint_damping"] = [float(b) for b in plant.joint_damping]
-    summary["plant_joint_damping_from"] = (
-        "scenario" if scenario.robot.joint_damping is not None else "robot model"
-    )
-    summary.update(real_arm_numbers(scenario, plant, link, log.done))
+    summary.update(plant.facts())
+    summary.update(link_numbers(sim, link, log.done))
     fixtures = [task.name for task in controller.tasks if task.is_inequality]
     limits = (controller.limits.lower.copy(), controller.limits.upper.copy())
     return RunResult(
         scenario.name, name, arrays, summary, stop_reason, controller.task_names, fixtures,
         list(robot.joint_names), limits,
     )  # fmt: skip
-
-
-def real_arm_numbers(scenario: Scenario, plant: Plant, link: Fieldbus, done: int) -> dict:
-    """What the plant had beyond the controller's model and what the fieldbus did over the
-    ``done`` ticks run: the dry joint friction [N m] and where it comes from, the payload
-    (mass [kg], centre [m] in the flange frame, as the controller knows it and as the plant
-    has it), the latencies [s] and the command packets lost (``packets_lost``)."""
-    period = scenario.simulation.control_period
-    link_config = scenario.simulation.link
-
-    def payload(p) -> dict | None:
-        return None if p is None else {"mass_kg": float(p.mass), "com_m": [float(x) for x in p.com]}
-
-    return {
-        "plant_coulomb_friction_nm": [float(f) for f in plant.coulomb_friction],
-        "plant_coulomb_friction_from": (
-            "scenario" if scenario.simulation.plant.coulomb_friction is not None else "robot model"
-        ),
-        "payload": payload(plant.robot.payload),
-        "plant_payload": payload(plant.payload),
-        "command_latency_s": link_config.command_latency * period,
-        "measurement_latency_s": link_config.measurement_latency * period,
-        "packet_loss": link_config.packet_loss,
-        "packets_lost": link.packets_lost(done),
-    }
-
-
-def fixture_penetration(log: dict[str, np.ndarray], tasks) -> float | None:
-    """The largest violation [m] of any inequality task's rows h ≥ 0 over the run (in the
-    controller's model: its ``value_<task>``), 0 if none was violated; None without one."""
-    fixtures = [task.name for task in tasks if task.is_inequality]
-    if not fixtures:
-        return None
-    worst = [max(0.0, -float(log[f"value_{name}"].min(initial=0.0))) for name in fixtures]
-    return max(worst)

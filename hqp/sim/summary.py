@@ -14,9 +14,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from hqp.config.scenario import Scenario
+    from hqp.config.scenario import Scenario, SimulationConfig
     from hqp.core.contract import TorqueLimits
     from hqp.robots import RobotDescription
+    from hqp.sim.link import Fieldbus
 
 #: a joint torque within this of its limit [N m] counts as at the limit
 LIMIT_TOL = 1e-6
@@ -156,6 +157,28 @@ def torque_limit_numbers(log: dict[str, np.ndarray], limits: TorqueLimits) -> di
     return {
         "torque_saturation_fraction": float(np.mean(at_limit)),
         "torque_limit_violation_max_nm": float(max(np.max(lo - tau_c), np.max(tau_c - hi), 0.0)),
+    }
+
+
+def fixture_penetration(log: dict[str, np.ndarray], tasks) -> float | None:
+    """The largest violation [m] of any inequality task's rows h ≥ 0 over the run (in the
+    controller's model: its ``value_<task>``), 0 if none was violated; None without one."""
+    fixtures = [task.name for task in tasks if task.is_inequality]
+    if not fixtures:
+        return None
+    worst = [max(0.0, -float(log[f"value_{name}"].min(initial=0.0))) for name in fixtures]
+    return max(worst)
+
+
+def link_numbers(sim: SimulationConfig, link: Fieldbus, done: int) -> dict:
+    """What the fieldbus model did over the ``done`` ticks run: the latencies [s] and the
+    command packets lost (``packets_lost``), beside the configured loss."""
+    period, config = sim.control_period, sim.link
+    return {
+        "command_latency_s": config.command_latency * period,
+        "measurement_latency_s": config.measurement_latency * period,
+        "packet_loss": config.packet_loss,
+        "packets_lost": link.packets_lost(done),
     }
 
 

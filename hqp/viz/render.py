@@ -34,14 +34,14 @@ import mujoco
 import numpy as np
 
 from hqp.core.errors import RenderError
-from hqp.sim.mujoco_plant import OBSTACLE_RGBA
+from hqp.sim.mujoco_plant import OBSTACLE_RGBA, MujocoPlant
 from hqp.sim.runlog import QUANTITY_COLUMNS, segment_distance
 from hqp.tasks.fixtures import PlaneFixture, RcmTolerance, SphereFixture
 
 if TYPE_CHECKING:
     from hqp.config.scenario import Scenario
     from hqp.runtime.controller import Controller, ControlOutput
-    from hqp.sim.mujoco_plant import Plant
+    from hqp.sim.plant import Plant
 
 __all__ = [
     "CAMERAS",
@@ -247,6 +247,13 @@ class _Fixture:
     margin: float  # [m] h below this: the fixture is drawn active
 
 
+def _simulated(plant: Plant) -> MujocoPlant:
+    """``plant`` if MuJoCo simulates it (what the renderer draws), else a ``RenderError``."""
+    if not isinstance(plant, MujocoPlant):
+        raise RenderError(f"pictures need the MuJoCo plant, not a {type(plant).__name__}")
+    return plant
+
+
 class Markers:
     """The geoms a picture adds to MuJoCo's scene of the plant, and the overlay's text.
 
@@ -254,7 +261,7 @@ class Markers:
     the geoms of tick ``out`` to an ``MjvScene``, ``text`` gives the overlay's lines."""
 
     def __init__(
-        self, plant: Plant, controller: Controller, scenario: Scenario, duration: float
+        self, plant: MujocoPlant, controller: Controller, scenario: Scenario, duration: float
     ) -> None:
         self.plant, self.scenario = plant, scenario
         self.solver = controller.solver.name
@@ -598,6 +605,7 @@ class Recorder:
 
     def start(self, plant: Plant, controller: Controller, scenario: Scenario, ticks: int) -> int:
         begin = time.perf_counter()
+        plant = _simulated(plant)
         options, period = self.options, scenario.simulation.control_period
         if options.path is not None and options.fps * period > 1.0 + 1e-9:
             raise RenderError(
@@ -780,6 +788,7 @@ class LiveView:
         self._begin = 0.0
 
     def start(self, plant: Plant, controller: Controller, scenario: Scenario, ticks: int) -> int:
+        plant = _simulated(plant)
         problem = display_problem()
         if problem is not None:
             raise RenderError(f"no viewer: {problem}; `hqp run --video` renders without one")
