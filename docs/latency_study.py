@@ -87,10 +87,10 @@ import numpy as np
 import yaml
 
 import hqp
+import hqp.sim.run as runmod
 from hqp.config.build import build_controller
 from hqp.core.linalg import whiten
-from hqp.sim.mujoco_plant import Plant
-from hqp.sim.mujoco_plant import run as runmod
+from hqp.sim.mujoco_plant import MujocoPlant
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "latency_study.json"
@@ -266,13 +266,13 @@ def scenario(data: dict, base: Path, emulate: bool | None = None) -> tuple[hqp.S
 # -- the emulated reported torque -------------------------------------------------------------
 _APPLIED: dict[str, np.ndarray] = {}
 _EMULATE = {"on": False}
-_plant_step = Plant.step
+_plant_apply = MujocoPlant.apply
 _build_controller = runmod.build_controller
 
 
-def _step(self, tau, substeps, t):  # the torque the plant is given over the period
+def _apply(self, tau):  # the torque the plant is given over the period
     _APPLIED["tau"] = np.array(tau, copy=True)
-    return _plant_step(self, tau, substeps, t)
+    return _plant_apply(self, tau)
 
 
 def _build(*args, **kwargs):
@@ -289,7 +289,7 @@ def _build(*args, **kwargs):
     return controller
 
 
-Plant.step = _step
+MujocoPlant.apply = _apply  # type: ignore[method-assign]
 runmod.build_controller = _build
 
 
