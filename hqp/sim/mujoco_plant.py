@@ -184,8 +184,12 @@ class MujocoPlant:
         self._ctrl = self._view(self.data.ctrl, self._ctrl_index)
         self.robot_bodies = {m.body(b).id for b in robot.link_names}
         self.tool_tip_site = m.site("tool_tip").id
-        self._flange_site = m.site("flange").id
+        self._flange_site = flange = m.site("flange").id
+        # the flange's and the tool tip's positions as one (2, 3) view where they are adjacent
+        tip = self.tool_tip_site
+        self._points = self.data.site_xpos[flange : tip + 1] if tip == flange + 1 else None
         self._warnings = self.data.warning.number  # (a view: MuJoCo's counters as it counts)
+        self._reset_warnings = tuple(RESET_WARNINGS.values())
         self.obstacles: list[Obstacle] = [
             find_obstacle(m, f"{event.name}_{i}", event, robot)
             for i, event in enumerate(scenario.events)
@@ -236,29 +240,31 @@ class MujocoPlant:
     def fault(self) -> str | None:
         """Whether MuJoCo has reset the simulation (a bad qpos, qvel or qacc): then the run has
         diverged, at the plant's time, whatever the state looks like now."""
-        warnings = self._warnings
-        for key, w in RESET_WARNINGS.items():
-            if warnings[w]:  # MuJoCo has already reset the state: the next tick would be from q0
-                t = self.tick * self.period
-                return (
-                    f"diverged at t = {t:.3f} s: MuJoCo found a bad {key} and reset the simulation"
-                )
-        return None
+        warnings, (w_qpos, w_qvel, w_qacc) = self._warnings, self._reset_warnings
+        if not (warnings[w_qpos] or warnings[w_qvel] or warnings[w_qacc]):
+            return None
+        key = next(key for key, w in RESET_WARNINGS.items() if warnings[w])
+        t = self.tick * self.period  # (MuJoCo has reset the state: the next tick would be at q0)
+        return f"diverged at t = {t:.3f} s: MuJoCo found a bad {key} and reset the simulation"
 
     def read(self, into: Measurement) -> None:
         """The robot's joint state, the contacts' τ_ext (``external_torque``), the flange and
         the tool tip (sites ``flange``, ``tool_tip``), at the plant's time."""
         into.t = self.tick * self.period
-        self.read_state(into.q, into.qdot)
+        if self._qpos is not None and self._qvel is not None:
+            into.q[:] = self._qpos
+            into.qdot[:] = self._qvel
+        else:
+            self.read_state(into.q, into.qdot)
         if self.data.ncon:
             into.tau_ext[:] = self.external_torque()
         else:
-            into.tau_ext[:] = 0.0
-        sites, flange, tip = self.data.site_xpos, self._flange_site, self.tool_tip_site
-        if tip == flange + 1:
-            into.points[:] = sites[flange : tip + 1]
+            into.tau_ext.fill(0.0)
+        if self._points is not None:
+            into.points[:] = self._points
         else:
-            into.points[0], into.points[1] = sites[flange], sites[tip]
+            sites = self.data.site_xpos
+            into.points[0], into.points[1] = sites[self._flange_site], sites[self.tool_tip_site]
 
     def apply(self, tau_c: np.ndarray) -> None:
         """Set the robot's actuators to tau_c [N m], held until the next ``apply``."""
