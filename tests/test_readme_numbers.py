@@ -1,6 +1,6 @@
 """The README's "Reproducing the paper" quotes its variations of the shipped configurations
-(no armature, no friction, the model 10 % off, the feed-forward) as ``docs/paper_study.py``
-last measured them (``docs/paper_study.json``, ``variations/...``): nothing is run here."""
+(no armature, no friction, the model 10 % off, the feed-forward) as ``studies/paper.py``
+last measured them (``studies/paper.json``, ``variations/...``): nothing is run here."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import json
 
 from conftest import ROOT
 
-STUDY = json.loads((ROOT / "docs" / "paper_study.json").read_text())
+STUDY = json.loads((ROOT / "studies" / "paper.json").read_text())
 README = " ".join((ROOT / "README.md").read_text().split())  # (line breaks as spaces)
 
 

@@ -1,7 +1,7 @@
 """The Panda's scenario: its gains from paper_improved's, and its numbers (README, "A second
 robot").
 
-    python docs/panda_study.py            # writes docs/panda_study.json, docs/figures/panda_*
+    python studies/panda.py            # writes studies/panda.json, docs/figures/panda_rcm_*
 
 The gains: each level of paper_improved's stack keeps its natural frequency sqrt(K / Lambda) and
 damping ratio D / (2 sqrt(K Lambda)) on the Panda when K and D are multiplied by the ratio of the
@@ -17,23 +17,21 @@ plant.
 
 from __future__ import annotations
 
-import copy
 import json
-import shutil
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+from common import CONFIGS, STUDIES, apply, copy_figures, parser, write_json
 from scipy.linalg import null_space
 
 import hqp
-from hqp.config.build import build_controller, build_robot, initial_state
 from hqp.config.ik import solve_tool_pose
 from hqp.sim.run import simulate
+from hqp.viz.plots import paper_figures
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = ROOT / "configs"
+OUT = STUDIES / "panda.json"
 KEYS = [
     "stable", "rcm_distance_max_m", "rcm_distance_max_before_collision_m",
     "rcm_distance_max_collision_m", "tooltip_error_max_m",
@@ -45,13 +43,13 @@ KEYS = [
 
 def level_inertias(scenario: hqp.Scenario) -> dict:
     """Each level's task-space inertia at the insertion depth (see the module's docstring)."""
-    robot = build_robot(scenario.robot)
+    robot = hqp.build_robot(scenario.robot)
     trocar = np.asarray(scenario.scene.trocar, dtype=float)
     tip_task = next(t for t in scenario.controller.stack if t.type == "cartesian_impedance")
     target = np.asarray(tip_task.reference.goal, dtype=float)
-    q0, _ = initial_state(scenario)
+    q0, _ = hqp.initial_state(scenario)
     q = solve_tool_pose(robot.pin_model, target, target - trocar, q0)
-    controller = build_controller(scenario, robot=robot, backend="python")
+    controller = hqp.build_controller(scenario, robot=robot, backend="python")
     zeros = np.zeros(robot.nq)  # (q̇ = 0; tau_applied, which a first tick does not integrate)
     out = controller.compute(2.5, q, zeros, None, zeros)
     M, M_inv = controller.state.M, controller.state.M_inv
@@ -90,26 +88,18 @@ def scaled_gains(iiwa: dict, panda: dict, stack: list) -> dict:
 def run(scenario: hqp.Scenario, duration: float | None = None, solver: str | None = None) -> dict:
     result = simulate(scenario, duration=duration, solver=solver)
     summary = {k: result.summary.get(k) for k in KEYS}
-    limits = build_robot(scenario.robot).torque_limits
+    limits = hqp.build_robot(scenario.robot).torque_limits
     summary["torque_over_limit_max"] = float((np.abs(result.log["tau_c"]) / limits).max())
     return summary
 
 
 def variant(data: dict, **changes) -> hqp.Scenario:
-    data = copy.deepcopy(data)
-    for path, value in changes.items():
-        node = data
-        *head, last = path.split(".")
-        for key in head:
-            node = node[int(key)] if isinstance(node, list) else node[key]
-        if value is None:
-            del node[last]
-        else:
-            node[int(last) if isinstance(node, list) else last] = value
-    return hqp.parse_scenario(data, "variant of panda_rcm.yaml", CONFIGS)
+    """panda_rcm.yaml's ``data`` with ``changes`` (``common.apply``'s dotted paths)."""
+    return hqp.parse_scenario(apply(data, changes), "variant of panda_rcm.yaml", CONFIGS)
 
 
-def main() -> int:
+def main(argv: list[str]) -> int:
+    parser("panda.py", __doc__).parse_args(argv)
     improved = hqp.load_scenario(CONFIGS / "paper_improved.yaml")
     panda = hqp.load_scenario(CONFIGS / "panda_rcm.yaml")
     iiwa_levels, panda_levels = level_inertias(improved), level_inertias(panda)
@@ -142,7 +132,7 @@ def main() -> int:
             ),
         },
     }
-    (ROOT / "docs" / "panda_study.json").write_text(json.dumps(out, indent=2) + "\n")
+    write_json(OUT, out)
     figures(panda)
     print(json.dumps(out["scaled_gains"], indent=2))
     for name, summary in out["runs"].items():
@@ -154,16 +144,11 @@ def main() -> int:
 
 def figures(scenario: hqp.Scenario) -> None:
     """The paper's figures of the shipped run, as docs/figures/panda_rcm_*.png."""
-    from hqp.viz.plots import paper_figures
-
     result = simulate(scenario)
     with tempfile.TemporaryDirectory() as tmp:
         paper_figures(result, Path(tmp))
-        for name in ("rcm_distance", "tooltip", "joints"):
-            shutil.copy(
-                Path(tmp) / f"{name}.png", ROOT / "docs" / "figures" / f"panda_rcm_{name}.png"
-            )
+        copy_figures(Path(tmp), ("rcm_distance", "tooltip", "joints"), "panda_rcm")
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

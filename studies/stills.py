@@ -1,7 +1,7 @@
 """The README's stills of the paper, lateral and virtual-fixture scenarios: frames of
 ``hqp run --stills`` (``hqp.viz.render.Recorder``), each at a moment the scenario is about.
 
-    MUJOCO_GL=egl python docs/stills.py     # writes docs/figures/still_*.png
+    MUJOCO_GL=egl python studies/stills.py     # writes docs/figures/still_*.png
 
 A still is what ``hqp run CONFIG --stills T --camera VIEW`` writes as ``still_<T>s.png``; here
 each is renamed after its scenario and camera.
@@ -14,12 +14,11 @@ import sys
 import tempfile
 from pathlib import Path
 
+from common import CONFIGS, FIGURES, ROOT, parser
+
 import hqp
 from hqp.sim.run import simulate
 from hqp.viz.render import CAMERAS, Recorder, VideoOptions
-
-ROOT = Path(__file__).resolve().parents[1]
-FIGURES = ROOT / "docs" / "figures"
 
 #: (scenario, camera, times [s]): what each still shows
 STILLS = [
@@ -32,7 +31,7 @@ STILLS = [
 
 def still(name: str, camera: str, times: tuple[float, ...]) -> list[Path]:
     """Run ``configs/<name>.yaml`` up to the last of ``times`` and keep the stills."""
-    scenario = hqp.load_scenario(ROOT / "configs" / f"{name}.yaml")
+    scenario = hqp.load_scenario(CONFIGS / f"{name}.yaml")
     written = []
     with tempfile.TemporaryDirectory() as tmp:
         options = VideoOptions(camera=CAMERAS[camera], stills=times, stills_dir=Path(tmp))
@@ -45,7 +44,8 @@ def still(name: str, camera: str, times: tuple[float, ...]) -> list[Path]:
     return written
 
 
-def main() -> int:
+def main(argv: list[str]) -> int:
+    parser("stills.py", __doc__).parse_args(argv)
     for name, camera, times in STILLS:
         for path in still(name, camera, times):
             print(f"{path.relative_to(ROOT)}: {path.stat().st_size / 1e3:.0f} kB")
@@ -53,4 +53,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))

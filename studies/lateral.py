@@ -1,8 +1,8 @@
 """Joint limits on a lateral motion at depth, and a virtual fixture: the numbers of the README's
 "Joint limits" and "Virtual fixtures".
 
-    python docs/lateral_study.py            # writes docs/lateral_study.json, docs/figures/
-    python docs/lateral_study.py virtual_fixture   # only the fixture's entry and figures
+    python studies/lateral.py                   # writes studies/lateral.json, docs/figures/
+    python studies/lateral.py virtual_fixture   # only the fixture's entry and figures
 
 First the arm's self-motion at the insertion target (the tool's pose fixed, the elbow free):
 the wrist angle A6 and the smallest joint margin along it, from which lateral.yaml's seed
@@ -16,9 +16,7 @@ configs/virtual_fixture.yaml, with its figures.
 
 from __future__ import annotations
 
-import copy
 import json
-import shutil
 import sys
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
@@ -26,14 +24,15 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yaml
+from common import CONFIGS, STUDIES, copy_figures, load_data, parser, write_json
 
 import hqp
-from hqp.config.build import build_robot
+from hqp.apps.compare import compare
 from hqp.model.state import TOOL_TIP
 from hqp.sim.run import simulate
+from hqp.viz.plots import paper_figures
 
-ROOT = Path(__file__).resolve().parents[1]
+OUT = STUDIES / "lateral.json"
 KEYS = [
     "stable", "stop_reason", "rcm_distance_max_m", "tooltip_error_max_m",
     "joint_limit_excess_max_deg", "joint_limit_margin_min_deg", "joint_velocity_ratio_max",
@@ -45,8 +44,7 @@ TARGET = [0.0, 0.55, 0.05]
 
 
 def variant(name: str) -> dict:
-    data = yaml.safe_load((ROOT / "configs" / "lateral.yaml").read_text())
-    data = copy.deepcopy(data)
+    data, _ = load_data("lateral")
     controller = data["controller"]
     if "paper_placement" in name:
         data["robot"]["base"]["position"] = [0.0, 0.0, -0.34]
@@ -72,7 +70,7 @@ def self_motion(step: float = 0.01, count: int = 400) -> list[dict]:
     roll, kept), both ways from the IK solution nearest the paper's q0, until a joint leaves
     its range. Every 10th step: A1–A6 [deg], A6 and the smallest margin to a limit [deg]."""
     data = variant("shipped")
-    robot = build_robot(hqp.parse_scenario(data, "lateral").robot)
+    robot = hqp.build_robot(hqp.parse_scenario(data, "lateral").robot)
     model, pdata = robot.pin_model, robot.pin_model.createData()
     frame = model.getFrameId(TOOL_TIP)
     tip = np.array(TARGET)
@@ -126,49 +124,51 @@ def run(job: tuple[str, str]) -> tuple[str, str, dict]:
     return name, solver, numbers
 
 
+#: lateral.yaml's variants, each run with both solvers (``variant``)
+VARIANTS = [
+    "shipped", "limits_off", "paper_seed", "paper_improved_controller", "paper_placement",
+    "paper_placement_limits_off", "paper_placement_torque_objective",
+    "paper_placement_limits_off_torque_objective",
+]  # fmt: skip
+
+
+def virtual_fixture() -> dict:
+    """Both solvers on configs/virtual_fixture.yaml; figures into docs/figures/."""
+    report, runs = compare(hqp.load_scenario(CONFIGS / "virtual_fixture.yaml"))
+    with tempfile.TemporaryDirectory() as tmp:
+        first, second = runs.values()
+        paper_figures(first, Path(tmp), others=[second])
+        copy_figures(Path(tmp), ("fixtures", "tooltip"), "virtual_fixture")
+    keys = [*KEYS, "fixture_penetration_max_m"]
+    return {solver: {key: report[solver][key] for key in keys} for solver in runs}
+
+
 def main(argv: list[str]) -> int:
-    path = ROOT / "docs" / "lateral_study.json"
-    if argv == ["virtual_fixture"]:
-        out = json.loads(path.read_text())
+    command = parser("lateral.py", __doc__)
+    command.add_argument(
+        "part",
+        nargs="?",
+        choices=["virtual_fixture"],
+        help="only the fixture's entry (the rest as the last run wrote it)",
+    )
+    args = command.parse_args(argv)
+    if args.part == "virtual_fixture":
+        out = json.loads(OUT.read_text())
         out["virtual_fixture"] = virtual_fixture()
         print(json.dumps(out["virtual_fixture"], indent=2))
-        path.write_text(json.dumps(out, indent=2) + "\n")
+        write_json(OUT, out)
         return 0
-    if argv:
-        print("usage: python docs/lateral_study.py [virtual_fixture]", file=sys.stderr)
-        return 2
     out: dict = {"self_motion": self_motion()}
     for row in out["self_motion"]:
         print(row, flush=True)
-    names = [
-        "shipped", "limits_off", "paper_seed", "paper_improved_controller", "paper_placement",
-        "paper_placement_limits_off", "paper_placement_torque_objective",
-        "paper_placement_limits_off_torque_objective",
-    ]  # fmt: skip
-    jobs = [(name, solver) for name in names for solver in hqp.SOLVERS]
+    jobs = [(name, solver) for name in VARIANTS for solver in hqp.SOLVERS]
     with ProcessPoolExecutor(2) as pool:
         for name, solver, numbers in pool.map(run, jobs):
             out.setdefault(name, {})[solver] = numbers
             print(name, solver, numbers, flush=True)
     out["virtual_fixture"] = virtual_fixture()
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    write_json(OUT, out)
     return 0
-
-
-def virtual_fixture() -> dict:
-    """Both solvers on configs/virtual_fixture.yaml; figures into docs/figures/."""
-    from hqp.apps.compare import compare
-    from hqp.viz.plots import paper_figures
-
-    report, runs = compare(hqp.load_scenario(ROOT / "configs" / "virtual_fixture.yaml"))
-    figures = ROOT / "docs" / "figures"
-    with tempfile.TemporaryDirectory() as tmp:
-        first, second = runs.values()
-        paper_figures(first, Path(tmp), others=[second])
-        for name in ("fixtures", "tooltip"):
-            shutil.copy(Path(tmp) / f"{name}.png", figures / f"virtual_fixture_{name}.png")
-    keys = [*KEYS, "fixture_penetration_max_m"]
-    return {solver: {key: report[solver][key] for key in keys} for solver in runs}
 
 
 if __name__ == "__main__":
