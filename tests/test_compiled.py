@@ -10,6 +10,8 @@ loop: every shipped scenario's whole run with the projector agrees within 1e-8 r
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from conftest import CONFIGS, reported_torque
@@ -20,7 +22,13 @@ from hqp.core.contract import LevelStatus
 from hqp.core.errors import MeasurementError
 from hqp.runtime.compiled import load_core, unsupported
 
-pytestmark = pytest.mark.skipif(load_core() is None, reason="hqp._core is not built")
+if load_core() is None and os.environ.get("CI") == "true":
+    # (in CI the core is built by the install: its absence is a failure, not a skip)
+    pytest.fail("hqp._core is not built (CI=true): the compiled tick is untested", pytrace=False)
+pytestmark = pytest.mark.skipif(
+    load_core() is None,
+    reason="hqp._core is not built (pip install -e . builds it); with CI=true this fails",
+)
 
 TOLERANCE = 1e-9
 STATES = 1000
