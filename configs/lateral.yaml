@@ -9,7 +9,7 @@
 #
 # The elbow: at a given tool pose the arm keeps one self-motion (the elbow swinging about the
 # shoulder-wrist line; A7, the tool's roll, is the other freedom), and along it the wrist angle
-# A6 runs from 26 to 120 deg (docs/lateral_study.py, "self_motion"). The paper's posture has A6
+# A6 runs from 26 to 120 deg (studies/lateral.py, "self_motion"). The paper's posture has A6
 # near 30 deg: the circle then tilts the shaft onto the forearm's axis (A6 = 0, where A5 and A7
 # align), A5 must spin at its velocity limit and the RCM gives way (swept: D <= 1 mm in 56 % of
 # the runs). The seed below is the middle of the stretch where every joint keeps its largest
@@ -25,7 +25,7 @@
 # sweep"); the retuning's rule gives paper_improved the same gain.
 #
 # Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
-# docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
+# studies/latency.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
 # friction 1 N m per joint, the payload 20 % off; w_max = 224 rad/s, zeta >= 1.
 name: lateral
 description: >
@@ -66,7 +66,7 @@ controller:
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
     observer_gain: 500.0      # [1/s] (unchanged): twice the loops' fastest crossover, 2 x
-                              # 224 -> 500 (paper_improved.yaml; docs/latency_study.py)
+                              # 224 -> 500 (paper_improved.yaml; studies/latency.py)
     estimator: observer       # the momentum observer: q̇, the model and the applied torque
     observer_torque: reported # the torque the drives report having applied (FRI)
   stack:

@@ -13,11 +13,11 @@
 # sqrt(K / Lambda) and damping ratio D / (2 sqrt(K Lambda)) on the Panda: each K and D times the
 # ratio of that level's task-space inertia at the insertion depth (the geometric mean of its
 # eigenvalues, in the null space of the levels above), Panda over iiwa: RCM x1.24, tool tip
-# x0.79, posture x0.60 (docs/panda_study.py computes them; README, "A second robot").
+# x0.79, posture x0.60 (studies/panda.py computes them; README, "A second robot").
 # d_j stays 30 1/s: D_j = d_j M scales with the inertia already.
 #
 # Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
-# docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
+# studies/latency.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
 # friction 1 N m per joint, the payload 20 % off; w_max = 224 rad/s, zeta >= 1. The Lambda are
 # the Panda's own along this run, with the payload.
 name: panda_rcm
@@ -54,7 +54,7 @@ controller:
   external_torque:
     compensate_levels: 2      # keep tau_ext out of the RCM and the tool tip
     observer_gain: 500.0      # [1/s] (was 200): twice the loops' fastest crossover, 2 x 224 ->
-                              # 500 (paper_improved.yaml; docs/latency_study.py)
+                              # 500 (paper_improved.yaml; studies/latency.py)
     estimator: observer
     observer_torque: reported # the torque libfranka reports having applied
   stack:

@@ -9,8 +9,8 @@
 #  4. the joints' viscous friction is compensated (the controller knows b = 0.5 N m s/rad);
 # and the tool-tip stiffness at the iiwa's own Cartesian-impedance limit (5000 N/m).
 #
-# Retuned for a real arm's fieldbus (docs/latency_study.py, its numbers in
-# docs/latency_study.json): 3 ms command latency, 1 % of the packets lost in bursts of up to 3,
+# Retuned for a real arm's fieldbus (studies/latency.py, its numbers in
+# studies/latency.json): 3 ms command latency, 1 % of the packets lost in bursts of up to 3,
 # Coulomb friction 1 N m per joint, the payload 20 % off. The rule: a velocity loop with
 # crossover w_c whose torque acts T late keeps the phase margin 90 deg - w_c T; with T = 3 ms +
 # half the 1 ms hold = 3.5 ms and a margin of 45 deg (which also leaves 3.5 ms of delay margin,

@@ -8,7 +8,7 @@
 # 100 N m/rad pressed 3 cm in, three times the paper's.
 #
 # Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
-# docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
+# studies/latency.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
 # friction 1 N m per joint, an unknown 0.2 kg on the flange. No payload here: a 1 kg instrument
 # (paper_improved's) puts 21.3 N m of gravity on A4 at q0, over its derated 20 N m, and the arm
 # cannot hold it (gravity alone reaches the limit at 0.72 kg). Without it the RCM is light
@@ -46,7 +46,7 @@ controller:
   external_torque:
     compensate_levels: 2
     observer_gain: 500.0      # [1/s] (was 200): twice the loops' fastest crossover, 2 x 224 ->
-                              # 500 (paper_improved.yaml; docs/latency_study.py)
+                              # 500 (paper_improved.yaml; studies/latency.py)
     estimator: observer
     observer_torque: reported # the torque the drives report having applied (FRI)
   stack:

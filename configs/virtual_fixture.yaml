@@ -9,7 +9,7 @@
 # tasks/fixtures.py). `hqp compare configs/virtual_fixture.yaml` shows both.
 #
 # Retuned for a real arm's fieldbus as paper_improved.yaml (see there for the rule; numbers from
-# docs/latency_study.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
+# studies/latency.py): 3 ms command latency, 1 % packet loss in bursts of up to 3, Coulomb
 # friction 1 N m per joint, the payload 20 % off; w_max = 224 rad/s, zeta >= 1. The fixture's
 # own bound (bandwidth 20 rad/s: rate 2 w = 40 rad/s) is far below w_max and stays.
 name: virtual_fixture
@@ -48,7 +48,7 @@ controller:
                               # tau_ext out of the RCM alone and the joints' dry friction held
                               # the tip 3 mm behind its reference in the insertion
     observer_gain: 500.0      # [1/s] (was 200): twice the loops' fastest crossover, 2 x 224 ->
-                              # 500 (paper_improved.yaml; docs/latency_study.py)
+                              # 500 (paper_improved.yaml; studies/latency.py)
     estimator: observer
     observer_torque: reported # the torque the drives report having applied (FRI)
   joint_limits:
@@ -82,7 +82,7 @@ controller:
       # from the plane's allowed point under the condition). The rate bound does not limit it
       # (224 x 59.9 kg across); the joints' dry friction under the latency does: of zeta = 1,
       # 1.25, 1.5, 1.75 the condition's worst run is furthest inside D 0.5 mm and tip 2 mm at
-      # 1.25 (docs/latency_study.py, "lateral damping"). D = 1500 a a^T + 3050 (I - a a^T), a =
+      # 1.25 (studies/latency.py, "lateral damping"). D = 1500 a a^T + 3050 (I - a a^T), a =
       # (0, 0.7071, -0.7071), the insertion's direction
       damping: [[3050.0, 0.0, 0.0], [0.0, 2275.0, 775.0], [0.0, 775.0, 2275.0]]   # [N s/m]
       reference:
