@@ -281,7 +281,7 @@ def test_bench_names_the_qp_backends_it_leaves_out(tmp_path, capsys, monkeypatch
     def stop(*args, **kwargs):
         raise BenchError("stopped here")
 
-    monkeypatch.setattr(hqp.apps.bench, "_installed_backends", lambda: ["proxqp", "daqp"])
+    monkeypatch.setattr(hqp.apps.bench, "installed_backends", lambda: ["proxqp", "daqp"])
     monkeypatch.setattr(hqp.apps.bench, "record_states", stop)
     assert main(["bench", str(PAPER), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err

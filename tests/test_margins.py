@@ -16,12 +16,11 @@ from hqp.apps.margins import (
     MarginError,
     MarginOptions,
     Search,
-    _payload_margin,
-    evaluated_values,
     measure_margins,
     passes,
     write_margins,
 )
+from hqp.apps.margins.measure import _payload_margin
 
 IMPROVED = CONFIGS / "paper_improved.yaml"
 #: cheap settings: 0.5 s runs without the collision, coarse tolerances (~1 s); the ranges wide
@@ -32,6 +31,12 @@ CHEAP = MarginOptions(
     payload_max_kg=20.0, payload_tolerance_kg=0.5, seed=3,
 )  # fmt: skip
 DURATION = 0.5  # [s]
+
+
+def evaluated_values(record: dict) -> dict[str, list[float]]:
+    """Every search's evaluated values, in evaluation order (for comparing two measurements)."""
+    return {key: [p["value"] for p in entry["points"]] for key, entry in
+            record["searches"].items()}  # fmt: skip
 
 
 def _bisect(search: Search, ok, k: int = 1) -> Search:

@@ -132,7 +132,7 @@ def _certified(qp: LevelQP, x: np.ndarray, tol: float = 1e-9) -> np.ndarray | No
     return y if ok else None
 
 
-def _reference(qp: LevelQP) -> None:
+def attach_reference(qp: LevelQP) -> None:
     if qp.lb is None or (np.all(qp.free >= qp.lb) and np.all(qp.free <= qp.ub)):
         qp.reference, qp.reference_kind = qp.free, "closed form"
         return

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from hqp.apps.bench.settings import PACKAGES, QP_TOLERANCE, SOLVERS
+from hqp.apps.bench.settings import PACKAGES, QP_TOLERANCE, TIMED_SOLVERS
 from hqp.sim.run import cpu_model, machine_description
 
 if TYPE_CHECKING:
@@ -67,7 +67,7 @@ def machine() -> dict:
     }
 
 
-def _git_commit() -> str | None:
+def git_commit() -> str | None:
     root = Path(__file__).resolve().parents[2]
     try:
         commit = subprocess.run(
@@ -149,7 +149,7 @@ def _scaling_rows(record: dict) -> Iterator[list]:
     """bench.csv rows of the scaling medians (sections ``scaling_levels``, ``scaling_joints``)."""
     for axis in ("levels", "joints"):
         for x, entry in record["scaling"][axis].items():
-            for solver in SOLVERS:
+            for solver in TIMED_SOLVERS:
                 for stage in _STAGES:
                     yield [
                         f"scaling_{axis}",
@@ -275,7 +275,7 @@ def _scaling_panel(ax: Axes, record: dict, axis: str, label: str) -> None:
 
     fits = record["scaling"]["exponents"]
     xs = sorted(record["scaling"][axis], key=float)
-    for solver in SOLVERS:
+    for solver in TIMED_SOLVERS:
         ys = [record["scaling"][axis][x][solver]["total"] for x in xs]
         slope = fits.get(f"{solver}_total_vs_{axis}")
         text = f"{solver} (∝ {axis}^{slope:.2f})" if slope is not None else solver
@@ -332,8 +332,13 @@ def format_report(record: dict) -> str:
     if "skipped" in qp:
         lines += ["", f"QP shootout skipped: {qp['skipped']}"]
         return _scaling_lines(lines, record)
+    return _scaling_lines(lines + _qp_lines(qp), record)
+
+
+def _qp_lines(qp: dict) -> list[str]:
+    """The QP shootout's table of ``format_report``."""
     kinds = ", ".join(f"{v} {k}" for k, v in qp["reference_kinds"].items())
-    lines += [
+    lines = [
         "",
         f"QP shootout: {qp['qp_count']} level QPs ({qp['qps_with_active_bound']} with an active "
         f"bound); reference: {kinds}; rebuilt vs the cascade's δ: "
@@ -354,7 +359,7 @@ def format_report(record: dict) -> str:
         f"fastest correct (max abs error < {qp['qp_tolerance_nm']:g} N m, no failure): "
         f"{qp['fastest_correct']}"
     )
-    return _scaling_lines(lines, record)
+    return lines
 
 
 def _load(load: Sequence[float] | None) -> str:
@@ -372,7 +377,7 @@ def _scaling_lines(lines: list[str], record: dict) -> str:
         xs = sorted(sc[axis], key=float)
         head = f"{axis:<10}" + "".join(f"{x:>9}" for x in xs)
         lines.append(head + f"   exponent   us per {axis[:-1]}")
-        for solver in SOLVERS:
+        for solver in TIMED_SOLVERS:
             slope = sc["exponents"].get(f"{solver}_total_vs_{axis}")
             linear = sc["linear_slopes"].get(f"{solver}_total_us_per_{axis[:-1]}")
             lines.append(
@@ -384,7 +389,7 @@ def _scaling_lines(lines: list[str], record: dict) -> str:
         f"{axis} {x} {solver}: {entry[solver]['solver_failures']}"
         for axis in ("levels", "joints")
         for x, entry in sorted(sc[axis].items(), key=lambda item: float(item[0]))
-        for solver in SOLVERS
+        for solver in TIMED_SOLVERS
         if entry[solver].get("solver_failures")
     ]
     if unsolved:  # (a saturated top level or a failed one: those ticks time another problem)

@@ -20,12 +20,12 @@ import pinocchio as pin
 
 from hqp.apps.bench.settings import (
     EXTRA_FRAMES,
-    SOLVERS,
     SYNTHETIC_TORQUE_LIMIT,
+    TIMED_SOLVERS,
     BenchOptions,
-    _progress,
+    progress,
 )
-from hqp.apps.bench.ticks import Recording, Timing, _stats, interleave
+from hqp.apps.bench.ticks import Recording, Timing, interleave, time_stats
 from hqp.config.build import build_controller, build_robot
 from hqp.config.scenario import ControllerConfig, Scenario, parse_scenario
 from hqp.core.contract import TorqueLimits
@@ -81,7 +81,7 @@ def level_stacks(scenario: Scenario, levels: Sequence[int]) -> dict[int, Scenari
         try:
             scenarios[k] = parse_scenario(data, f"<{scenario.name}, {k} levels>")
         except ConfigError as error:
-            _progress(f"skipping {k} levels: {error}")
+            progress(f"skipping {k} levels: {error}")
     return scenarios
 
 
@@ -227,7 +227,7 @@ def scaling(scenario: Scenario, rec: Recording, options: BenchOptions) -> dict:
     points: dict[tuple[str, int, str], Timing] = {}
     for k, sc in level_stacks(scenario, options.levels).items():
         out["levels"][k] = {"stack": [f"{t.name} ({t.type})" for t in sc.controller.stack]}
-        for solver in SOLVERS:
+        for solver in TIMED_SOLVERS:
             make = functools.partial(build_controller, sc, solver, backend="python")
             points["levels", k, solver] = Timing(make, rec, warmup, ticks)
     synthetic_warmup = 100
@@ -236,20 +236,20 @@ def scaling(scenario: Scenario, rec: Recording, options: BenchOptions) -> dict:
         out["joints"][n] = {
             "stack": ["tool_tip (cartesian_impedance)", "rcm (rcm)", "posture (joint_compliance)"]
         }
-        for solver in SOLVERS:
+        for solver in TIMED_SOLVERS:
             make = functools.partial(factory, solver)
             points["joints", n, solver] = Timing(make, rec_n, synthetic_warmup, ticks)
-    _progress(f"scaling: {len(points)} points, interleaved")
+    progress(f"scaling: {len(points)} points, interleaved")
     interleave([job for timing in points.values() for job in timing.jobs])
     for (axis, x, solver), timing in points.items():
         stages, _, failures = timing.result()
-        out[axis][x][solver] = {name: _stats(v)["median"] for name, v in stages.items()}
+        out[axis][x][solver] = {name: time_stats(v)["median"] for name, v in stages.items()}
         out[axis][x][solver]["solver_failures"] = failures
     fits: dict = {}
     slopes: dict = {}
     for axis in ("levels", "joints"):
         xs = sorted(out[axis])
-        for solver in SOLVERS:
+        for solver in TIMED_SOLVERS:
             for stage in ("total", "solve"):
                 ys = [out[axis][x][solver][stage] for x in xs]
                 fits[f"{solver}_{stage}_vs_{axis}"] = _exponent(xs, ys)

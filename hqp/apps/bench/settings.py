@@ -11,7 +11,7 @@ from hqp.core.errors import HqpError
 from hqp.solvers.registry import SOLVERS as _REGISTRY
 
 #: every registered solver is timed
-SOLVERS = tuple(_REGISTRY)
+TIMED_SOLVERS = tuple(_REGISTRY)
 #: [N m] a QP solution is correct when no entry of δ differs from the reference by more
 QP_TOLERANCE = 1e-6
 #: the qpsolvers backends of the shootout, with the settings used: tolerances asked near 1e-9,
@@ -94,5 +94,5 @@ class BenchOptions:
             raise BenchError("; ".join(problems))
 
 
-def _progress(message: str) -> None:
+def progress(message: str) -> None:
     print(f"[hqp bench] {message}", file=sys.stderr, flush=True)

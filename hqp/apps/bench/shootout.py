@@ -19,7 +19,7 @@ from typing import Any, TypeAlias
 
 import numpy as np
 
-from hqp.apps.bench.levelqp import LevelQP, _reference
+from hqp.apps.bench.levelqp import LevelQP, attach_reference
 from hqp.apps.bench.settings import (
     BACKEND_SETTINGS,
     PROXSUITE_COLD,
@@ -28,7 +28,7 @@ from hqp.apps.bench.settings import (
     PROXSUITE_WARM_KEEP,
     QP_TOLERANCE,
 )
-from hqp.apps.bench.ticks import _stats, interleave
+from hqp.apps.bench.ticks import interleave, time_stats
 
 Solve: TypeAlias = Callable[[LevelQP], np.ndarray | None]
 """A solver of one level QP: its solution, or None when it failed."""
@@ -156,7 +156,7 @@ def qp_shootout(qps: list[LevelQP], backends: Sequence[str]) -> dict:
     times = _time_solvers(solvers, qps)
     for qp in qps:
         qp.solutions[_CASCADE] = qp.cascade
-        _reference(qp)
+        attach_reference(qp)
     kinds = [qp.reference_kind for qp in qps]
     referenced = [(qp, qp.reference) for qp in qps if qp.reference is not None]
     results = {
@@ -240,7 +240,7 @@ def _solver_entry(
         "correct": bool(failed == 0 and errors and max_error < QP_TOLERANCE),
     }
     if times is not None:
-        entry.update({f"qp_solve_us_{k}": v for k, v in _stats(times).items()})
+        entry.update({f"qp_solve_us_{k}": v for k, v in time_stats(times).items()})
         entry["settings"] = (
             dict(PROXSUITE_SETTINGS) if name.startswith("proxsuite") else BACKEND_SETTINGS[name]
         )
@@ -264,7 +264,7 @@ def _active_bound_count(referenced: list[tuple[LevelQP, np.ndarray]]) -> int:
     )
 
 
-def _installed_backends() -> list[str]:
+def installed_backends() -> list[str]:
     import qpsolvers
 
     return [name for name in BACKEND_SETTINGS if name in qpsolvers.available_solvers]

@@ -172,7 +172,7 @@ def _instrument(controller: Controller, ticks: int):
     return stages, close_tick
 
 
-def _stats(ns: np.ndarray) -> dict[str, float]:
+def time_stats(ns: np.ndarray) -> dict[str, float]:
     us = np.asarray(ns, dtype=float) / 1e3
     return {
         "median": float(np.median(us)),

@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # (the runner imports this module)
 RCM_THRESHOLD = 1e-3
 
 #: summary.json entries copied into the table, and their column names
-_METRICS = {
+METRICS = {
     "rcm_distance_max_m": "rcm_distance_max_m",
     "rcm_distance_max_collision_m": "rcm_distance_max_collision_m",
     "tooltip_error_max_m": "tooltip_error_max_m",
@@ -160,7 +160,7 @@ def format_sweep_summary(summary: dict) -> str:
 def write_sweep(result: SweepResult, out: Path, plot: bool = True) -> list[Path]:
     """sweep.csv, sweep_summary.json and (``plot``) sweep.png in ``out``; the paths written."""
     out.mkdir(parents=True, exist_ok=True)
-    columns = ["run", "stable", "stop_reason", *_METRICS.values(), "error", *result.parameters]
+    columns = ["run", "stable", "stop_reason", *METRICS.values(), "error", *result.parameters]
     paths = [out / "sweep.csv", out / "sweep_summary.json"]
     with paths[0].open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
@@ -191,8 +191,6 @@ def sweep_figure(result: SweepResult):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch
-    from matplotlib.ticker import MaxNLocator
 
     rows, summary = result.rows, result.summary
     run = np.array([r["run"] for r in rows], dtype=int)
@@ -218,25 +216,7 @@ def sweep_figure(result: SweepResult):
     axes[0].axhline(thr, color="tab:red", lw=0.8, ls=":", label=f"{thr:g} mm (the bound)")
     for ax in axes[:2]:
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
-    within = stable & np.isfinite(D) & (D <= thr)
-    outcomes = (
-        (within, "tab:green", f"stable, D <= {thr:g} mm"),
-        (stable & ~within, "tab:orange", f"stable, D > {thr:g} mm"),
-        (~stable, "tab:red", "unstable"),
-    )
-    for mask, colour, _ in outcomes:
-        if np.any(mask):
-            axes[2].bar(run[mask], np.ones(int(mask.sum())), color=colour, width=1.0)
-    axes[2].set_yticks([])
-    axes[2].set_ylabel("outcome")
-    axes[2].legend(
-        handles=[Patch(color=c, label=text) for _, c, text in outcomes],
-        fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
-    )  # fmt: skip
-    axes[2].set_xlabel("run (the variant's number, as in sweep.csv)")
-    axes[2].xaxis.set_major_locator(MaxNLocator(integer=True))
-    if run.size:
-        axes[2].set_xlim(run.min() - 0.5, run.max() + 0.5)
+    _outcome_strip(axes[2], run, stable, D, thr)
     share = summary["share_within_threshold_and_stable"]
     axes[0].set_title(
         f"{summary.get('scenario', '')} [{summary.get('solver', '?')}]: "
@@ -245,3 +225,30 @@ def sweep_figure(result: SweepResult):
         f"{100 * share:.0f} % with D <= {thr:g} mm and stable"
     )
     return fig
+
+
+def _outcome_strip(ax, run: np.ndarray, stable: np.ndarray, D: np.ndarray, thr: float) -> None:
+    """The strip of ``sweep_figure``: each run's outcome (stable within the bound ``thr`` [mm]
+    on D max [mm], stable beyond it, unstable) as a coloured bar at its number."""
+    from matplotlib.patches import Patch
+    from matplotlib.ticker import MaxNLocator
+
+    within = stable & np.isfinite(D) & (D <= thr)
+    outcomes = (
+        (within, "tab:green", f"stable, D <= {thr:g} mm"),
+        (stable & ~within, "tab:orange", f"stable, D > {thr:g} mm"),
+        (~stable, "tab:red", "unstable"),
+    )
+    for mask, colour, _ in outcomes:
+        if np.any(mask):
+            ax.bar(run[mask], np.ones(int(mask.sum())), color=colour, width=1.0)
+    ax.set_yticks([])
+    ax.set_ylabel("outcome")
+    ax.legend(
+        handles=[Patch(color=c, label=text) for _, c, text in outcomes],
+        fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+    )  # fmt: skip
+    ax.set_xlabel("run (the variant's number, as in sweep.csv)")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    if run.size:
+        ax.set_xlim(run.min() - 0.5, run.max() + 0.5)

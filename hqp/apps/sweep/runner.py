@@ -20,7 +20,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from hqp.apps.sweep.report import _METRICS, RCM_THRESHOLD, summarize_sweep
+from hqp.apps.sweep.report import METRICS, RCM_THRESHOLD, summarize_sweep
 from hqp.apps.sweep.variants import Perturbations, SweepError, Variant, make_variants
 from hqp.config.scenario import Scenario
 
@@ -51,12 +51,12 @@ def run_variant(variant: Variant, duration: float | None = None, solver: str | N
         result = simulate(variant.scenario, solver=solver, duration=duration)
     except Exception as error:  # (reported in the row and the summary)
         row.update(stable=False, stop_reason=f"error: {type(error).__name__}: {error}")
-        row.update({column: None for column in _METRICS.values()})
+        row.update({column: None for column in METRICS.values()})
         row["error"] = True
         return row
     summary = result.summary
     row.update(stable=result.stable, stop_reason=result.stop_reason, error=False)
-    row.update({column: summary.get(key) for key, column in _METRICS.items()})
+    row.update({column: summary.get(key) for key, column in METRICS.items()})
     return row
 
 
@@ -64,7 +64,7 @@ def _failed_row(variant: Variant, error: BaseException) -> dict:
     """The row of a run whose worker failed (died, or could not return the result)."""
     row = {"run": variant.index, **variant.parameters, "stable": False, "error": True}
     row["stop_reason"] = f"error: the worker failed: {type(error).__name__}: {error}"
-    row.update({column: None for column in _METRICS.values()})
+    row.update({column: None for column in METRICS.values()})
     return row
 
 
@@ -82,6 +82,12 @@ def check_arguments(runs: int, workers: int | None, seed: int) -> None:
         raise SweepError(f"--workers must be at least 1, got {workers}")
     if seed < 0:
         raise SweepError(f"--seed must be >= 0, got {seed}")
+
+
+def _check_duration(duration: float | None) -> None:
+    """Refuse a ``duration`` [s] that is not a finite number > 0 (None: the scenario's)."""
+    if duration is not None and not (math.isfinite(duration) and duration > 0.0):
+        raise SweepError(f"--duration must be a finite number of seconds > 0, got {duration}")
 
 
 def run_sweep(
@@ -115,8 +121,7 @@ def run_sweep(
     one worker needs the usual ``if __name__ == "__main__":`` guard.
     """
     check_arguments(runs, workers, seed)
-    if duration is not None and not (math.isfinite(duration) and duration > 0.0):
-        raise SweepError(f"--duration must be a finite number of seconds > 0, got {duration}")
+    _check_duration(duration)
     perturbations = perturbations or Perturbations()
     variants = make_variants(scenario, runs, seed, perturbations, source)
     start = time.perf_counter()
