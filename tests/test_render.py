@@ -15,7 +15,7 @@ import hqp
 from hqp.apps.cli import main as cli_main
 from hqp.sim.mujoco_plant import Plant
 from hqp.sim.run import simulate
-from hqp.viz import render
+from hqp.viz import encoder, render
 
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
 
@@ -218,7 +218,7 @@ def test_an_encoder_that_fails_mid_run_is_one_line_and_exit_2(
         def close(self) -> None:
             pass
 
-    monkeypatch.setattr(render, "_ffmpeg_writer", lambda *args: Failing())
+    monkeypatch.setattr(encoder, "_ffmpeg_writer", lambda *args: Failing())
     args = ["run", paper(tmp_path), "--duration", "0.5", "--quiet", "--video", *SMALL]
     assert cli_main([*args, "--out", str(tmp_path)]) == 2
     err = one_error_line(capsys)
@@ -295,7 +295,7 @@ def test_side_by_side_holds_the_shorter_videos_last_frame(tmp_path):
     paths = []
     for n, shade in ((5, 60), (3, 200)):
         path = tmp_path / f"{n}.mp4"
-        writer = render._ffmpeg_writer(path, (32, 16), 30.0)
+        writer = encoder._ffmpeg_writer(path, (32, 16), 30.0)
         for _ in range(n):
             writer.send(np.full((16, 32, 3), shade, dtype=np.uint8))
         writer.close()
