@@ -26,15 +26,17 @@ depend on the number of workers or on the order in which runs finish.
 Outputs: ``sweep.csv`` (one row per run: its parameters and its summary's numbers),
 ``sweep_summary.json`` and ``sweep.png`` (D max, tool-tip error and stability over the runs).
 
-Modules: ``hqp.apps.sweep.variants`` (the ranges and the draws), ``hqp.apps.sweep.runner`` (the runs
-and their back ends, ``Backend``, on which ``hqp.apps.margins`` runs its bisections' rounds too),
-``hqp.apps.sweep.report`` (the table, the summary and the plot). Set
+Modules: ``hqp.apps.sweep.perturbations`` (the ranges), ``hqp.apps.sweep.variants`` (the
+draws), ``hqp.apps.sweep.runner`` (the runs and their back ends, ``Backend``, on which
+``hqp.apps.margins`` runs its bisections' rounds too), ``hqp.apps.sweep.report`` (the table, the
+summary and the plot). Set
 ``run_variant`` and ``DASK_CONNECT_TIMEOUT`` on this package, not on ``hqp.apps.sweep.runner``: the
 runner reads them from here when a sweep runs.
 """
 
 from __future__ import annotations
 
+from hqp.apps.sweep.perturbations import REAL_ARM, Perturbations, SweepError, latency_periods
 from hqp.apps.sweep.report import (
     RCM_THRESHOLD,
     format_sweep_summary,
@@ -54,11 +56,7 @@ from hqp.apps.sweep.runner import (
 from hqp.apps.sweep.variants import (
     IK_ATTEMPTS,
     IK_MARGIN,
-    REAL_ARM,
-    Perturbations,
-    SweepError,
     Variant,
-    latency_periods,
     make_variant,
     make_variants,
     shifted_start,

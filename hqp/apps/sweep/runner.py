@@ -20,8 +20,9 @@ from typing import Any
 
 from tqdm import tqdm
 
+from hqp.apps.sweep.perturbations import Perturbations, SweepError
 from hqp.apps.sweep.report import METRICS, RCM_THRESHOLD, summarize_sweep
-from hqp.apps.sweep.variants import Perturbations, SweepError, Variant, make_variants
+from hqp.apps.sweep.variants import Variant, make_variants
 from hqp.config.scenario import Scenario
 
 #: how long to try to reach a Dask scheduler before giving up
