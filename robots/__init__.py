@@ -19,6 +19,7 @@ the tool) and ``tool_tip`` (``tool_length`` beyond the flange along flange +z, p
 from __future__ import annotations
 
 import os
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,8 +29,8 @@ import numpy as np
 import pinocchio as pin
 
 from . import mjcf
-from .assemble import PAYLOAD, PAYLOAD_RADIUS, Payload, assemble, mount_payload
-from .contract import read_arm
+from .assemble import PAYLOAD, PAYLOAD_RADIUS, Assembled, Payload, assemble, mount_payload
+from .contract import Arm, read_arm
 from .errors import RobotError
 from .metadata import METADATA_FILE, RobotMetadata, read_metadata
 
@@ -201,15 +202,7 @@ def load_robot(
     _check_tool(tool_length, tool_radius)
     if payload is not None:
         payload = _payload(payload)
-    source = find_robot(name)
-    root = mjcf.read_tree(source.mjcf)
-    if mjcf.frames(root):
-        raise RobotError(
-            f"{source.mjcf}: uses <frame> elements, which Pinocchio's MJCF parser does not read: "
-            "give their children's poses in their bodies instead"
-        )
-    raw = mjcf.compile_text(mjcf.to_text(root), source.mjcf)
-    arm = read_arm(raw, source.metadata, source.mjcf)
+    source, root, raw, arm = _read(name)
     rotor = None if armature is None else _armature(armature, len(arm.joints))
     built = assemble(
         root,
@@ -223,6 +216,38 @@ def load_robot(
         rotor,
         payload,
     )
+    return _description(
+        source, arm, built, position, rotation, tool_length, tool_radius, rotor, payload
+    )
+
+
+def _read(name: str | os.PathLike) -> tuple[RobotSource, ET.Element, mujoco.MjModel, Arm]:
+    """Robot ``name``'s source, its MJCF tree (includes expanded), the tree compiled as it is,
+    and the arm ``read_arm`` finds in it."""
+    source = find_robot(name)
+    root = mjcf.read_tree(source.mjcf)
+    if mjcf.frames(root):
+        raise RobotError(
+            f"{source.mjcf}: uses <frame> elements, which Pinocchio's MJCF parser does not read: "
+            "give their children's poses in their bodies instead"
+        )
+    raw = mjcf.compile_text(mjcf.to_text(root), source.mjcf)
+    return source, root, raw, read_arm(raw, source.metadata, source.mjcf)
+
+
+def _description(
+    source: RobotSource,
+    arm: Arm,
+    built: Assembled,
+    position: np.ndarray,
+    rotation: np.ndarray,
+    tool_length: float,
+    tool_radius: float,
+    rotor: np.ndarray | None,
+    payload: Payload | None,
+) -> RobotDescription:
+    """The loaded robot: what ``read_arm`` found in the model and ``assemble`` built from it,
+    its arrays read-only."""
     return RobotDescription(
         name=source.name,
         source=source.mjcf,

@@ -18,6 +18,8 @@ import numpy as np
 
 from .errors import RobotError
 from .metadata import METADATA_FILE, RobotMetadata
+from .mjcf import element_id, element_name
+from .torque_limits import read_torque_limits
 
 #: the site the loader's models carry where the tool mounts (and the default name to look for)
 FLANGE_SITE = "flange"
@@ -63,19 +65,19 @@ def read_arm(mj: mujoco.MjModel, meta: RobotMetadata, path: Path) -> Arm:
     for j in range(mj.njnt):
         if mj.jnt_type[j] == _FREE:
             fail(
-                f"joint {_name(mj, 'joint', j)!r} is a free joint: the loader expects a "
+                f"joint {element_name(mj, 'joint', j)!r} is a free joint: the loader expects a "
                 "fixed-base arm (give the arm's own MJCF, not a scene with floating bodies)"
             )
     flange_body, flange_site, position, quat = _flange(mj, meta, fail)
     chain = _chain(mj, flange_body)
     if chain[0] != 1:
         fail(
-            f"the arm's base {_name(mj, 'body', chain[0])!r} must be the first body under "
+            f"the arm's base {element_name(mj, 'body', chain[0])!r} must be the first body under "
             "<worldbody>"
         )
     joints = _arm_joints(mj, meta, chain, fail)
     n = len(joints)
-    names = tuple(_name(mj, "joint", j) for j in joints)
+    names = tuple(element_name(mj, "joint", j) for j in joints)
     for j, name in zip(joints, names, strict=True):
         lo, hi = mj.jnt_range[j]
         if not mj.jnt_limited[j] or not lo < hi:
@@ -83,7 +85,7 @@ def read_arm(mj: mujoco.MjModel, meta: RobotMetadata, path: Path) -> Arm:
                 f'joint {name!r} has no range: give it range="lower upper" (and limited="true" '
                 "without autolimits)"
             )
-    torque, kept = _torque_limits(mj, joints, names, meta, fail)
+    torque, kept = read_torque_limits(mj, joints, names, meta, fail)
     first = int(mj.jnt_bodyid[joints[0]])
     moving = chain[chain.index(first) : chain.index(flange_body)]
     geoms = _collision_geoms(mj, meta, fail)
@@ -106,7 +108,7 @@ def read_arm(mj: mujoco.MjModel, meta: RobotMetadata, path: Path) -> Arm:
         armature=mj.dof_armature[mj.jnt_dofadr[list(joints)]].copy(),
         collision_geoms=geoms,
         collision_links=tuple(
-            _name(mj, "body", b) for b in moving if _name(mj, "body", b) in geoms
+            element_name(mj, "body", b) for b in moving if element_name(mj, "body", b) in geoms
         ),
     )
 
@@ -126,18 +128,10 @@ class _Failure:
         return str(self.meta.path) if self.meta.path else f"{METADATA_FILE} beside the model"
 
 
-def _name(mj: mujoco.MjModel, kind: str, index: int) -> str:
-    return mujoco.mj_id2name(mj, getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}"), index) or ""
-
-
-def _id(mj: mujoco.MjModel, kind: str, name: str) -> int:
-    return mujoco.mj_name2id(mj, getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}"), name)
-
-
 def _flange(mj, meta, fail) -> tuple[int, int | None, np.ndarray, np.ndarray]:
     """The flange's body, the site named "flange" if it is the flange, and its pose in the body."""
     declared = meta.flange
-    default = _id(mj, "site", FLANGE_SITE)
+    default = element_id(mj, "site", FLANGE_SITE)
     if declared is None:
         if default < 0:
             fail(
@@ -147,7 +141,7 @@ def _flange(mj, meta, fail) -> tuple[int, int | None, np.ndarray, np.ndarray]:
             )
         return _site_pose(mj, default)
     if declared.site is not None:
-        site = _id(mj, "site", declared.site)
+        site = element_id(mj, "site", declared.site)
         if site < 0:
             fail(f"flange.site: the model has no site named {declared.site!r} ({fail.metadata})")
         if default >= 0 and default != site:
@@ -157,7 +151,7 @@ def _flange(mj, meta, fail) -> tuple[int, int | None, np.ndarray, np.ndarray]:
             )
         body, _, position, quat = _site_pose(mj, site)
         return body, (site if site == default else None), position, quat
-    body = _id(mj, "body", declared.body or "")
+    body = element_id(mj, "body", declared.body or "")
     if body < 0:
         fail(f"flange.body: the model has no body named {declared.body!r} ({fail.metadata})")
     if default >= 0:
@@ -208,15 +202,15 @@ def _arm_joints(mj, meta, chain: list[int], fail) -> tuple[int, ...]:
         for j in on_chain:
             if mj.jnt_type[j] != _HINGE:
                 fail(
-                    f"joint {_name(mj, 'joint', j)!r} between the base and the flange is a "
+                    f"joint {element_name(mj, 'joint', j)!r} between the base and the flange is a "
                     f"{_JOINT_TYPES[int(mj.jnt_type[j])]} joint: the arm's joints must be hinges "
                     f"(list the arm's joints as arm_joints in {fail.metadata} to lock it)"
                 )
-            if not _name(mj, "joint", j):
+            if not element_name(mj, "joint", j):
                 fail("a joint between the base and the flange has no name: name the arm's joints")
         joints = tuple(on_chain)
     else:
-        joints = tuple(_id(mj, "joint", name) for name in meta.arm_joints)
+        joints = tuple(element_id(mj, "joint", name) for name in meta.arm_joints)
         for name, j in zip(meta.arm_joints, joints, strict=True):
             if j < 0:
                 fail(f"arm_joints: the model has no joint named {name!r} ({fail.metadata})")
@@ -243,7 +237,7 @@ def _velocity_limits(mj, n: int, meta, fail) -> np.ndarray:
                 f"{len(meta.velocity_limits)}"
             )
         return np.array(meta.velocity_limits)
-    numeric = _id(mj, "numeric", "velocity_limits")
+    numeric = element_id(mj, "numeric", "velocity_limits")
     if numeric < 0:
         fail(
             f"no velocity limits: give velocity_limits [rad/s], one per arm joint, in "
@@ -258,90 +252,6 @@ def _velocity_limits(mj, n: int, meta, fail) -> np.ndarray:
     return values
 
 
-def _is_torque_motor(mj, a: int) -> bool:
-    """A direct torque actuator: no activation dynamics, a fixed gain, no bias."""
-    return (
-        mj.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
-        and mj.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
-        and mj.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
-    )
-
-
-def _torque_limits(mj, joints, names, meta, fail) -> tuple[np.ndarray, dict[int, int]]:
-    """[N m] per arm joint: the metadata's, else the smallest bound the model puts on the
-    joint's torque (a torque motor's ctrlrange, an actuator's forcerange, the joint's
-    actuatorfrcrange); and the actuators that already are those joints' torque motors."""
-    n = len(joints)
-    if meta.torque_limits is not None and len(meta.torque_limits) != n:
-        fail(
-            f"torque_limits in {fail.metadata}: expected {n} values [N m], got "
-            f"{len(meta.torque_limits)}"
-        )
-    limits, kept = np.zeros(n), {}
-    joint_acts = [a for a in range(mj.nu) if mj.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT]
-    for i, (j, name) in enumerate(zip(joints, names, strict=True)):
-        acts = [a for a in joint_acts if mj.actuator_trnid[a, 0] == j]
-        bounds = []
-        for a in acts:
-            gear = float(mj.actuator_gear[a, 0])
-            if _is_torque_motor(mj, a) and mj.actuator_ctrllimited[a]:
-                bounds.append(
-                    _symmetric(
-                        mj.actuator_ctrlrange[a] * gear * mj.actuator_gainprm[a, 0],
-                        f"actuator {_name(mj, 'actuator', a)!r}'s ctrlrange",
-                        fail,
-                    )
-                )
-            if mj.actuator_forcelimited[a]:
-                bounds.append(
-                    _symmetric(
-                        mj.actuator_forcerange[a] * gear,
-                        f"actuator {_name(mj, 'actuator', a)!r}'s forcerange",
-                        fail,
-                    )
-                )
-        if mj.jnt_actfrclimited[j]:
-            bounds.append(
-                _symmetric(mj.jnt_actfrcrange[j], f"joint {name!r}'s actuatorfrcrange", fail)
-            )
-        model_limit = min(bounds) if bounds else None
-        if meta.torque_limits is not None:
-            limits[i] = meta.torque_limits[i]
-            if model_limit is not None and limits[i] > model_limit * (1.0 + 1e-12):
-                fail(
-                    f"torque_limits in {fail.metadata}: {limits[i]:g} N m for joint {name!r} is "
-                    f"beyond the model's own bound ({model_limit:g} N m)"
-                )
-        elif model_limit is not None:
-            limits[i] = model_limit
-        else:
-            fail(
-                f"no torque limit for joint {name!r}: give it a <motor> with a ctrlrange, an "
-                f"actuator with a forcerange, or torque_limits [N m] in {fail.metadata}"
-            )
-        if len(acts) == 1 and _keeps(mj, acts[0], limits[i]):
-            kept[i] = acts[0]
-    return limits, kept
-
-
-def _symmetric(bounds: np.ndarray, what: str, fail) -> float:
-    lo, hi = sorted(float(b) for b in bounds)
-    if lo != -hi or hi <= 0.0:
-        fail(f"{what} must be symmetric about 0 (a torque limit), got [{lo:g}, {hi:g}]")
-    return hi
-
-
-def _keeps(mj, a: int, limit: float) -> bool:
-    """Whether actuator ``a`` is already the torque motor the loader would add: τ = ctrl,
-    ctrl within ±limit, no narrower force limit, a name."""
-    unit = mj.actuator_gear[a, 0] * mj.actuator_gainprm[a, 0] == 1.0
-    ctrl = bool(mj.actuator_ctrllimited[a]) and list(mj.actuator_ctrlrange[a]) == [-limit, limit]
-    force = not mj.actuator_forcelimited[a] or (
-        mj.actuator_forcerange[a, 0] <= -limit and mj.actuator_forcerange[a, 1] >= limit
-    )
-    return _is_torque_motor(mj, a) and unit and ctrl and force and bool(_name(mj, "actuator", a))
-
-
 def _home(mj, joints, names, meta, fail) -> np.ndarray:
     """[rad] from the metadata's ``home_deg``, else the keyframe ``home_keyframe``."""
     n = len(joints)
@@ -352,7 +262,7 @@ def _home(mj, joints, names, meta, fail) -> np.ndarray:
             )
         home = np.deg2rad(meta.home_deg)
     else:
-        key = _id(mj, "key", meta.home_keyframe)
+        key = element_id(mj, "key", meta.home_keyframe)
         if key < 0:
             fail(
                 f"no home posture: add a keyframe named {meta.home_keyframe!r}, or home_deg in "
@@ -375,7 +285,7 @@ def _collision_geoms(mj, meta, fail) -> dict[str, str]:
     with the scene (contype bit 1)."""
     geoms: dict[str, str] = {}
     for link, geom in meta.collision_geoms.items():
-        body, g = _id(mj, "body", link), _id(mj, "geom", geom)
+        body, g = element_id(mj, "body", link), element_id(mj, "geom", geom)
         if body < 0:
             fail(f"collision_geoms: the model has no link (body) named {link!r} ({fail.metadata})")
         if g < 0 or mj.geom_bodyid[g] != body:
@@ -392,7 +302,7 @@ def _collision_geoms(mj, meta, fail) -> dict[str, str]:
             )
         geoms[link] = geom
     for b in range(1, mj.nbody):
-        link = _name(mj, "body", b)
+        link = element_name(mj, "body", b)
         if not link or link in geoms:
             continue
         candidates = [
@@ -400,10 +310,10 @@ def _collision_geoms(mj, meta, fail) -> dict[str, str]:
             for g in range(mj.body_geomadr[b], mj.body_geomadr[b] + mj.body_geomnum[b])
             if int(mj.geom_type[g]) in EVENT_GEOMS
             and mj.geom_contype[g] & 1
-            and _name(mj, "geom", g)
+            and element_name(mj, "geom", g)
         ]
-        named = [g for g in candidates if _name(mj, "geom", g) == f"{link}_collision"]
+        named = [g for g in candidates if element_name(mj, "geom", g) == f"{link}_collision"]
         chosen = named or (candidates if len(candidates) == 1 else [])
         if chosen:
-            geoms[link] = _name(mj, "geom", chosen[0])
+            geoms[link] = element_name(mj, "geom", chosen[0])
     return geoms

@@ -209,3 +209,13 @@ def to_text(root: ET.Element) -> str:
 def fmt(values: Sequence[float] | np.ndarray) -> str:
     """Space-separated full-precision numbers for an MJCF attribute."""
     return " ".join(repr(float(v)) for v in values)
+
+
+def element_name(mj: mujoco.MjModel, kind: str, index: int) -> str:
+    """The name of the compiled model's element ``kind`` ("joint", "body", ...) ``index``, or ""."""
+    return mujoco.mj_id2name(mj, getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}"), index) or ""
+
+
+def element_id(mj: mujoco.MjModel, kind: str, name: str) -> int:
+    """The index of the compiled model's element ``kind`` named ``name``, or -1."""
+    return mujoco.mj_name2id(mj, getattr(mujoco.mjtObj, f"mjOBJ_{kind.upper()}"), name)
