@@ -100,12 +100,12 @@ def _renderer(model, size: tuple[int, int]):
         ) from None
 
 
-
 def _simulated(plant: Plant) -> MujocoPlant:
     """``plant`` if MuJoCo simulates it (what the renderer draws), else a ``RenderError``."""
     if not isinstance(plant, MujocoPlant):
         raise RenderError(f"pictures need the MuJoCo plant, not a {type(plant).__name__}")
     return plant
+
 
 class Recorder:
     """A ``FrameSink`` that writes a run's video and stills (``VideoOptions``).
