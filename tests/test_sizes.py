@@ -14,15 +14,7 @@ MAX_FUNCTION_LINES = 60
 
 #: known offenders being split on other branches, by path (relative to the repository): each
 #: exempts its module from both limits until that split lands; emptied when they are merged
-ALLOWED: dict[str, str] = {
-    "hqp/solvers/cascade.py": "being split on another branch (the module; _solve_level)",
-    "hqp/sim/run.py": "being split on another branch (the module; _loop, simulate)",
-    "hqp/sim/mujoco_plant.py": "being split on another branch (the module; Plant.__init__)",
-    "hqp/runtime/compiled.py": "being split on another branch (the module; __init__)",
-    "hqp/runtime/controller.py": "being split on another branch (the module)",
-    # not one of the five being split: its _solve (68 lines) waits for a change to the solvers
-    "hqp/solvers/active_set.py": "_solve over the limit; hqp/solvers is changed on other branches",
-}
+ALLOWED: dict[str, str] = {}
 
 
 def _library_files() -> list[Path]:

@@ -102,6 +102,8 @@ def run_loop(
     controller's refusal, an interrupt). ``robot``: the controller's model of the plant (joint
     names, velocity limits); ``bar``: a progress bar (tqdm's ``update``); ``link``, ``noise``:
     the fieldbus model; ``sink``: what watches the loop, with the first tick it asks for."""
+    if link is not None and link.active and not log.applied:
+        raise ValueError("a run with an active link needs a RunLog that records tau_applied")
     try:
         return _run(plant, controller, log, robot, bar, link, noise, sink) or "completed"
     except RenderError:
@@ -112,6 +114,17 @@ def run_loop(
         return f"interrupted at t = {log.done * period:.3f} s"
     finally:
         bar.update(log.done % BAR_TICKS)
+
+
+def _divergence_check(robot: RobotDescription):
+    """(q, v, t) → why the state diverged, or None: the quick test, then the exact one."""
+    bound = DIVERGENCE_VELOCITY_FACTOR * robot.velocity_limits
+    quick_check, names = quick_state_check(bound), robot.joint_names
+
+    def diverged(q: np.ndarray, v: np.ndarray, t: float) -> str | None:
+        return None if quick_check(q, v) else state_divergence(q, v, t, bound, names)
+
+    return diverged
 
 
 def _run(
@@ -127,10 +140,7 @@ def _run(
     """The ticks of ``run_loop`` (in the order of the module's docstring); why the plant or its
     state stopped them, or None where the log is full and the plant has no fault."""
     linked = link is not None and link.active
-    if linked and not log.applied:
-        raise ValueError("a run with an active link needs a RunLog that records tau_applied")
-    bound = DIVERGENCE_VELOCITY_FACTOR * robot.velocity_limits
-    quick_check, names = quick_state_check(bound), robot.joint_names
+    diverged = _divergence_check(robot)
     add_noise = noise if noise is not None and noise.rng is not None else None
     external = bool(controller.external)
     seen, source = (link.seen, link.source) if link is not None and linked else ([], [])
@@ -150,10 +160,9 @@ def _run(
         reading.points = POINTS[k]
         read(reading)
         t = reading.t
-        if not quick_check(q, v):
-            diverged = state_divergence(q, v, t, bound, names)
-            if diverged:
-                return diverged
+        stopped = diverged(q, v, t)
+        if stopped:
+            return stopped
         if linked:  # the measurements of tick seen[k] (itself without measurement latency)
             j = seen[k]
             q, v, tau_ext = Q[j], V[j], TAU_EXT[j]
