@@ -81,8 +81,8 @@ def rcm_inertia_along(scenario, log) -> dict:
         lam.append(value)
         omega.append(float(np.sqrt(rcm.stiffness / value)))
         zeta.append(float(rcm.damping / (2 * np.sqrt(rcm.stiffness * value))))
-        coupling.append(float(np.linalg.norm(J_rcm @ st.M_inv @ out.solution.levels[0])))
-        own.append(float(np.linalg.norm(J_rcm @ st.M_inv @ out.solution.levels[1])))
+        coupling.append(float(np.linalg.norm(J_rcm @ st.M_inv @ out.solution.deltas[0])))
+        own.append(float(np.linalg.norm(J_rcm @ st.M_inv @ out.solution.deltas[1])))
     return {"t": t_out, "lambda_kg": lam, "omega_rad_s": omega, "zeta": zeta,
             "tip_induced_rcm_accel": coupling, "own_rcm_accel": own}  # fmt: skip
 

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
+from hqp.core.contract import LevelQP
 from hqp.solvers.active_set import FAILED, INFEASIBLE, SOLVED, dual_active_set, inequality_rows
 from hqp.solvers.levels import INFINITY
 from hqp.solvers.polish import refine
 
 
-def random_qp(rng: np.random.Generator, infeasible: bool = False) -> tuple[tuple, int]:
+def random_qp(rng: np.random.Generator, infeasible: bool = False) -> tuple[LevelQP, int]:
     """A QP shaped like a level's: P positive definite (condition up to 1e5, as M⁻¹), a few
     independent equalities through 0, two-sided and one-sided rows, a box around 0 with a
     pinned variable now and then; ``infeasible``: rows pushed away from 0."""
@@ -32,16 +33,16 @@ def random_qp(rng: np.random.Generator, infeasible: bool = False) -> tuple[tuple
     lb, ub = -rng.uniform(0.1, 2, N), rng.uniform(0.1, 2, N)
     if rng.random() < 0.2:
         lb[0] = ub[0] = 0.0
-    return (P, c, A, np.zeros(me), C, l, u, lb, ub), me
+    return LevelQP(P, c, A, np.zeros(me), C, l, u, lb, ub), me
 
 
-def kkt_residual(arrays: tuple, x: np.ndarray) -> tuple[float, float]:
+def kkt_residual(qp: LevelQP, x: np.ndarray) -> tuple[float, float]:
     """(the largest violation of a constraint, the KKT stationarity residual with the best
     multipliers of the right signs on the rows active at x), by bounded least squares."""
     from scipy.optimize import lsq_linear
 
-    P, c, A, b, C, l, u, lb, ub = arrays
-    G, f = inequality_rows(C, l, u, [lb, ub], P.shape[0])  # G x ≥ f
+    P, c, A, b = qp.P, qp.c, qp.A, qp.b
+    G, f = inequality_rows(qp)  # G x ≥ f
     violation = max(np.max(f - G @ x, initial=0.0), np.abs(A @ x - b).max(initial=0.0))
     active = np.abs(G @ x - f) <= 1e-9 * (1.0 + np.abs(f))
     E = np.vstack([A, G[active]])
@@ -53,10 +54,10 @@ def kkt_residual(arrays: tuple, x: np.ndarray) -> tuple[float, float]:
     return violation, float(np.abs(E.T @ fit.x - gradient).max())
 
 
-def rows_feasible(arrays: tuple) -> bool:
+def rows_feasible(qp: LevelQP) -> bool:
     """Whether the constraints have a point, by an LP (an independent method)."""
-    P, _, A, b, C, l, u, lb, ub = arrays
-    G, f = inequality_rows(C, l, u, [], P.shape[0])
+    P, A, b, lb, ub = qp.P, qp.A, qp.b, qp.box_lower, qp.box_upper
+    G, f = inequality_rows(LevelQP(P, qp.c, A, b, qp.C, qp.l, qp.u))  # (the rows C only)
     result = linprog(
         np.zeros(P.shape[0]), A_ub=-G if G.size else None, b_ub=-f if G.size else None,
         A_eq=A if A.size else None, b_eq=b if A.size else None,
@@ -70,28 +71,29 @@ def test_the_solution_is_the_kkt_point(seed):
     rng = np.random.default_rng(seed)
     solved = 0
     for _ in range(150):
-        arrays, rank = random_qp(rng)
-        status, x, steps, active, sides = dual_active_set(arrays, rank)
+        qp, rank = random_qp(rng)
+        status, x, steps, active, sides = dual_active_set(qp, rank)
         assert status in (SOLVED, INFEASIBLE, FAILED)
         if status != SOLVED:
             continue
         solved += 1
         assert x is not None and steps >= 0
-        scale = 1.0 + np.abs(arrays[1]).max() + np.abs(arrays[0] @ x).max()
-        violation, stationarity = kkt_residual(arrays, x)
+        scale = 1.0 + np.abs(qp.c).max() + np.abs(qp.P @ x).max()
+        violation, stationarity = kkt_residual(qp, x)
         assert violation <= 1e-9 * (1.0 + np.abs(x).max())
         assert stationarity <= 1e-8 * scale
         # its active set, solved once more as the KKT system (the cascade's refinement): the
         # same point, with its active box rows exactly at their bounds
-        exact = refine(arrays, rank, active, sides)
+        exact = refine(qp, rank, active, sides)
         assert exact is not None
         np.testing.assert_allclose(exact, x, rtol=0, atol=1e-8 * (1.0 + np.abs(x).max()))
-        N, k = x.size, arrays[4].shape[0]
+        N, k = x.size, qp.n_in
         at_box = active >= k
+        assert qp.box_lower is not None and qp.box_upper is not None
         bounds = np.where(
-            sides[at_box] > 0, arrays[8][active[at_box] - k], arrays[7][active[at_box] - k]
+            sides[at_box] > 0, qp.box_upper[active[at_box] - k], qp.box_lower[active[at_box] - k]
         )
-        assert np.array_equal(exact[active[at_box] - k], bounds) and N == arrays[0].shape[0]
+        assert np.array_equal(exact[active[at_box] - k], bounds) and N == qp.P.shape[0]
     assert solved >= 100
 
 
@@ -99,9 +101,9 @@ def test_infeasible_only_where_no_point_exists():
     rng = np.random.default_rng(7)
     proved = 0
     for k in range(300):
-        arrays, rank = random_qp(rng, infeasible=k % 2 == 0)
-        status, *_ = dual_active_set(arrays, rank)
-        feasible = rows_feasible(arrays)
+        qp, rank = random_qp(rng, infeasible=k % 2 == 0)
+        status, *_ = dual_active_set(qp, rank)
+        feasible = rows_feasible(qp)
         if status == INFEASIBLE:
             proved += 1
             assert not feasible
@@ -112,20 +114,20 @@ def test_infeasible_only_where_no_point_exists():
 
 def test_it_refuses_what_it_cannot_solve():
     P = np.diag([1.0, -1.0])  # not positive definite
-    arrays = (P, np.zeros(2), np.zeros((0, 2)), np.zeros(0), None, None, None)
-    assert dual_active_set(arrays, 0)[:3] == (FAILED, None, 0)
+    qp = LevelQP(P, np.zeros(2), np.zeros((0, 2)), np.zeros(0))
+    assert dual_active_set(qp, 0)[:3] == (FAILED, None, 0)
     P = np.eye(2)
     A = np.array([[1.0, 0.0], [2.0, 0.0]])  # dependent equalities
-    arrays = (P, np.zeros(2), A, np.zeros(2), None, None, None)
-    assert dual_active_set(arrays, 2)[0] == FAILED
+    qp = LevelQP(P, np.zeros(2), A, np.zeros(2))
+    assert dual_active_set(qp, 2)[0] == FAILED
 
 
 def test_without_constraints_it_is_the_unconstrained_minimum():
     rng = np.random.default_rng(3)
     X = rng.normal(size=(5, 5))
     P, c = X @ X.T + np.eye(5), rng.normal(size=5)
-    arrays = (P, c, np.zeros((0, 5)), np.zeros(0), None, None, None)
-    status, x, steps, *_ = dual_active_set(arrays, 0)
+    qp = LevelQP(P, c, np.zeros((0, 5)), np.zeros(0))
+    status, x, steps, *_ = dual_active_set(qp, 0)
     assert status == SOLVED and steps == 0
     np.testing.assert_allclose(x, np.linalg.solve(P, -c), rtol=1e-12, atol=1e-12)
 
@@ -133,8 +135,8 @@ def test_without_constraints_it_is_the_unconstrained_minimum():
 def test_a_box_alone_gives_the_clipped_minimum_of_a_diagonal_objective():
     P, c = np.diag([1.0, 2.0, 4.0]), np.array([-3.0, 1.0, -0.2])
     lb, ub = np.array([-1.0, -0.25, -1.0]), np.array([1.0, 1.0, 1.0])
-    arrays = (P, c, np.zeros((0, 3)), np.zeros(0), None, None, None, lb, ub)
-    status, x, steps, *_ = dual_active_set(arrays, 0)
+    qp = LevelQP(P, c, np.zeros((0, 3)), np.zeros(0), box_lower=lb, box_upper=ub)
+    status, x, steps, *_ = dual_active_set(qp, 0)
     assert status == SOLVED and steps == 2
     np.testing.assert_allclose(x, np.clip(-c / np.diag(P), lb, ub), atol=1e-15)
 
@@ -149,8 +151,8 @@ def test_a_row_missed_by_rounding_at_a_vertex_is_left_out(bound, expected):
     P, c = np.eye(2), np.array([-1.0, -1.0])
     C, l, u = np.array([[1.0, 0.0]]), np.array([-INFINITY]), np.array([bound])
     lb, ub = np.array([0.0, -1.0]), np.array([0.0, 0.5])
-    arrays = (P, c, np.zeros((0, 2)), np.zeros(0), C, l, u, lb, ub)
-    status, x, *_ = dual_active_set(arrays, 0)
+    qp = LevelQP(P, c, np.zeros((0, 2)), np.zeros(0), C, l, u, lb, ub)
+    status, x, *_ = dual_active_set(qp, 0)
     assert status == expected
     if expected == SOLVED:
         assert x is not None
@@ -166,12 +168,11 @@ def test_the_compiled_method_is_the_python_one():
     rng = np.random.default_rng(11)
     compared = 0
     for k in range(300):
-        arrays, rank = random_qp(rng, infeasible=k % 3 == 0)
-        P, c, A, b, C, l, u, lb, ub = arrays
+        qp, rank = random_qp(rng, infeasible=k % 3 == 0)
         feasible = k % 5 == 0
-        ours = dual_active_set(arrays, rank, feasible=feasible)
+        ours = dual_active_set(qp, rank, feasible=feasible)
         status, x, steps, active, sides, refined = core.dual_active_set(
-            P, c, A, b, C, l, u, lb, ub, rank, feasible
+            qp.P, qp.c, qp.A, qp.b, qp.C, qp.l, qp.u, qp.box_lower, qp.box_upper, rank, feasible
         )
         assert (SOLVED, INFEASIBLE, FAILED)[status] == ours.status
         if ours.status != SOLVED:
@@ -182,7 +183,7 @@ def test_the_compiled_method_is_the_python_one():
         assert list(active) == list(ours.active) and list(sides) == list(ours.sides)
         size = 1.0 + np.abs(ours.x).max()
         np.testing.assert_allclose(x, ours.x, rtol=0, atol=1e-10 * size)
-        exact = refine(arrays, rank, ours.active, ours.sides)
+        exact = refine(qp, rank, ours.active, ours.sides)
         assert (refined is None) == (exact is None)
         if exact is not None:
             np.testing.assert_allclose(refined, exact, rtol=0, atol=1e-11 * size)

@@ -68,7 +68,7 @@ def level_boxes(sol, dyn, limits, terms=None, eps_abs=1e-10):
     ``terms`` also the module's pinning of bounds within PIN_FACTOR × (largest tolerance above,
     eps_abs × the level's torque scale) of zero."""
     tau, tol_above = np.zeros(N), 0.0
-    for i, delta in enumerate(sol.levels):
+    for i, delta in enumerate(sol.deltas):
         lb, ub = limits.lower - dyn.h - tau, limits.upper - dyn.h - tau
         if terms is not None:
             pin = PIN_FACTOR * tol_above
@@ -89,7 +89,12 @@ def level_constraints(terms, dyn, i):
 
 def unsolved_from(sol) -> int:
     """Index of the first level the cascade did not solve (len(levels) if none)."""
-    return next((i for i, s in enumerate(sol.status) if s.failed), len(sol.levels))
+    return next((i for i, s in enumerate(sol.statuses) if s.failed), len(sol.deltas))
+
+
+def dropped(sol) -> list[int]:
+    """Each level's count of dependent rows dropped above it."""
+    return [level.rank_dropped for level in sol.levels]
 
 
 def scale_of(g, lb=None, ub=None) -> float:
@@ -108,14 +113,14 @@ def test_agrees_with_the_projector_at_1000_random_problems_without_binding_limit
         dims = STACKS[p % len(STACKS)]
         terms, dyn = random_problem(rng, dims)
         ref = ProjectorSolver(dims).solve(terms, dyn)
-        limits = wide_limits(ref.levels, dyn.h)
-        sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
+        limits = wide_limits(ref.deltas, dyn.h)
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
         assert sol.ok, sol.message
-        assert sol.rank_dropped == ref.rank_dropped and len(sol.iterations) == len(dims)
+        assert dropped(sol) == dropped(ref) and len(sol.iterations) == len(dims)
         err = np.linalg.norm(sol.tau - ref.tau)
         assert err <= 1e-6 * np.linalg.norm(ref.tau) + 1e-9, (p, dims, err)
         worst = max(worst, err / np.linalg.norm(ref.tau))
-        for i, (a, b) in enumerate(zip(sol.levels, ref.levels, strict=True)):
+        for i, (a, b) in enumerate(zip(sol.deltas, ref.deltas, strict=True)):
             g = terms[i].J.T @ terms[i].F
             assert np.linalg.norm(a - b) <= 1e-6 * max(np.linalg.norm(g), 1.0), (p, i)
     print(f"max relative |Δτ| against the projector over 1,000 problems: {worst:.2e}")
@@ -136,12 +141,12 @@ def test_agrees_with_the_projector_on_rank_deficient_stacks(kind, dims):
         else:
             terms[1].J, terms[1].F = np.zeros((1, N)), np.zeros(1)
         ref = ProjectorSolver(dims).solve(terms, dyn)
-        sol = CascadeQPSolver(dims, wide_limits(ref.levels, dyn.h)).solve(terms, dyn)
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=wide_limits(ref.deltas, dyn.h))
         assert sol.ok, sol.message
-        assert sol.rank_dropped == ref.rank_dropped and sol.rank_dropped[2] == 1
+        assert dropped(sol) == dropped(ref) and sol.levels[2].rank_dropped == 1
         assert np.linalg.norm(sol.tau - ref.tau) <= 1e-6 * np.linalg.norm(ref.tau) + 1e-9
         g = terms[1].J.T @ terms[1].F  # nothing of it is left: its row is dependent, or zero
-        assert np.linalg.norm(sol.levels[1]) <= 1e-6 * np.linalg.norm(g) + 1e-12
+        assert np.linalg.norm(sol.deltas[1]) <= 1e-6 * np.linalg.norm(g) + 1e-12
 
 
 def test_feedforward_accelerations_enter_as_in_the_projector():
@@ -152,7 +157,7 @@ def test_feedforward_accelerations_enter_as_in_the_projector():
         for term in terms[:2]:
             term.acceleration = 300.0 * rng.standard_normal(term.F.size)  # [m/s²]
         ref = ProjectorSolver(dims).solve(terms, dyn)
-        sol = CascadeQPSolver(dims, wide_limits(ref.levels, dyn.h)).solve(terms, dyn)
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=wide_limits(ref.deltas, dyn.h))
         plain = ProjectorSolver(dims).solve([Term(t.J, t.F) for t in terms], dyn)
         assert np.linalg.norm(plain.tau - ref.tau) > 1e-3 * np.linalg.norm(ref.tau)
         assert sol.ok and np.linalg.norm(sol.tau - ref.tau) <= 1e-6 * np.linalg.norm(ref.tau)
@@ -160,7 +165,7 @@ def test_feedforward_accelerations_enter_as_in_the_projector():
 
 def test_without_limits_the_cascade_is_the_projector_and_sizes_itself_on_the_first_tick():
     rng = np.random.default_rng(102)
-    solver = CascadeQPSolver([3, 1, 7], None)
+    solver = CascadeQPSolver([3, 1, 7])
     assert solver.n is None
     for _ in range(20):
         terms, dyn = random_problem(rng, [3, 1, 7], force=300.0)
@@ -191,7 +196,7 @@ def binding_problems(seed: int, count: int):
 def test_binding_limits_are_met_and_the_hierarchy_stays_strict():
     worst_box = worst_trunc = worst_accel = 0.0
     for dims, terms, dyn, limits in binding_problems(200, 300):
-        sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
         assert np.all(np.isfinite(sol.tau))
         tau_c = sol.tau + dyn.h
         violation = max(np.max(tau_c - limits.upper), np.max(limits.lower - tau_c))
@@ -199,8 +204,8 @@ def test_binding_limits_are_met_and_the_hierarchy_stays_strict():
         worst_box = max(worst_box, violation)
         # a lower level never changes a higher one: the truncated stack gives the same levels
         for k in range(1, len(dims)):
-            short = CascadeQPSolver(dims[:k], limits).solve(terms[:k], dyn)
-            for a, b in zip(short.levels, sol.levels[:k], strict=True):
+            short = CascadeQPSolver(dims[:k]).solve(terms[:k], dyn, limits=limits)
+            for a, b in zip(short.deltas, sol.deltas[:k], strict=True):
                 diff = np.linalg.norm(a - b)
                 assert diff <= 1e-7 * max(np.linalg.norm(b), 1.0), (dims, k, diff)
                 worst_trunc = max(worst_trunc, diff)
@@ -210,8 +215,8 @@ def test_binding_limits_are_met_and_the_hierarchy_stays_strict():
             if A is None:
                 continue
             g = terms[i].J.T @ terms[i].F
-            rel = np.linalg.norm(A @ sol.levels[i]) / (
-                np.linalg.norm(A) * max(np.linalg.norm(g), np.linalg.norm(sol.levels[i]), 1.0)
+            rel = np.linalg.norm(A @ sol.deltas[i]) / (
+                np.linalg.norm(A) * max(np.linalg.norm(g), np.linalg.norm(sol.deltas[i]), 1.0)
             )
             assert rel <= 1e-8, (dims, i, rel)
             worst_accel = max(worst_accel, rel)
@@ -226,13 +231,13 @@ def test_the_projector_clipped_breaks_the_hierarchy_where_the_cascade_does_not()
     broken = 0
     for dims, terms, dyn, limits in binding_problems(201, 100):
         tip = terms[0].J @ dyn.M_inv  # (3, n): tip acceleration per unit torque
-        sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
-        lower = sol.tau - sol.levels[0]
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
+        lower = sol.tau - sol.deltas[0]
         scale = max(np.linalg.norm(t.J.T @ t.F) for t in terms)  # [N m]
         assert np.linalg.norm(tip @ lower) <= 1e-8 * np.linalg.norm(tip) * scale
         ref = ProjectorSolver(dims).solve(terms, dyn)
         clipped = np.clip(ref.tau + dyn.h, limits.lower, limits.upper) - dyn.h
-        top = CascadeQPSolver(dims[:1], limits).solve(terms[:1], dyn).tau
+        top = CascadeQPSolver(dims[:1]).solve(terms[:1], dyn, limits=limits).tau
         broken += np.linalg.norm(tip @ (clipped - top)) > 1e-3 * np.linalg.norm(tip @ top)
     assert broken >= 50
 
@@ -269,8 +274,8 @@ def compare_levels_with_daqp(sol, terms, dyn, limits):
         x0, _ = daqp_level(terms, dyn, i, lb0, ub0)
         active = np.any(np.isclose(x, lb, atol=1e-9) | np.isclose(x, ub, atol=1e-9))
         yield (
-            np.abs(x - sol.levels[i]).max() / scale,
-            np.abs(x0 - sol.levels[i]).max() / scale,
+            np.abs(x - sol.deltas[i]).max() / scale,
+            np.abs(x0 - sol.deltas[i]).max() / scale,
             active,
         )
 
@@ -288,8 +293,8 @@ def test_each_level_matches_an_independent_qp_solver(binding):
         terms, dyn = random_problem(rng, dims, force=30.0)
         ref = ProjectorSolver(dims).solve(terms, dyn)
         tau_c = ref.tau + dyn.h
-        limits = binding_limits(rng, tau_c) if binding else wide_limits(ref.levels, dyn.h)
-        sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
+        limits = binding_limits(rng, tau_c) if binding else wide_limits(ref.deltas, dyn.h)
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
         for err, err_brief, active in compare_levels_with_daqp(sol, terms, dyn, limits):
             # the KKT point (hqp.solvers.polish), not only ProxSuite's tolerance on the residuals
             assert err <= 1e-9, (p, dims, err)
@@ -309,11 +314,11 @@ def test_on_the_papers_robot(paper_scenario):
     joint task; each a jump for the warm start) each level matches daqp."""
     controller = hqp.build_controller(paper_scenario, solver="projector", backend="python")
     dims, limits = [task.dim for task in controller.tasks], controller.limits
-    cascade = CascadeQPSolver(dims, limits)  # the defaults, not the scenario's settings
+    cascade = CascadeQPSolver(dims)  # the defaults, not the scenario's settings
     q0, v0 = hqp.initial_state(paper_scenario)
     out = controller.compute(0.0, q0, v0)
     st = controller.state
-    sol = cascade.solve(out.terms, Dynamics(st.M, st.M_chol, st.M_inv, out.h))
+    sol = cascade.solve(out.terms, Dynamics(st.M, st.M_chol, st.M_inv, out.h), limits=limits)
     assert sol.ok, sol.message
     assert np.linalg.norm(sol.tau - out.tau) <= 1e-6 * np.linalg.norm(out.tau)
     robot = hqp.build_robot(paper_scenario.robot)
@@ -323,7 +328,7 @@ def test_on_the_papers_robot(paper_scenario):
         q, v = random_configuration(robot, rng), rng.normal(scale=0.5, size=N)
         out = controller.compute(rng.uniform(0, 6), q, v)
         dyn = Dynamics(st.M, st.M_chol, st.M_inv, out.h)
-        sol = cascade.solve(out.terms, dyn)
+        sol = cascade.solve(out.terms, dyn, limits=limits)
         saturated += "saturated" in sol.message
         for err, _, _ in compare_levels_with_daqp(sol, out.terms, dyn, limits):
             assert err <= 1e-9, err
@@ -340,7 +345,7 @@ def test_warm_started_levels_with_active_bounds_are_the_kkt_points(paper_scenari
     dims = [task.dim for task in controller.tasks]
     nominal = controller.limits
     limits = TorqueLimits(0.15 * nominal.lower, 0.15 * nominal.upper)
-    cascade = CascadeQPSolver(dims, limits)
+    cascade = CascadeQPSolver(dims)
     q0, _ = hqp.initial_state(paper_scenario)
     st = controller.state
     checked = active = 0
@@ -350,7 +355,7 @@ def test_warm_started_levels_with_active_bounds_are_the_kkt_points(paper_scenari
         v = 0.6 * np.cos(3.0 * t + np.arange(N))
         out = controller.compute(t, q, v)
         dyn = Dynamics(st.M, st.M_chol, st.M_inv, out.h)
-        sol = cascade.solve(out.terms, dyn)
+        sol = cascade.solve(out.terms, dyn, limits=limits)
         for err, _, bound in compare_levels_with_daqp(sol, out.terms, dyn, limits):
             assert err <= 1e-9, (k, err)
             checked, active = checked + 1, active + bound
@@ -369,32 +374,32 @@ def test_limits_below_the_gravity_torque_give_the_nearest_feasible_torque_and_sa
         h[1], h[3] = 60.0, -45.0  # shoulder and elbow hold more than their limits allow
         dyn = dynamics(dyn.M, h)
         limits = TorqueLimits(np.full(N, -20.0), np.full(N, 20.0))
-        sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
         tau_c = sol.tau + dyn.h
         assert np.all(np.isfinite(sol.tau))
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
         assert not sol.ok and sol.message.startswith("level 1 saturated")
-        assert sol.status[0] is LevelStatus.SATURATED and sol.solved
+        assert sol.statuses[0] is LevelStatus.SATURATED and sol.solved
         assert "ĥ alone is outside the limits at joints [2, 4]" in sol.message
         assert "not solved" not in sol.message
         # level 1: the box point nearest g_1 in the M⁻¹ metric
         g = terms[0].J.T @ terms[0].F
         lb, ub = limits.lower - h, limits.upper - h
         x = qpsolvers.solve_qp(dyn.M_inv, -dyn.M_inv @ g, lb=lb, ub=ub, solver="daqp")
-        assert np.abs(x - sol.levels[0]).max() <= 1e-6 * scale_of(g, lb, ub)
+        assert np.abs(x - sol.deltas[0]).max() <= 1e-6 * scale_of(g, lb, ub)
         for i in (1, 2):  # the lower levels are still strict
             A = level_constraints(terms, dyn, i)
-            assert np.linalg.norm(A @ sol.levels[i]) <= 1e-8 * np.linalg.norm(A) * scale_of(g)
+            assert np.linalg.norm(A @ sol.deltas[i]) <= 1e-8 * np.linalg.norm(A) * scale_of(g)
 
 
 def test_saturated_lower_levels_are_reported_but_ok():
     rng = np.random.default_rng(401)
     terms, dyn = random_problem(rng, [3, 1, 7])
     terms[2].F *= 1e3  # the joint task asks for far more than the limits allow
-    limits = wide_limits(ProjectorSolver([3, 1]).solve(terms[:2], dyn).levels, dyn.h)
-    sol = CascadeQPSolver([3, 1, 7], limits).solve(terms, dyn)
+    limits = wide_limits(ProjectorSolver([3, 1]).solve(terms[:2], dyn).deltas, dyn.h)
+    sol = CascadeQPSolver([3, 1, 7]).solve(terms, dyn, limits=limits)
     assert sol.ok and sol.message.startswith("level 3 saturated"), sol.message
-    assert sol.status == [LevelStatus.SOLVED, LevelStatus.SOLVED, LevelStatus.SATURATED]
+    assert sol.statuses == (LevelStatus.SOLVED, LevelStatus.SOLVED, LevelStatus.SATURATED)
 
 
 @pytest.mark.parametrize("limited", [True, False])
@@ -407,36 +412,36 @@ def test_zero_rows_and_zero_levels_are_finite_and_agree(limited):
             terms[zero].J[:] = 0.0
             terms[zero].F[:] = 0.0
         ref = ProjectorSolver(dims).solve(terms, dyn)
-        limits = wide_limits(ref.levels, dyn.h) if limited else None
-        sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
+        limits = wide_limits(ref.deltas, dyn.h) if limited else None
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
         assert sol.ok, sol.message
-        assert np.all(np.isfinite(sol.tau)) and sol.rank_dropped == ref.rank_dropped
+        assert np.all(np.isfinite(sol.tau)) and dropped(sol) == dropped(ref)
         assert np.linalg.norm(sol.tau - ref.tau) <= 1e-6 * np.linalg.norm(ref.tau) + 1e-9
         if zero is not None:
-            assert np.abs(sol.levels[zero]).max() <= 1e-9
+            assert np.abs(sol.deltas[zero]).max() <= 1e-9
         if dims[0] == N:  # J_1 = I takes every direction: nothing left below
-            assert np.abs(sol.levels[1]).max() <= 1e-9 and np.abs(sol.levels[2]).max() <= 1e-9
+            assert np.abs(sol.deltas[1]).max() <= 1e-9 and np.abs(sol.deltas[2]).max() <= 1e-9
 
 
 @pytest.mark.parametrize("level", [0, 1])
 @pytest.mark.parametrize("what", ["J", "F"])
 def test_non_finite_input_falls_back_safely(what, level):
     for dims, terms, dyn, limits in binding_problems(403, 12):
-        good = CascadeQPSolver(dims, limits).solve(terms, dyn)
+        good = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
         bad = getattr(terms[level], what)
         bad[0] = np.inf if what == "J" else np.nan
-        sol = CascadeQPSolver(dims, limits).solve(terms, dyn)
+        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
         assert not sol.ok and f"level {level + 1} not solved: non-finite" in sol.message
-        assert sol.status[level] is LevelStatus.INVALID_INPUT and not sol.solved
-        assert all(s is LevelStatus.SKIPPED for s in sol.status[level + 1 :])
-        assert all(not s.failed for s in sol.status[:level])
-        assert np.all(np.isfinite(sol.tau)) and len(sol.rank_dropped) == len(dims)
-        for a, b in zip(sol.levels[:level], good.levels[:level], strict=True):
+        assert sol.statuses[level] is LevelStatus.INVALID_INPUT and not sol.solved
+        assert all(s is LevelStatus.SKIPPED for s in sol.statuses[level + 1 :])
+        assert all(not s.failed for s in sol.statuses[:level])
+        assert np.all(np.isfinite(sol.tau)) and len(sol.levels) == len(dims)
+        for a, b in zip(sol.deltas[:level], good.deltas[:level], strict=True):
             np.testing.assert_array_equal(a, b)  # the levels above are kept
         lb0, ub0 = limits.lower - dyn.h, limits.upper - dyn.h
         fallback = np.clip(0.0, lb0, ub0) if level == 0 else np.zeros(N)
-        np.testing.assert_allclose(sol.levels[level], fallback, atol=1e-9)
-        for delta in sol.levels[level + 1 :]:
+        np.testing.assert_allclose(sol.deltas[level], fallback, atol=1e-9)
+        for delta in sol.deltas[level + 1 :]:
             assert np.abs(delta).max() <= 1e-9  # δ = 0 below: the box holds 0 there
         tau_c = sol.tau + dyn.h
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
@@ -446,9 +451,9 @@ def test_non_finite_dynamics_give_zero_torque_and_say_so():
     terms, dyn = random_problem(np.random.default_rng(404), [3, 1, 7])
     M_inv = dyn.M_inv.copy()
     M_inv[2, 2] = np.nan
-    sol = CascadeQPSolver([3, 1, 7], None).solve(terms, Dynamics(dyn.M, dyn.M_chol, M_inv, dyn.h))
+    sol = CascadeQPSolver([3, 1, 7]).solve(terms, Dynamics(dyn.M, dyn.M_chol, M_inv, dyn.h))
     assert not sol.ok and "non-finite dynamics" in sol.message
-    assert sol.status == [LevelStatus.INVALID_INPUT, LevelStatus.SKIPPED, LevelStatus.SKIPPED]
+    assert sol.statuses == (LevelStatus.INVALID_INPUT, LevelStatus.SKIPPED, LevelStatus.SKIPPED)
     np.testing.assert_array_equal(sol.tau, 0.0)
 
 
@@ -457,10 +462,10 @@ def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within
 ):
     # ProxSuite alone (no active-set solve first), one iteration, and no polish to certify its
     # answer or rescue it
-    monkeypatch.setattr("hqp.solvers.cascade.polish", lambda arrays, rank, x: None)
+    monkeypatch.setattr("hqp.solvers.engine.polish", lambda qp, rank, x: None)
     failures = 0
     for dims, terms, dyn, limits in binding_problems(405, 60):
-        sol = CascadeQPSolver(dims, limits, max_iter=1, active_set=False).solve(terms, dyn)
+        sol = CascadeQPSolver(dims, max_iter=1, active_set=False).solve(terms, dyn, limits=limits)
         assert np.all(np.isfinite(sol.tau))
         tau_c = sol.tau + dyn.h
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
@@ -470,28 +475,28 @@ def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within
         failures += 1
         assert not sol.ok and "ProxSuite PROXQP_MAX_ITER_REACHED" in sol.message
         first = unsolved_from(sol)
-        assert sol.status[first] is LevelStatus.NOT_CONVERGED
-        assert sol.iterations[first] > 0 and sol.primal_residuals[first] > 0.0
-        assert all(s is LevelStatus.SKIPPED for s in sol.status[first + 1 :])
+        assert sol.statuses[first] is LevelStatus.NOT_CONVERGED
+        assert sol.iterations[first] > 0 and sol.levels[first].primal_residual > 0.0
+        assert all(s is LevelStatus.SKIPPED for s in sol.statuses[first + 1 :])
         lb0 = limits.lower - dyn.h
         fallback = np.clip(0.0, lb0, limits.upper - dyn.h) if first == 0 else np.zeros(N)
-        np.testing.assert_allclose(sol.levels[first], fallback, atol=1e-9)
-        for delta in sol.levels[first + 1 :]:
+        np.testing.assert_allclose(sol.deltas[first], fallback, atol=1e-9)
+        for delta in sol.deltas[first + 1 :]:
             assert np.abs(delta).max() <= 1e-9
     assert failures >= 10
 
 
 def test_rejects_bad_sizes():
     with pytest.raises(ValueError):
-        CascadeQPSolver([], None)
+        CascadeQPSolver([])
     with pytest.raises(ValueError):
-        CascadeQPSolver([3, 0], None)
+        CascadeQPSolver([3, 0])
     limits = TorqueLimits(-np.ones(N), np.ones(N))
-    solver = CascadeQPSolver([3], limits)
+    solver = CascadeQPSolver([3])
     terms, dyn = random_problem(np.random.default_rng(406), [3])
     small = Dynamics(dyn.M[:6, :6], dyn.M_chol[:6, :6], dyn.M_inv[:6, :6], dyn.h[:6])
     with pytest.raises(ValueError, match="n = 7"):
-        solver.solve([Term(terms[0].J[:, :6], terms[0].F)], small)
+        solver.solve([Term(terms[0].J[:, :6], terms[0].F)], small, limits=limits)
 
 
 # 5. Warm start ------------------------------------------------------------------------------
@@ -531,11 +536,11 @@ def test_warm_start_is_used_on_a_slowly_varying_sequence():
     ticks, limits = varying_sequence(rng, dims, 300, speed=1.0, bind=0.7)
     # (ProxSuite alone: with the active-set method first, ProxSuite only finishes what that
     # cannot decide, and cold)
-    warm_solver = CascadeQPSolver(dims, limits, active_set=False)
+    warm_solver = CascadeQPSolver(dims, active_set=False)
     warm, cold, bound = [], [], 0
     for k, (terms, dyn) in enumerate(ticks):
-        sol = warm_solver.solve(terms, dyn)
-        fresh = CascadeQPSolver(dims, limits, active_set=False).solve(terms, dyn)  # a new one
+        sol = warm_solver.solve(terms, dyn, limits=limits)
+        fresh = CascadeQPSolver(dims, active_set=False).solve(terms, dyn, limits=limits)  # new
         assert "not solved" not in sol.message, sol.message
         assert np.linalg.norm(sol.tau - fresh.tau) <= 1e-6 * max(np.linalg.norm(fresh.tau), 1)
         bound += "saturated" in sol.message
@@ -563,9 +568,9 @@ def test_fast_varying_binding_sequences_rarely_leave_a_level_unsolved():
     for dims in ([3, 2, 7], [3, 1, 3, 7]):
         for bind in (0.3, 0.6, 0.9, 1.2):
             ticks, limits = varying_sequence(rng, dims, 300, speed=300.0, bind=bind)
-            solver = CascadeQPSolver(dims, limits)
+            solver = CascadeQPSolver(dims)
             for terms, dyn in ticks:
-                sol = solver.solve(terms, dyn)
+                sol = solver.solve(terms, dyn, limits=limits)
                 tau_c = sol.tau + dyn.h
                 assert np.all(tau_c <= limits.upper + 1e-9)
                 assert np.all(tau_c >= limits.lower - 1e-9)
@@ -580,14 +585,14 @@ def test_warm_start_recovers_from_a_jump():
     rng = np.random.default_rng(502)
     dims = [3, 1, 7]
     ticks, limits = varying_sequence(rng, dims, 50, speed=1.0, bind=0.7)
-    solver = CascadeQPSolver(dims, limits)
+    solver = CascadeQPSolver(dims)
     for terms, dyn in ticks:
-        solver.solve(terms, dyn)
+        solver.solve(terms, dyn, limits=limits)
     agreed = 0
     for _ in range(20):
         terms, dyn = random_problem(rng, dims, force=30.0)
-        sol = solver.solve(terms, dyn)
-        fresh = CascadeQPSolver(dims, limits).solve(terms, dyn)
+        sol = solver.solve(terms, dyn, limits=limits)
+        fresh = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
         tau_c = sol.tau + dyn.h
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
         if sol.solved and fresh.solved:
@@ -605,7 +610,7 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
     active-set method, which comes first otherwise, proves such rows infeasible itself.)"""
     from pathlib import Path
 
-    import hqp.solvers.cascade as cascade
+    import hqp.solvers.infeasibility as infeasibility
 
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "bench"))
     from worst_case import states  # (bench/worst_case.py's random states)
@@ -625,12 +630,12 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
         ]
 
     checked = run()
-    monkeypatch.setattr(cascade, "FIRST_CHUNKS", 10**6)
+    monkeypatch.setattr(infeasibility, "FIRST_CHUNKS", 10**6)
     exhaustive = run()
     widened = 0
     for a, b in zip(checked, exhaustive, strict=True):
         assert np.abs(a.tau_c - b.tau_c).max() <= 1e-12 * np.abs(b.tau_c).max()
-        assert a.solution.status == b.solution.status
+        assert a.solution.statuses == b.solution.statuses
         assert a.solution.solved and a.solution.message == b.solution.message
         if "widened" in b.solution.message:
             widened += 1

@@ -121,6 +121,11 @@ VARIANTS = {
 }  # fmt: skip
 
 
+def dropped(solution) -> list[int]:
+    """Each level's count of dependent rows dropped above it."""
+    return [level.rank_dropped for level in solution.levels]
+
+
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b), initial=0.0) / max(1.0, np.max(np.abs(a), initial=0.0)))
 
@@ -176,7 +181,7 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
         pairs = [(a.tau_c, b.tau_c), (a.tau, b.tau), (a.h, b.h)]
         # each level's torque N_i g_i relative to its own g_i = J_iᵀ F_i: where the levels above
         # leave a level (almost) no freedom, N_i g_i is a small difference of large numbers
-        for term, x, y in zip(a.terms, a.solution.levels, b.solution.levels, strict=True):
+        for term, x, y in zip(a.terms, a.solution.deltas, b.solution.deltas, strict=True):
             scale = max(1.0, float(np.max(np.abs(term.J.T @ term.F))))
             pairs.append((x / scale, y / scale))
         for ta, tb in zip(a.terms, b.terms, strict=True):
@@ -189,7 +194,7 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
             assert compiled.compiled is not None
             pairs.append((python.external.estimate, compiled.compiled.estimate))
         worst = max(worst, *(_relative(x, y) for x, y in pairs))
-        assert a.solution.rank_dropped == b.solution.rank_dropped
+        assert dropped(a.solution) == dropped(b.solution)
         assert a.clipped == b.clipped
         clipped += a.clipped
     assert worst <= TOLERANCE, worst
@@ -241,17 +246,17 @@ def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
         a = python.compute(float(t), q, qdot, tau_ext, reported_torque(python))
         b = compiled.compute(float(t), q, qdot, tau_ext, reported_torque(compiled))
         if not (a.solution.solved and b.solution.solved):
-            differing += a.solution.status != b.solution.status
+            differing += a.solution.statuses != b.solution.statuses
             continue
         compared += 1
-        saturated += any(s is not LevelStatus.SOLVED for s in a.solution.status)
+        saturated += any(s is not LevelStatus.SOLVED for s in a.solution.statuses)
         pairs = [(a.tau_c, b.tau_c), (a.tau, b.tau), (a.h, b.h)]
         # each level's torque relative to the tick's, where no inequality level is above it:
         # an inequality level's QP is flat in δ (its regularisation is 1e-6), so where its rows
         # bind, the split of τ between it and the levels below is determined to ~1e-6 N m only
         # (measured), while τ is exact
         whole = max(1.0, float(np.max(np.abs(a.tau))))
-        for term, x, y in zip(a.terms, a.solution.levels, b.solution.levels, strict=True):
+        for term, x, y in zip(a.terms, a.solution.deltas, b.solution.deltas, strict=True):
             if term.bound is not None:
                 break
             pairs.append((x / whole, y / whole))
@@ -261,8 +266,8 @@ def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
                 pairs += [(ta.bound.J, tb.bound.J), (ta.bound.lower, tb.bound.lower)]
         here = max(_relative(x, y) for x, y in pairs)
         worst, beyond = max(worst, here), beyond + (here > TOLERANCE)
-        assert a.solution.status == b.solution.status
-        assert a.solution.rank_dropped == b.solution.rank_dropped
+        assert a.solution.statuses == b.solution.statuses
+        assert dropped(a.solution) == dropped(b.solution)
         assert a.solution.message.split(" after ")[0] == b.solution.message.split(" after ")[0]
     # (at a degenerate vertex below binding limits a level's exact solution can be 1e4 times as
     # sensitive to the levels above as their rounding: one state of joint_limits_binding_torque_

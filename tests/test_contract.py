@@ -17,10 +17,12 @@ from conftest import CONFIGS, ROOT, random_configuration, reported_torque
 import hqp
 import hqp.core.linalg
 import hqp.model.state
+from hqp.config.build import solver_from_config
 from hqp.core.contract import LevelStatus, TorqueLimits
 from hqp.core.errors import ControllerError, SolverError, StateError
 from hqp.sim.run import simulate
 from hqp.solvers.cascade import CascadeQPSolver
+from hqp.solvers.projector import ProjectorOptions
 from hqp.solvers.registry import SOLVERS, build_solver
 from hqp.tasks import TASK_TYPES, JointCompliance
 from hqp.tasks.base import Target, Task, TaskConfig
@@ -277,7 +279,7 @@ def test_a_task_is_its_kinematics_and_target_the_base_owns_the_law(paper_robot):
         terms = [term, posture.compute(state, 0.0)]
         dyn = hqp.core.contract.Dynamics(state.M, state.M_chol, state.M_inv, state.h)
         limits = TorqueLimits(-1e4 * np.ones(7), 1e4 * np.ones(7))
-        taus = [SolverCls([1, 7], limits).solve(terms, dyn).tau for SolverCls in _solver_classes()]
+        taus = [cls([1, 7]).solve(terms, dyn, limits=limits).tau for cls in _solver_classes()]
         np.testing.assert_allclose(taus[0], taus[1], rtol=1e-8, atol=1e-9)
 
 
@@ -295,19 +297,18 @@ def test_every_registered_task_declares_its_schema_and_checks():
 
 def test_solver_registry_and_factory(paper_scenario):
     cc = paper_scenario.controller
-    limits = TorqueLimits(-np.ones(7), np.ones(7))
     for name in SOLVERS:
-        solver = build_solver(name, [3, 1, 7], limits, cc)
+        solver = solver_from_config(name, [3, 1, 7], cc)
         assert solver.name == name and solver.rank_tol == cc.rank_tolerance
     with pytest.raises(SolverError, match="unknown solver 'qp'; available: projector, cascade_qp"):
-        build_solver("qp", [3], limits, cc)
+        build_solver("qp", [3], ProjectorOptions())
 
 
 def test_projector_reports_every_level_solved(paper_scenario):
     controller = hqp.build_controller(paper_scenario, backend="python")
     out = controller.compute(0.0, *hqp.initial_state(paper_scenario))
-    assert out.solution.status == [LevelStatus.SOLVED] * 3 and out.solution.ok
-    assert out.solution.iterations == [0, 0, 0]
+    assert out.solution.statuses == (LevelStatus.SOLVED,) * 3 and out.solution.ok
+    assert out.solution.iterations == (0, 0, 0)
 
 
 def test_the_run_log_reads_each_tasks_reference_value_and_error(paper_scenario):
@@ -360,11 +361,11 @@ def test_bad_limits_and_sizes_are_solver_errors():
     with pytest.raises(SolverError, match="lower < upper"):
         TorqueLimits(np.ones(7), np.ones(7))
     with pytest.raises(SolverError, match="non-empty list"):
-        CascadeQPSolver([], None)
+        CascadeQPSolver([])
 
 
 def test_controller_reset_forgets_the_warm_starts(paper_scenario):
     controller = hqp.build_controller(paper_scenario, "cascade_qp", backend="python")
-    controller.solver._warm = [True] * 3
+    controller.solver.engine._warm = [True] * 3
     controller.reset()
-    assert controller.solver._warm == [False] * 3
+    assert controller.solver.engine._warm == [False] * 3

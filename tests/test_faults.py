@@ -223,7 +223,7 @@ def test_singular_configurations_give_finite_torques_within_limits(case, base, s
         assert np.all(np.isfinite(out.tau_c)) and np.all(np.isfinite(out.tau))
         assert np.all(out.tau_c >= c.limits.lower) and np.all(out.tau_c <= c.limits.upper)
         M_inv = c.state.M_inv
-        for i, delta in enumerate(out.solution.levels):  # the hierarchy holds there too
+        for i, delta in enumerate(out.solution.deltas):  # the hierarchy holds there too
             for higher in out.terms[:i]:
                 accel = higher.J @ M_inv @ delta
                 scale = 1.0 + np.linalg.norm(higher.J @ M_inv) * np.linalg.norm(delta)
@@ -264,10 +264,10 @@ def no_polish(monkeypatch):
     without the dual active-set method, which would solve them first."""
     from hqp.solvers.active_set import FAILED, Result
 
-    monkeypatch.setattr("hqp.solvers.cascade.polish", lambda arrays, rank, x: None)
+    monkeypatch.setattr("hqp.solvers.engine.polish", lambda qp, rank, x: None)
     none = np.zeros(0, dtype=int)
     monkeypatch.setattr(
-        "hqp.solvers.cascade.dual_active_set",
+        "hqp.solvers.engine.dual_active_set",
         lambda *args, **kwargs: Result(FAILED, None, 0, none, none),
     )
 
@@ -298,7 +298,7 @@ def test_a_failed_level_qp_is_reported_with_its_status(starved_cascade, no_polis
             failures += 1
             assert "not solved: ProxSuite PROXQP_MAX_ITER_REACHED" in out.solution.message
             failed = int(re.search(r"level (\d+) not solved", out.solution.message)[1])
-            for delta in out.solution.levels[failed:]:  # the levels below add nothing
+            for delta in out.solution.deltas[failed:]:  # the levels below add nothing
                 assert np.abs(delta).max() <= 1e-9
     assert failures >= 8  # one iteration is not enough: reported, not hidden
 

@@ -113,16 +113,16 @@ def test_an_inequality_level_keeps_its_rows_and_disturbs_no_higher_level():
     for _ in range(100):
         dyn = _problem(rng)
         terms = _stack(rng, dyn)
-        sol = CascadeQPSolver([2, 1, 3, 7], None).solve(terms, dyn)
+        sol = CascadeQPSolver([2, 1, 3, 7]).solve(terms, dyn)
         assert sol.solved, sol.message
         J_top, bound = terms[0].J, terms[1].bound
         for i in (1, 2, 3):  # no level below the top accelerates it
-            top = J_top @ dyn.M_inv @ sol.levels[i]
-            assert np.linalg.norm(top) <= 1e-7 * max(1.0, np.linalg.norm(dyn.M_inv @ sol.levels[i]))
+            top = J_top @ dyn.M_inv @ sol.deltas[i]
+            assert np.linalg.norm(top) <= 1e-7 * max(1.0, np.linalg.norm(dyn.M_inv @ sol.deltas[i]))
         # the fixture's rows hold for the whole torque (no slack needed: nothing else binds)
         achieved = bound.J @ dyn.M_inv @ sol.tau
         assert achieved[0] >= bound.lower[0] - 1e-6 * max(1.0, abs(bound.lower[0]))
-        assert sol.status[1] is LevelStatus.SOLVED
+        assert sol.statuses[1] is LevelStatus.SOLVED
 
 
 def test_lower_levels_never_increase_a_fixtures_violation():
@@ -136,17 +136,17 @@ def test_lower_levels_never_increase_a_fixtures_violation():
         dyn = _problem(rng)
         terms = _stack(rng, dyn, lower_shift=200.0)
         box = TorqueLimits(dyn.h - 15.0, dyn.h + 15.0)
-        sol = CascadeQPSolver([2, 1, 3, 7], box).solve(terms, dyn)
+        sol = CascadeQPSolver([2, 1, 3, 7]).solve(terms, dyn, limits=box)
         unsolved += not sol.solved
-        assert all(not s.failed for s in sol.status[:3]), sol.message
+        assert all(not s.failed for s in sol.statuses[:3]), sol.message
         bound = terms[1].bound
-        after_level = bound.J @ dyn.M_inv @ (sol.levels[0] + sol.levels[1])
+        after_level = bound.J @ dyn.M_inv @ (sol.deltas[0] + sol.deltas[1])
         final = bound.J @ dyn.M_inv @ sol.tau
         scale = max(1.0, abs(bound.lower[0]))
         assert final[0] >= after_level[0] - 1e-6 * scale  # the violation does not grow
         if after_level[0] < bound.lower[0] - 1e-6 * scale:
             seen += 1
-            assert sol.status[1] is LevelStatus.SATURATED
+            assert sol.statuses[1] is LevelStatus.SATURATED
     assert seen > 20 and unsolved <= 5
 
 
@@ -157,10 +157,10 @@ def test_an_inactive_fixture_changes_nothing():
     for _ in range(30):
         dyn = _problem(rng)
         terms = _stack(rng, dyn, lower_shift=-1e6)  # a bound far below what happens
-        sol = CascadeQPSolver([2, 1, 3, 7], None).solve(terms, dyn)
+        sol = CascadeQPSolver([2, 1, 3, 7]).solve(terms, dyn)
         without = [terms[0], terms[2], terms[3]]
         ref = ProjectorSolver([2, 3, 7]).solve(without, dyn)
-        np.testing.assert_allclose(sol.levels[1], 0.0, atol=1e-12)
+        np.testing.assert_allclose(sol.deltas[1], 0.0, atol=1e-12)
         np.testing.assert_allclose(sol.tau, ref.tau, rtol=1e-10, atol=1e-10)
 
 

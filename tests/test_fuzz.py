@@ -436,7 +436,7 @@ def run(controllers: dict[str, hqp.Controller], program: list[tuple], reset: boo
             diverged = False
         elif op[0] == "compute" and not diverged:
             if comparable(a) and comparable(b):
-                assert a.solution.status == b.solution.status, where
+                assert a.solution.statuses == b.solution.statuses, where
                 assert _relative(a.tau_c, b.tau_c) <= TOLERANCE, (where, a.tau_c, b.tau_c)
             else:  # (the next ticks' observer and warm starts differ with this τ_c)
                 diverged = True

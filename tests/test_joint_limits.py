@@ -130,7 +130,7 @@ def test_the_cascade_never_commands_an_acceleration_that_leaves_the_range(latera
     rng = np.random.default_rng(3)
     for _ in range(150):
         q, qdot, terms, dyn, box = _random_arm_problem(rng, robot, limits)
-        sol = CascadeQPSolver([3, 2, 7], box, task_weight=objective).solve(terms, dyn)
+        sol = CascadeQPSolver([3, 2, 7], task_weight=objective).solve(terms, dyn, limits=box)
         assert sol.solved, sol.message
         qdd = dyn.M_inv @ sol.tau + dyn.acceleration_bounds.drift
         b = dyn.acceleration_bounds
@@ -154,11 +154,11 @@ def test_lower_levels_keep_the_hierarchy_and_the_joint_rows(lateral):
     rng = np.random.default_rng(4)
     for _ in range(60):
         _, _, terms, dyn, box = _random_arm_problem(rng, robot, limits)
-        sol = CascadeQPSolver([3, 2, 7], box).solve(terms, dyn)
+        sol = CascadeQPSolver([3, 2, 7]).solve(terms, dyn, limits=box)
         for i in (1, 2):
             J_above = np.vstack([t.J for t in terms[:i]])
-            a = J_above @ dyn.M_inv @ sol.levels[i]
-            assert np.linalg.norm(a) <= 1e-6 * max(1.0, np.linalg.norm(dyn.M_inv @ sol.levels[i]))
+            a = J_above @ dyn.M_inv @ sol.deltas[i]
+            assert np.linalg.norm(a) <= 1e-6 * max(1.0, np.linalg.norm(dyn.M_inv @ sol.deltas[i]))
 
 
 def test_without_active_bounds_the_cascade_is_the_projector(lateral):
@@ -170,8 +170,8 @@ def test_without_active_bounds_the_cascade_is_the_projector(lateral):
         dyn = Dynamics(dyn.M, dyn.M_chol, dyn.M_inv, dyn.h, wide)
         ref = ProjectorSolver([3, 2, 7]).solve(terms, dyn)
         for weight in (None, 1e-3):
-            sol = CascadeQPSolver([3, 2, 7], box, task_weight=weight).solve(terms, dyn)
-            assert sol.status == [LevelStatus.SOLVED] * 3
+            sol = CascadeQPSolver([3, 2, 7], task_weight=weight).solve(terms, dyn, limits=box)
+            assert sol.statuses == (LevelStatus.SOLVED,) * 3
             np.testing.assert_allclose(sol.tau, ref.tau, rtol=1e-10, atol=1e-10)
 
 
@@ -184,10 +184,10 @@ def test_the_torque_box_wins_over_the_joint_rows(lateral):
     far = AccelerationBounds(b.lower + 500.0, b.upper + 600.0, b.drift)  # 500 rad/s² and up
     dyn = Dynamics(dyn.M, dyn.M_chol, dyn.M_inv, dyn.h, far)
     box = TorqueLimits(np.full(7, -5.0), np.full(7, 5.0))
-    sol = CascadeQPSolver([3, 2, 7], box).solve(terms, dyn)
+    sol = CascadeQPSolver([3, 2, 7]).solve(terms, dyn, limits=box)
     tau_c = sol.tau + dyn.h
     assert np.all(tau_c >= -5.0 - 1e-9) and np.all(tau_c <= 5.0 + 1e-9)
-    assert sol.status[0] is LevelStatus.SATURATED
+    assert sol.statuses[0] is LevelStatus.SATURATED
     assert "torque limits and the joint limits are incompatible" in sol.message
 
 
@@ -208,9 +208,9 @@ def test_the_task_objective_misses_the_task_acceleration_least(lateral):
             return float(e @ Lambda @ e), float(d @ M_inv @ d)
 
         weight = 1e-4
-        torque = costs(CascadeQPSolver([3, 2, 7], box).solve(terms, dyn).levels[0])
-        solver = CascadeQPSolver([3, 2, 7], box, task_weight=weight)
-        task = costs(solver.solve(terms, dyn).levels[0])
+        torque = costs(CascadeQPSolver([3, 2, 7]).solve(terms, dyn, limits=box).deltas[0])
+        solver = CascadeQPSolver([3, 2, 7], task_weight=weight)
+        task = costs(solver.solve(terms, dyn, limits=box).deltas[0])
         # the task objective's optimum: primary + μ·regulariser no larger than the other's
         bound = torque[0] + weight * torque[1]
         assert task[0] + weight * task[1] <= bound * (1 + 1e-6) + 1e-9

@@ -18,7 +18,7 @@ import pytest
 from conftest import CONFIGS
 
 import hqp
-from hqp.core.contract import LevelStatus, Solution
+from hqp.core.contract import LevelRecord, Solution
 from hqp.runtime.compiled import load_core
 from hqp.runtime.controller import ControlOutput
 from hqp.sim.mujoco_plant import Plant
@@ -239,7 +239,7 @@ def test_a_log_of_terms_that_are_views_of_one_buffer_is_the_log_of_their_copies(
         k += 4 * m
     fast, slow = (RunLog(ticks, n, tasks, None) for _ in "ab")
     rng = np.random.default_rng(2)
-    solution = Solution(np.zeros(n), status=[LevelStatus.SOLVED] * 3, iterations=[0] * 3)
+    solution = Solution(np.zeros(n), tuple(LevelRecord(np.zeros(n)) for _ in range(3)))
     for k in range(ticks - 5):  # (not every tick: the rest stays as preallocated)
         buffer[:] = rng.normal(size=buffer.size)
         out = ControlOutput(

@@ -8,6 +8,7 @@ import numpy as np
 import qpsolvers
 from proxsuite import proxqp
 
+from hqp.core.contract import LevelQP
 from hqp.solvers.levels import INFINITY
 from hqp.solvers.polish import polish
 
@@ -56,7 +57,7 @@ def test_the_polished_point_is_the_optimum_from_a_loose_proxsuite_answer():
         arrays = random_qp(rng)
         x, _ = proxsuite_solution(arrays, eps=1e-5)  # a loose answer, as a warm start gives
         reference = daqp_solution(arrays)
-        exact = polish(arrays, rank=2, x=x)
+        exact = polish(LevelQP(*arrays), rank=2, x=x)
         if exact is None:
             continue
         settled += 1
@@ -75,7 +76,7 @@ def test_the_polished_point_meets_the_kkt_conditions():
         arrays = random_qp(rng)
         P, c, A, b, C, l, u, lb, ub = arrays
         x, _ = proxsuite_solution(arrays, eps=1e-6)
-        exact = polish(arrays, rank=2, x=x)
+        exact = polish(LevelQP(*arrays), rank=2, x=x)
         if exact is None:
             continue
         assert np.abs(A @ exact - b).max() <= 1e-10
@@ -108,6 +109,6 @@ def test_an_answer_without_active_bounds_stays_as_the_unconstrained_optimum():
     P, c, A, b, C, l, u, lb, ub = random_qp(rng)
     far = (P, 1e-3 * c, A, b, C, l - 1e3, u + 1e3, lb - 1e3, ub + 1e3)
     x, _ = proxsuite_solution(far, eps=1e-6)
-    exact = polish(far, rank=2, x=x)
+    exact = polish(LevelQP(*far), rank=2, x=x)
     assert exact is not None
     np.testing.assert_allclose(exact, daqp_solution(far), atol=1e-12)

@@ -8,8 +8,26 @@ from conftest import random_configuration
 
 import hqp
 from hqp.core.contract import Dynamics
-from hqp.core.linalg import nullspace_projector, row_basis
+from hqp.core.linalg import DEFAULT_RANK_TOL, row_basis
 from hqp.solvers.projector import ProjectorSolver
+
+
+def nullspace_projector(
+    J_A: np.ndarray, M: np.ndarray, rank_tol: float = DEFAULT_RANK_TOL
+) -> np.ndarray:
+    """Dynamically consistent null-space projector of eq. (4), ``N = I − J_Aᵀ Λ_A J_A M⁻¹``.
+
+    ``Λ_A = (J_A M⁻¹ J_Aᵀ)⁻¹`` is replaced by the truncated inverse of ``hqp.core.linalg``,
+    so N is defined for rank-deficient ``J_A`` too. N maps joint torques to torques that
+    produce no acceleration of the tasks in ``J_A``: ``J_A M⁻¹ N = 0``.
+    """
+    n = M.shape[0]
+    L = np.linalg.cholesky(M)
+    basis = row_basis(J_A, L, rank_tol)
+    if basis.rank == 0:
+        return np.eye(n)
+    M_inv_Bt = np.linalg.solve(M, basis.B.T)  # (n, k)
+    return np.eye(n) - basis.B.T @ ((M_inv_Bt / basis.sigma**2).T)
 
 
 def dynamics_of(state) -> Dynamics:
@@ -43,7 +61,7 @@ def test_eq4_projector_annihilates_higher_task_accelerations(paper_scenario):
 def test_lower_levels_cause_no_acceleration_of_higher_tasks(paper_scenario):
     for controller, out in random_paper_ticks(paper_scenario, 50, seed=11):
         M_inv = controller.state.M_inv
-        for i, delta in enumerate(out.solution.levels):
+        for i, delta in enumerate(out.solution.deltas):
             for higher in out.terms[:i]:
                 accel = higher.J @ M_inv @ delta
                 assert np.linalg.norm(accel) <= 1e-9 * (
@@ -115,11 +133,11 @@ def test_finite_torques_at_singular_configurations(paper_scenario, q_deg):
     assert np.all(np.isfinite(out.tau_c))
     st = controller.state
     tip = out.terms[0].J
-    for delta in out.solution.levels[1:]:  # still strict at the singularity
+    for delta in out.solution.deltas[1:]:  # still strict at the singularity
         assert np.linalg.norm(tip @ st.M_inv @ delta) <= 1e-8 * (1 + np.linalg.norm(delta))
     if not any(q_deg):  # stretched arm, all axes in one plane: the tip moves along x only
         assert np.linalg.matrix_rank(tip, tol=1e-9) == 1
-        assert out.solution.rank_dropped[1] == 2
+        assert out.solution.levels[1].rank_dropped == 2
 
 
 def test_rank_deficient_stacks_stay_finite_and_strict():
@@ -140,12 +158,13 @@ def test_rank_deficient_stacks_stay_finite_and_strict():
     sol = ProjectorSolver([3, 3, 1, 1, 7]).solve(terms, dyn)
     assert np.all(np.isfinite(sol.tau))
     np.testing.assert_allclose(
-        sol.levels[1], 0.0, atol=1e-9
+        sol.deltas[1], 0.0, atol=1e-9
     )  # fully dependent: contributes nothing
-    np.testing.assert_allclose(sol.levels[2], 0.0, atol=1e-9)
-    np.testing.assert_allclose(sol.levels[3], 0.0, atol=1e-12)  # zero row: J^T F = 0
-    assert sol.rank_dropped[2] == 3 and sol.rank_dropped[4] == 5  # 8 rows above, rank 3
-    np.testing.assert_allclose(J1 @ dyn.M_inv @ sol.levels[4], 0.0, atol=1e-9)
+    np.testing.assert_allclose(sol.deltas[2], 0.0, atol=1e-9)
+    np.testing.assert_allclose(sol.deltas[3], 0.0, atol=1e-12)  # zero row: J^T F = 0
+    # 8 rows above, rank 3
+    assert sol.levels[2].rank_dropped == 3 and sol.levels[4].rank_dropped == 5
+    np.testing.assert_allclose(J1 @ dyn.M_inv @ sol.deltas[4], 0.0, atol=1e-9)
 
 
 def test_row_basis_is_whitened_orthogonal():

@@ -15,10 +15,10 @@ import yaml
 from conftest import CONFIGS, reported_torque
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_projector import nullspace_projector
 
 import hqp
 from hqp.core.linalg import DEFAULT_RANK_TOL as RANK_TOL
-from hqp.core.linalg import nullspace_projector
 
 PAPER = yaml.safe_load((CONFIGS / "paper.yaml").read_text())
 IMPROVED = yaml.safe_load((CONFIGS / "paper_improved.yaml").read_text())
@@ -119,7 +119,7 @@ def assert_strict_hierarchy(out, state, tol: float = 1e-8, floor: float = 0.0) -
     equalities to its tolerance only, and clipping its answer into the box moves δ by up to
     that much again: ``floor`` [m/s² or rad/s²] absolute on top."""
     L = state.M_chol
-    for i, delta in enumerate(out.solution.levels[1:], start=1):
+    for i, delta in enumerate(out.solution.deltas[1:], start=1):
         J_A = np.vstack([term.J for term in out.terms[:i]])
         accel = np.linalg.norm(J_A @ state.M_inv @ delta)
         whitened = np.linalg.solve(L, J_A.T).T  # J_A L⁻ᵀ

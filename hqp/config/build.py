@@ -8,14 +8,21 @@ import sys
 import numpy as np
 import pinocchio as pin
 
-from hqp.config.scenario import ModelErrorConfig, RobotConfig, Scenario, build_robot
-from hqp.core.contract import TorqueLimits
+from hqp.config.scenario import (
+    ControllerConfig,
+    ModelErrorConfig,
+    RobotConfig,
+    Scenario,
+    build_robot,
+)
+from hqp.core.contract import Solver, SolverOptions, TorqueLimits
 from hqp.core.errors import ConfigError, TaskError
 from hqp.model.state import FLANGE, TOOL_TIP, RobotState
 from hqp.robots import RobotDescription
 from hqp.runtime.controller import Controller, JointRanges
 from hqp.runtime.disturbance import ExternalTorqueCompensation
 from hqp.solvers.joint_limits import JointLimits
+from hqp.solvers.projector import ProjectorOptions
 from hqp.solvers.registry import build_solver, solver_class
 from hqp.tasks import TASK_TYPES, Task
 
@@ -25,6 +32,8 @@ __all__ = [
     "controller_model",
     "initial_state",
     "joint_limits",
+    "solver_from_config",
+    "solver_options",
     "torque_limits",
 ]
 
@@ -35,6 +44,27 @@ def torque_limits(rc: RobotConfig, robot: RobotDescription) -> TorqueLimits:
     base = robot.torque_limits if per_joint is None else np.array(per_joint)
     limit = rc.torque_limits.scale * base
     return TorqueLimits(-limit, limit)
+
+
+def solver_options(name: str, cc: ControllerConfig) -> SolverOptions:
+    """Solver ``name``'s own options, from the scenario's ``controller`` section: the rank
+    tolerance, and for the cascade its ``qp`` section."""
+    if name == "cascade_qp":
+        from hqp.solvers.cascade import CascadeOptions  # (imports ProxSuite: only for it)
+
+        qp = cc.qp
+        return CascadeOptions(
+            rank_tol=cc.rank_tolerance,
+            max_iter=qp.max_iter,
+            eps_abs=qp.eps_abs,
+            task_weight=qp.task_weight if qp.objective == "task" else None,
+        )
+    return ProjectorOptions(rank_tol=cc.rank_tolerance)
+
+
+def solver_from_config(name: str, dims: list[int], cc: ControllerConfig) -> Solver:
+    """Solver ``name`` for levels of dimensions ``dims`` with the options of ``cc``."""
+    return build_solver(name, dims, solver_options(name, cc))
 
 
 def controller_model(robot: RobotDescription, error: ModelErrorConfig) -> pin.Model:
@@ -110,7 +140,7 @@ def build_controller(
     hard_limits = cc.joint_limits is not None and solver_class(name).holds_inequalities
     tasks = build_tasks(scenario, state, hard_limits)
     limits = torque_limits(scenario.robot, robot)
-    solver_obj = build_solver(name, [t.dim for t in tasks], limits, cc)
+    solver_obj = solver_from_config(name, [t.dim for t in tasks], cc)
     external = None
     if cc.external_torque is not None:
         external = ExternalTorqueCompensation(

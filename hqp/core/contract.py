@@ -3,20 +3,23 @@
 A solver knows nothing of robots, tasks or MuJoCo. Per tick it receives the stack's terms
 (``Term``: a Jacobian, a force and an optional feed-forward acceleration, highest priority
 first), the controller model's ``Dynamics`` and, from the controller, the tick's
-``AugmentedJacobians`` (each level's row basis, computed once per tick and shared with the
-external-torque compensation). It returns a ``Solution``: the task torque τ of eq. (3) and a
-``LevelStatus`` per level. The controller adds the compensation ĥ and sends τ_c = τ + ĥ.
+``AugmentedJacobians`` (each level's row basis, computed once per tick as the solver declares it
+wants them, ``augmented_jacobians``, and shared with the external-torque compensation) and the
+torque box ``TorqueLimits``, which the controller owns. It returns a ``Solution``: the task
+torque τ of eq. (3) and a ``LevelRecord`` per level. The controller adds the compensation ĥ and
+sends τ_c = τ + ĥ. A QP solver's levels are ``LevelQP``s.
 
-A new solver is one module with a class that has ``name``, ``short_name``,
-``from_config(dims, limits, controller_config)`` and ``solve(terms, dynamics, rows=None)``,
-plus one line in ``hqp.solvers.registry.SOLVERS``.
+A new solver is one module with a class that has ``name``, ``short_name``, ``rank_tol``,
+``holds_inequalities``, ``equality_rows_only``, ``from_config(dims, options)`` (its own options
+dataclass) and ``solve(terms, dynamics, rows, limits)``, plus one line in
+``hqp.solvers.registry.SOLVERS``.
 """
 
 from __future__ import annotations
 
 import enum
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -124,61 +127,163 @@ class LevelStatus(enum.Enum):
         return self in (LevelStatus.NOT_CONVERGED, LevelStatus.INVALID_INPUT)
 
 
-@dataclass
+@dataclass(frozen=True)
+class LevelQP:
+    """One level's QP over N variables x (the torque δ [N m], then an inequality level's
+    slack [task units / s²]), in the form of ProxSuite's dense QP and of qpsolvers' ``Problem``:
+
+        min ½ xᵀ P x + cᵀ x   s.t.  A x = b,   l ≤ C x ≤ u,   box_lower ≤ x ≤ box_upper
+
+    Attributes:
+        P: (N, N) positive definite: M⁻¹ [1/(kg m²)], or M⁻¹ plus a task term, block-diagonal
+            with the slack's task inertia at an inequality level.
+        c: (N,) linear term [rad/s²] on δ (0 on the slack).
+        A, b: (n_eq, N), (n_eq,) equality rows; the level's rank (``LevelProblem.rank``) first
+            rows are independent, the rest zero rows with b = 0 (a fixed n_eq per level).
+        C, l, u: (k, N), (k,), (k,) inequality rows, or None (no row); a bound of magnitude
+            ``hqp.solvers.levels.INFINITY`` is no bound.
+        box_lower, box_upper: (N,) box on x [N m on δ], or None (no box).
+    """
+
+    P: np.ndarray
+    c: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    C: np.ndarray | None = None
+    l: np.ndarray | None = None
+    u: np.ndarray | None = None
+    box_lower: np.ndarray | None = None
+    box_upper: np.ndarray | None = None
+
+    @property
+    def n_var(self) -> int:
+        """N, the number of variables."""
+        return self.P.shape[0]
+
+    @property
+    def n_in(self) -> int:
+        """k, the number of inequality rows (the box not counted)."""
+        return 0 if self.C is None else self.C.shape[0]
+
+    @property
+    def has_box(self) -> bool:
+        return self.box_lower is not None and self.box_upper is not None
+
+
+@dataclass(frozen=True)
+class LevelRecord:
+    """What one level of the hierarchy did this tick.
+
+    Attributes:
+        delta: (n,) the torque δ_i the level adds (τ = Σ δ_i) [N m].
+        status: how it was solved (``LevelStatus``).
+        iterations: the QP's iterations: active-set steps and Newton steps (0 for a closed form).
+        primal_residual: the QP's primal residual [N m] (0 for a closed form).
+        dual_residual: the QP's dual residual [rad/s²] (0 for a closed form).
+        rank_dropped: how many rows of the augmented Jacobian above it were dependent and
+            dropped (``hqp.core.linalg.row_basis``).
+    """
+
+    delta: np.ndarray
+    status: LevelStatus = LevelStatus.SOLVED
+    iterations: int = 0
+    primal_residual: float = 0.0
+    dual_residual: float = 0.0
+    rank_dropped: int = 0
+
+
+@dataclass(frozen=True)
 class Solution:
     """A solver's answer for one tick.
 
     Attributes:
         tau: (n,) task torque τ of eq. (3) [N m] (compensation not included).
-        levels: per level, the torque δ_i it adds (τ = Σ δ_i) [N m].
-        status: per level, a ``LevelStatus``.
-        iterations: per level, the QP's iterations: active-set steps and Newton steps (0 for
-            a closed-form level).
-        primal_residuals: per level, the QP's primal residual [N m] (0 for a closed form).
-        dual_residuals: per level, the QP's dual residual [rad/s²] (0 for a closed form).
-        rank_dropped: per level, how many rows of the augmented Jacobian above it were
-            dependent and dropped (``hqp.core.linalg.row_basis``).
+        levels: one ``LevelRecord`` per level, highest priority first.
         message: for people: what saturated or failed, where ("" when all levels solved).
     """
 
     tau: np.ndarray
-    levels: list[np.ndarray] = field(default_factory=list)
-    status: list[LevelStatus] = field(default_factory=list)
-    iterations: list[int] = field(default_factory=list)
-    primal_residuals: list[float] = field(default_factory=list)
-    dual_residuals: list[float] = field(default_factory=list)
-    rank_dropped: list[int] = field(default_factory=list)
+    levels: tuple[LevelRecord, ...] = ()
     message: str = ""
+
+    @property
+    def statuses(self) -> tuple[LevelStatus, ...]:
+        """Each level's ``LevelStatus``."""
+        return tuple(level.status for level in self.levels)
+
+    @property
+    def iterations(self) -> tuple[int, ...]:
+        """Each level's QP iterations."""
+        return tuple(level.iterations for level in self.levels)
+
+    @property
+    def deltas(self) -> tuple[np.ndarray, ...]:
+        """Each level's torque δ_i [N m], (n,) each."""
+        return tuple(level.delta for level in self.levels)
 
     @property
     def ok(self) -> bool:
         """Every level solved (saturation of a lower level is the designed behaviour), and the
         top level realised (not saturated)."""
-        return not any(s.failed or s is LevelStatus.SKIPPED for s in self.status) and (
-            not self.status or self.status[0] is not LevelStatus.SATURATED
+        return self.solved and (
+            not self.levels or self.levels[0].status is not LevelStatus.SATURATED
         )
 
     @property
     def solved(self) -> bool:
         """No level failed or was skipped: each δ_i is its level's answer, not a fallback."""
-        return not any(s.failed or s is LevelStatus.SKIPPED for s in self.status)
+        return not any(r.status.failed or r.status is LevelStatus.SKIPPED for r in self.levels)
 
 
 class Solver(Protocol):
     """What the controller calls (``hqp.solvers.projector.ProjectorSolver``,
-    ``hqp.solvers.cascade``)."""
+    ``hqp.solvers.cascade.CascadeQPSolver``).
+
+    Attributes:
+        rank_tol: ``row_basis``'s relative threshold for the solver's augmented Jacobians.
+        holds_inequalities: the solver keeps ``Dynamics.acceleration_bounds`` and a term's
+            ``bound`` as inequality rows (else it runs each term as an equality).
+        equality_rows_only: an inequality level (a term with a ``bound``) adds no rows to the
+            augmented Jacobians of the levels below (its rows bind them as inequalities);
+            False: every level's J does (``augmented_jacobians``).
+    """
 
     name: str
     short_name: str
     rank_tol: float
     holds_inequalities: bool
+    equality_rows_only: bool
 
     def solve(
-        self, terms: Sequence[Term], dynamics: Dynamics, rows: AugmentedJacobians | None = None
-    ) -> Solution: ...
+        self,
+        terms: Sequence[Term],
+        dynamics: Dynamics,
+        rows: AugmentedJacobians | None = None,
+        limits: TorqueLimits | None = None,
+    ) -> Solution:
+        """τ for ``terms`` (highest priority first); ``rows``: the tick's
+        ``augmented_jacobians(solver, terms, M_chol)`` (computed by the solver if None);
+        ``limits``: the box on τ_c = τ + ĥ, or None (no box)."""
+        ...
 
     def reset(self) -> None: ...
 
-    def augmented_jacobians(
-        self, terms: Sequence[Term], M_chol: np.ndarray
-    ) -> AugmentedJacobians: ...
+
+class SolverOptions(Protocol):
+    """What every solver's options have (each solver's own dataclass adds the rest)."""
+
+    @property
+    def rank_tol(self) -> float: ...
+
+
+def augmented_jacobians(
+    solver: Solver, terms: Sequence[Term], M_chol: np.ndarray
+) -> AugmentedJacobians:
+    """The tick's augmented Jacobians as ``solver`` wants them: every level's J, or, where it
+    has ``equality_rows_only``, none of an inequality level's (a term with a ``bound``)."""
+    if solver.equality_rows_only:
+        n = M_chol.shape[0]
+        jacobians = [term.J if term.bound is None else np.zeros((0, n)) for term in terms]
+    else:
+        jacobians = [term.J for term in terms]
+    return AugmentedJacobians(jacobians, M_chol, solver.rank_tol)

@@ -84,24 +84,6 @@ def row_basis(J_A: np.ndarray, M_chol: np.ndarray, rank_tol: float = DEFAULT_RAN
     return RowBasis(U[:, :k].T @ J_A, s[:k], m - k)
 
 
-def nullspace_projector(
-    J_A: np.ndarray, M: np.ndarray, rank_tol: float = DEFAULT_RANK_TOL
-) -> np.ndarray:
-    """Dynamically consistent null-space projector of eq. (4), ``N = I − J_Aᵀ Λ_A J_A M⁻¹``.
-
-    ``Λ_A = (J_A M⁻¹ J_Aᵀ)⁻¹`` is replaced by the truncated inverse of the module docstring,
-    so N is defined for rank-deficient ``J_A`` too. N maps joint torques to torques that
-    produce no acceleration of the tasks in ``J_A``: ``J_A M⁻¹ N = 0``.
-    """
-    n = M.shape[0]
-    L = np.linalg.cholesky(M)
-    basis = row_basis(J_A, L, rank_tol)
-    if basis.rank == 0:
-        return np.eye(n)
-    M_inv_Bt = np.linalg.solve(M, basis.B.T)  # (n, k)
-    return np.eye(n) - basis.B.T @ ((M_inv_Bt / basis.sigma**2).T)
-
-
 def nullspace_task_inertia(
     J: np.ndarray,
     J_above: np.ndarray | None,

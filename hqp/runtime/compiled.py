@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hqp.core.contract import LevelStatus, Solution
+from hqp.core.contract import LevelRecord, LevelStatus, Solution
 from hqp.core.errors import ControllerError, StateError, TaskError
 from hqp.model.inputs import applied_input, seconds, tick_inputs
 
@@ -93,12 +93,6 @@ def unsupported(controller: Controller) -> str | None:
     solver = controller.solver
     if type(solver) not in (ProjectorSolver, CascadeQPSolver):
         return f"the {solver.name} solver has no compiled version yet"
-    if isinstance(solver, CascadeQPSolver):
-        box, limits = solver.limits, controller.limits
-        if box is None or not (
-            np.array_equal(box.lower, limits.lower) and np.array_equal(box.upper, limits.upper)
-        ):
-            return "a cascade whose torque box is not the controller's has no compiled version"
     for task in controller.tasks:
         if type(task) not in covered:
             return f"task {task.name!r} ({type(task).__name__}) has no compiled version yet"
@@ -304,7 +298,7 @@ class CompiledTick:
         # clipped, the rows dropped over all levels, whether every level is plain
         self._clipped, self._dropped_total, self._plain = 3 * n, 3 * n + 1, 3 * n + 2
         k += 3
-        self.terms, levels, self._dropped, self._level_fields = [], [], [], []
+        self.terms, self._deltas, self._dropped, self._level_fields = [], [], [], []
         for task in controller.tasks:
             m = task.dim
             value, reference, error, F = take(m), take(m), take(m), take(m)
@@ -312,7 +306,7 @@ class CompiledTick:
             k += 1
             acceleration = take(m)
             J = take(m * n, (m, n))
-            levels.append(take(n))
+            self._deltas.append(take(n))
             self._dropped.append(k)
             k += 1
             self._level_fields.append(k)
@@ -326,13 +320,9 @@ class CompiledTick:
                 )
             )
         assert k == out.size
-        levels_count = len(levels)
-        self.solution = Solution(
-            self._tau, levels, [LevelStatus.SOLVED] * levels_count, [0] * levels_count,
-            [0.0] * levels_count, [0.0] * levels_count, [0] * levels_count,
-        )  # fmt: skip
-        # whether the solution's per-level lists hold the values of a tick with no row dropped
-        # (every level plain): then a tick that is so again leaves them as they are
+        self.solution = Solution(self._tau, tuple(LevelRecord(delta) for delta in self._deltas))
+        # whether the solution's records hold the values of a tick with no row dropped (every
+        # level plain): then a tick that is so again keeps them (its δ_i are views)
         self._no_drops = self._plain_levels = True
 
     def reset(self) -> None:
@@ -399,15 +389,12 @@ class CompiledTick:
             from hqp.runtime.controller import non_finite_term_error
 
             raise non_finite_term_error(self.controller.tasks[code - 1].name, t)
-        solution = self.solution
-        if out.item(self._dropped_total) or not self._no_drops:
-            solution.rank_dropped[:] = [int(out.item(i)) for i in self._dropped]
-            self._no_drops = not out.item(self._dropped_total)
-        if self.cascade and not (out.item(self._plain) and self._plain_levels):
-            self._cascade_solution(solution)
-            self._plain_levels = bool(out.item(self._plain))
+        dropped, plain = out.item(self._dropped_total), out.item(self._plain)
+        if dropped or not self._no_drops or (self.cascade and not (plain and self._plain_levels)):
+            self.solution = self._read_solution()
+            self._no_drops, self._plain_levels = not dropped, bool(plain)
         return self._output(
-            self._tau_c.copy(), self._tau.copy(), self._h.copy(), self.terms, solution,
+            self._tau_c.copy(), self._tau.copy(), self._h.copy(), self.terms, self.solution,
             out.item(self._clipped) != 0.0,
         )  # fmt: skip
 
@@ -417,22 +404,30 @@ class CompiledTick:
             f"the compiled {self.controller.solver.name} failed at t = {seconds(t)}: {error}"
         )
 
-    def _cascade_solution(self, solution: Solution) -> None:
-        """The cascade's per-level statuses, counts and message, from the buffer."""
-        out, notes = self.out, []
-        for i, k in enumerate(self._level_fields):
+    def _read_solution(self) -> Solution:
+        """The tick's solution from the buffer: per level its δ (a view), the rows dropped and,
+        for the cascade, its status, counts and note."""
+        out, records, notes = self.out, [], []
+        fields = zip(self._deltas, self._dropped, self._level_fields, strict=True)
+        for i, (delta, d, k) in enumerate(fields):
+            dropped = int(out.item(d))
+            if not self.cascade:
+                records.append(LevelRecord(delta, rank_dropped=dropped))
+                continue
             status, iterations, primal, dual, note, value = out[k : k + LEVEL_FIELDS]
-            solution.status[i] = _STATUSES[int(status)]
-            solution.iterations[i] = int(iterations)
-            solution.primal_residuals[i] = float(primal)
-            solution.dual_residuals[i] = float(dual)
+            records.append(
+                LevelRecord(
+                    delta, _STATUSES[int(status)], int(iterations), float(primal), float(dual),
+                    dropped,
+                )
+            )  # fmt: skip
             if note:
                 notes.append(self._note(i, int(note), float(value), int(iterations)))
-        solution.message = "; ".join(notes)
+        return Solution(self._tau, tuple(records), "; ".join(notes))
 
     def _note(self, i: int, kind: int, value: float, iterations: int) -> str:
         """Level i's message, in the Python cascade's words (cascade.hpp's ``Note``)."""
-        from hqp import cascade
+        from hqp.solvers import notes as cascade
 
         if kind == 1:
             return cascade.invalid_note(i)

@@ -5,8 +5,9 @@
 then clipped to the actuators' range (the actuator saturates anyway; the clipping is recorded
 so a run reports how often it happened). One tick, in order: the measurement check (once),
 one ``RobotState.update``, each task's term, ĥ, the tick's ``AugmentedJacobians`` (each
-level's row basis, computed once and shared by the external-torque compensation and the
-solver), one ``Dynamics``, the solve.
+level's row basis, as the solver declares it wants them, computed here once and shared by the
+external-torque compensation and the solver), one ``Dynamics``, the solve within the torque box
+the controller owns.
 """
 
 from __future__ import annotations
@@ -17,7 +18,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hqp.core.contract import AccelerationBounds, Dynamics, Solution, Solver, TorqueLimits
+from hqp.core.contract import (
+    AccelerationBounds,
+    Dynamics,
+    Solution,
+    Solver,
+    TorqueLimits,
+    augmented_jacobians,
+)
 from hqp.core.errors import ControllerError, HqpError, MeasurementError, StateError, TaskError
 from hqp.core.linalg import AugmentedJacobians
 from hqp.model.inputs import (
@@ -180,7 +188,8 @@ class Controller:
         state: the controller model's RobotState (frames and trocar registered).
         tasks: the stack, highest priority first.
         solver: a ``hqp.core.contract.Solver`` (``hqp.solvers.registry.build_solver``).
-        limits: the joint-torque box on τ_c [N m].
+        limits: the joint-torque box on τ_c [N m], which the controller owns: the solver gets it
+            every tick, and τ_c is clipped to it.
         gravity, coriolis: which parts of ĥ to add (eq. 2).
         external: optional compensation of the external torque (``hqp.runtime.disturbance``).
         ranges: the joints' ranges; a measurement outside them is refused (``MeasurementError``)
@@ -331,11 +340,12 @@ class Controller:
         if bad is not None:  # (before ĥ, the observer and the solver: they keep nothing of it)
             raise non_finite_term_error(self.tasks[bad].name, t)
         h = self.compensation()
-        rows = self.solver.augmented_jacobians(terms, st.M_chol)
+        rows = augmented_jacobians(self.solver, terms, st.M_chol)  # (once: shared)
         if self.external is not None:
             h = h + self._external_compensation(rows, h, tau_ext, tau_applied)
         bounds = self._acceleration_bounds(h) if self.solver.holds_inequalities else None
-        solution = self.solver.solve(terms, Dynamics(st.M, st.M_chol, st.M_inv, h, bounds), rows)
+        dynamics = Dynamics(st.M, st.M_chol, st.M_inv, h, bounds)
+        solution = self.solver.solve(terms, dynamics, rows, self.limits)
         tau_raw = solution.tau + h
         if not np.all(np.isfinite(tau_raw)):
             raise ControllerError(

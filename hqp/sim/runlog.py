@@ -218,7 +218,7 @@ class RunLog:
                 self._buffer = _TermBuffer.of(terms, self._ticks)
         self._clipped[k] = out.clipped
         solution = out.solution
-        status = solution.status
+        status = solution.statuses
         # (all levels SOLVED is ok; counting them is cheaper than the general ``ok``)
         if status.count(LevelStatus.SOLVED) != len(status) and not solution.ok:
             self._ok[k] = False

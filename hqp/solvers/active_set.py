@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hqp.core.contract import LevelQP
 from hqp.solvers.levels import INFINITY
 
 SOLVED, INFEASIBLE, FAILED = "solved", "infeasible", "failed"
@@ -64,10 +65,9 @@ class Result(NamedTuple):
     sides: np.ndarray  # +1 where an active row is at its upper bound, −1 at its lower one
 
 
-def dual_active_set(arrays: tuple, rank: int, feasible: bool = False) -> Result:
-    """(status, x, steps, active rows and their sides) for the QP of ``arrays``
-    (``LevelProblem.qp_arrays``: P, c, A, b, C, l, u[, lb, ub]) whose first ``rank`` rows of A
-    are independent: status ``SOLVED`` with the optimum x, ``INFEASIBLE`` (x None) where the
+def dual_active_set(qp: LevelQP, rank: int, feasible: bool = False) -> Result:
+    """(status, x, steps, active rows and their sides) for ``qp``, whose first ``rank`` rows
+    of A are independent: status ``SOLVED`` with the optimum x, ``INFEASIBLE`` (x None) where the
     rows cannot all hold, ``FAILED`` (x None) where the method cannot decide (P not positive
     definite, dependent equalities, a step budget spent). ``steps``: the active-set steps taken
     (each a row added or dropped). ``feasible``: the rows are known to have a point (never
@@ -76,10 +76,9 @@ def dual_active_set(arrays: tuple, rank: int, feasible: bool = False) -> Result:
     A row that cannot be added but is met to INFEASIBILITY_TOL is left out; where partial
     steps towards it had already moved the iterate, the solve starts again without it (at most
     MAX_RESTARTS times), and it must still be met to HELD_TOL at the end."""
-    P, c, A, b, C, l, u, *box = arrays
-    N = P.shape[0]
-    normals, bounds = inequality_rows(C, l, u, box, N)
-    origin, origin_side = row_origins(C, l, u, box, N)
+    P, c, A, b = qp.P, qp.c, qp.A, qp.b
+    normals, bounds = inequality_rows(qp)
+    origin, origin_side = row_origins(qp)
     none = np.zeros(0, dtype=int)
     try:
         L = np.linalg.cholesky(P)
@@ -177,33 +176,34 @@ def _solve(Linv_t, c, A, b, rank, normals, bounds, held, feasible):
             q = _drop(J, R, mult, active, drop - rank, rank, q)
 
 
-def inequality_rows(C, l, u, box: list, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """Every finite bound as a row nᵀ x ≥ f: C's lower bounds, C's upper ones (negated), then
-    the box's (the infinite ones, ``FAR``, left out)."""
-    rows, values = [np.zeros((0, N))], [np.zeros(0)]
-    if C is not None and C.shape[0]:
+def inequality_rows(qp: LevelQP) -> tuple[np.ndarray, np.ndarray]:
+    """Every finite bound of ``qp`` as a row nᵀ x ≥ f: C's lower bounds, C's upper ones
+    (negated), then the box's (the infinite ones, ``FAR``, left out)."""
+    C, l, u, lb, ub = qp.C, qp.l, qp.u, qp.box_lower, qp.box_upper
+    rows, values = [np.zeros((0, qp.n_var))], [np.zeros(0)]
+    if C is not None and l is not None and u is not None and C.shape[0]:
         lower, upper = l > -FAR, u < FAR
         rows += [C[lower], -C[upper]]
         values += [l[lower], -u[upper]]
-    if box:
-        eye = np.eye(N)
-        lower, upper = box[0] > -FAR, box[1] < FAR
+    if lb is not None and ub is not None:
+        eye = np.eye(qp.n_var)
+        lower, upper = lb > -FAR, ub < FAR
         rows += [eye[lower], -eye[upper]]
-        values += [box[0][lower], -box[1][upper]]
+        values += [lb[lower], -ub[upper]]
     return np.vstack(rows), np.concatenate(values)
 
 
-def row_origins(C, l, u, box: list, N: int) -> tuple[np.ndarray, np.ndarray]:
+def row_origins(qp: LevelQP) -> tuple[np.ndarray, np.ndarray]:
     """For each row of ``inequality_rows``, in its order: its row of [C; I] (C's rows, then
     the box's), and +1 where it is that row's upper bound, −1 its lower one."""
-    k = 0 if C is None else C.shape[0]
+    k, l, u, lb, ub = qp.n_in, qp.l, qp.u, qp.box_lower, qp.box_upper
     index, side = [np.zeros(0, dtype=int)], [np.zeros(0, dtype=int)]
-    if k:
+    if k and l is not None and u is not None:
         for mask, s in ((l > -FAR, -1), (u < FAR, 1)):
             index.append(np.flatnonzero(mask))
             side.append(np.full(int(mask.sum()), s))
-    if box:
-        for mask, s in ((box[0] > -FAR, -1), (box[1] < FAR, 1)):
+    if lb is not None and ub is not None:
+        for mask, s in ((lb > -FAR, -1), (ub < FAR, 1)):
             index.append(k + np.flatnonzero(mask))
             side.append(np.full(int(mask.sum()), s))
     return np.concatenate(index), np.concatenate(side)

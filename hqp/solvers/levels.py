@@ -33,13 +33,12 @@ to their tolerance: every level below the first is feasible by construction.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from hqp.core.contract import AccelerationBounds, Term
-from hqp.core.linalg import AugmentedJacobians, RowBasis, feedforward_force, nullspace_task_inertia
+from hqp.core.contract import AccelerationBounds, LevelQP, Term
+from hqp.core.linalg import RowBasis, feedforward_force, nullspace_task_inertia
 
 #: an infinite bound for ProxSuite's rows and box (it takes finite numbers)
 INFINITY = 1e30
@@ -133,9 +132,8 @@ class LevelProblem:
             0 if self.slack is None else self.slack.b.size
         )
 
-    def qp_arrays(self) -> tuple:
-        """(P, c, A, b, C, l, u[, lb, ub]) over all the QP's variables (δ, then the slack),
-        as ProxSuite's dense ``init`` and ``update`` take them."""
+    def qp(self) -> LevelQP:
+        """The QP over all its variables (δ, then the slack)."""
         P, c = self.objective
         C, l, u = self.C, self.l, self.u
         A, lb, ub = self.A, self.lb, self.ub
@@ -155,8 +153,7 @@ class LevelProblem:
             if lb is not None and ub is not None:
                 lb = np.concatenate([lb, np.zeros(m)])
                 ub = np.concatenate([ub, np.full(m, INFINITY)])
-        arrays: tuple = (P, c, A, np.zeros(A.shape[0]), C, l, u)
-        return arrays + ((lb, ub) if lb is not None else ())
+        return LevelQP(P, c, A, np.zeros(A.shape[0]), C, l, u, lb, ub)
 
     def hard(self) -> LevelProblem:
         """An inequality level's rows as hard rows K δ ≥ b and no slack: the least torque that
@@ -286,15 +283,6 @@ def stacked_rows(
     if i > 0:
         l, u = np.minimum(l, 0.0), np.maximum(u, 0.0)
     return C, l, u
-
-
-def equality_rows(terms: Sequence[Term], M_chol: np.ndarray, rank_tol: float) -> AugmentedJacobians:
-    """The augmented Jacobians of a solver that holds inequalities: an inequality level (a term
-    with a bound) adds no equality rows for the levels below."""
-    n = M_chol.shape[0]
-    return AugmentedJacobians(
-        [term.J if term.bound is None else np.zeros((0, n)) for term in terms], M_chol, rank_tol
-    )
 
 
 def level_box(

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hqp.core.contract import LevelQP
+
 #: a row within this fraction of (1 + |bound|) of a bound starts in the active set
 ACTIVE_TOL = 1e-6
 #: the polished point may leave a constraint by this fraction of (1 + |bound| + the size of the
@@ -39,13 +41,12 @@ RANK_TOL = 1e-12
 MAX_CHANGES = 8
 
 
-def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
-    """The exact optimum near ``x`` of the QP of ``arrays`` (``LevelProblem.qp_arrays``:
-    P, c, A, b, C, l, u[, lb, ub]), of which the first ``rank`` rows of A are independent;
-    None where the active set does not settle (module docstring)."""
-    P, c, A, b, C, l, u, *box = arrays
+def polish(qp: LevelQP, rank: int, x: np.ndarray) -> np.ndarray | None:
+    """The exact optimum near ``x`` of ``qp``, of which the first ``rank`` rows of A are
+    independent; None where the active set does not settle (module docstring)."""
+    P, c, A, b = qp.P, qp.c, qp.A, qp.b
     N = P.shape[0]
-    G, lo, hi = two_sided_rows(C, l, u, box, N)
+    G, lo, hi = two_sided_rows(qp)
     if not G.shape[0]:
         return None
     E0, e0 = A[:rank], b[:rank]
@@ -53,7 +54,7 @@ def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
     # the active set: +1 at the upper bound, −1 at the lower one, 0 free
     side = _touching(G @ x, lo, hi, ACTIVE_TOL)
     side[fixed] = 1
-    first_box = G.shape[0] - (N if box else 0)  # variable j's box is row first_box + j
+    first_box = G.shape[0] - (N if qp.has_box else 0)  # variable j's box is row first_box + j
     point = x  # where the active rows were last chosen
     for _ in range(MAX_CHANGES + 1):
         active = np.flatnonzero(side)
@@ -96,23 +97,24 @@ def polish(arrays: tuple, rank: int, x: np.ndarray) -> np.ndarray | None:
     return None
 
 
-def refine(arrays: tuple, rank: int, active: np.ndarray, sides: np.ndarray) -> np.ndarray | None:
-    """The KKT point of the QP of ``arrays`` with the rows ``active`` of [C; I] held at their
+def refine(qp: LevelQP, rank: int, active: np.ndarray, sides: np.ndarray) -> np.ndarray | None:
+    """The KKT point of ``qp`` with the rows ``active`` of [C; I] held at their
     bounds (``sides``: +1 the upper, −1 the lower one) as equalities, for an active set known
     to be right and independent (``hqp.solvers.active_set``'s): the active box rows fix their
     variables exactly, as in the polish; the other active rows E x = e are met by a QR factorisation
     of Eᵀ, and the objective minimised over E's null space. None where the rows are dependent or
     the reduced objective is not positive definite."""
-    P, c, A, b, C, l, u, *box = arrays
-    N = P.shape[0]
-    k = 0 if C is None else C.shape[0]
+    P, c, C, l, u = qp.P, qp.c, qp.C, qp.l, qp.u
+    N, k = qp.n_var, qp.n_in
     x, free = np.zeros(N), np.ones(N, dtype=bool)
-    rows, values = [A[:rank]], [b[:rank]]
+    rows, values = [qp.A[:rank]], [qp.b[:rank]]
     for r, s in zip(active, sides, strict=True):
         if r >= k:  # a box row
-            x[r - k] = box[1][r - k] if s > 0 else box[0][r - k]
+            assert qp.box_lower is not None and qp.box_upper is not None  # (only with a box)
+            x[r - k] = qp.box_upper[r - k] if s > 0 else qp.box_lower[r - k]
             free[r - k] = False
         else:
+            assert C is not None and l is not None and u is not None  # (r < k: C has rows)
             rows.append(C[r][None])
             values.append(np.array([u[r] if s > 0 else l[r]]))
     E = np.vstack(rows)
@@ -139,17 +141,19 @@ def refine(arrays: tuple, rank: int, active: np.ndarray, sides: np.ndarray) -> n
     return x
 
 
-def two_sided_rows(C, l, u, box: list, N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(G, lo, hi): every inequality as a row with its two bounds, C's then the box's."""
+def two_sided_rows(qp: LevelQP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(G, lo, hi): every inequality of ``qp`` as a row with its two bounds, C's then the
+    box's (the rows of [C; I])."""
+    N = qp.n_var
     rows, low, high = [np.zeros((0, N))], [np.zeros(0)], [np.zeros(0)]
-    if C is not None and C.shape[0]:
-        rows.append(C)
-        low.append(l)
-        high.append(u)
-    if box:
+    if qp.C is not None and qp.l is not None and qp.u is not None and qp.C.shape[0]:
+        rows.append(qp.C)
+        low.append(qp.l)
+        high.append(qp.u)
+    if qp.box_lower is not None and qp.box_upper is not None:
         rows.append(np.eye(N))
-        low.append(box[0])
-        high.append(box[1])
+        low.append(qp.box_lower)
+        high.append(qp.box_upper)
     return np.vstack(rows), np.concatenate(low), np.concatenate(high)
 
 

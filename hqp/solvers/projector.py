@@ -18,12 +18,26 @@ with the feed-forward term and the external-torque compensation).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
-from hqp.core.contract import Dynamics, LevelStatus, Solution, Term, TorqueLimits
+from hqp.core.contract import (
+    Dynamics,
+    LevelRecord,
+    Solution,
+    Term,
+    TorqueLimits,
+    augmented_jacobians,
+)
 from hqp.core.linalg import DEFAULT_RANK_TOL, AugmentedJacobians, feedforward_force
+
+
+@dataclass(frozen=True)
+class ProjectorOptions:
+    """The projector's options (the YAML's ``controller.rank_tolerance``)."""
+
+    rank_tol: float = DEFAULT_RANK_TOL  # relative singular-value threshold of the inverse
 
 
 class ProjectorSolver:
@@ -31,43 +45,41 @@ class ProjectorSolver:
 
     Args:
         dims: the dimension m_i of each level, highest priority first.
-        limits: unused (the projector cannot respect limits); accepted for a common signature.
         rank_tol: relative singular-value threshold of the truncated inverse.
     """
 
     name = "projector"
     short_name = "projector"
     holds_inequalities = False  # it cannot: Dynamics.acceleration_bounds is not read
+    #: every level's J enters the rows below it, an inequality task's as its equality form
+    equality_rows_only = False
 
-    def __init__(
-        self,
-        dims: Sequence[int],
-        limits: TorqueLimits | None = None,
-        rank_tol: float = DEFAULT_RANK_TOL,
-    ) -> None:
+    def __init__(self, dims: Sequence[int], rank_tol: float = DEFAULT_RANK_TOL) -> None:
         self.dims = list(dims)
         self.rank_tol = rank_tol
 
     @classmethod
-    def from_config(cls, dims: Sequence[int], limits: TorqueLimits, config: Any) -> ProjectorSolver:
-        return cls(dims, limits, rank_tol=config.rank_tolerance)
+    def from_config(cls, dims: Sequence[int], options: ProjectorOptions) -> ProjectorSolver:
+        return cls(dims, rank_tol=options.rank_tol)
 
     def reset(self) -> None:
         """Nothing to forget: the projector keeps no state between ticks."""
 
-    def augmented_jacobians(self, terms: Sequence[Term], M_chol: np.ndarray) -> AugmentedJacobians:
-        """Every level's J, an inequality task's as its equality approximation."""
-        return AugmentedJacobians([term.J for term in terms], M_chol, self.rank_tol)
-
     def solve(
-        self, terms: Sequence[Term], dynamics: Dynamics, rows: AugmentedJacobians | None = None
+        self,
+        terms: Sequence[Term],
+        dynamics: Dynamics,
+        rows: AugmentedJacobians | None = None,
+        limits: TorqueLimits | None = None,
     ) -> Solution:
-        """τ of eqs. (3)–(5); ``rows``: the tick's augmented Jacobians, if the caller has them."""
+        """τ of eqs. (3)–(5); ``rows``: the tick's augmented Jacobians
+        (``augmented_jacobians``), computed here if None; ``limits`` is not read (the projector
+        cannot respect limits: the controller clips τ_c)."""
         M_chol, M_inv = dynamics.M_chol, dynamics.M_inv
         if rows is None:
-            rows = self.augmented_jacobians(terms, M_chol)
+            rows = augmented_jacobians(self, terms, M_chol)
         tau = np.zeros(M_inv.shape[0])
-        levels, dropped = [], []
+        levels = []
         for i, term in enumerate(terms):
             basis = rows.basis(i)
             F = term.F
@@ -78,10 +90,6 @@ class ProjectorSolver:
                 B = basis.B
                 y = B @ (M_inv @ g)
                 g = g - B.T @ (y / basis.sigma**2)
-            levels.append(g)
-            dropped.append(basis.dropped if basis is not None else 0)
+            levels.append(LevelRecord(g, rank_dropped=basis.dropped if basis is not None else 0))
             tau += g
-        k = len(levels)
-        return Solution(
-            tau, levels, [LevelStatus.SOLVED] * k, [0] * k, [0.0] * k, [0.0] * k, dropped
-        )
+        return Solution(tau, tuple(levels))

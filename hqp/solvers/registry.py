@@ -10,7 +10,7 @@ import importlib
 from collections.abc import Sequence
 from typing import Any
 
-from hqp.core.contract import Solver, TorqueLimits
+from hqp.core.contract import Solver, SolverOptions
 from hqp.core.errors import SolverError
 
 #: YAML ``controller.solver`` name → "module:Class", imported on first use (a run with the
@@ -29,8 +29,9 @@ def solver_class(name: str) -> Any:
     return getattr(importlib.import_module(module), cls)
 
 
-def build_solver(name: str, dims: Sequence[int], limits: TorqueLimits, config: Any) -> Solver:
-    """The solver ``name`` for levels of dimensions ``dims``, from the scenario's
-    ``controller`` section (each solver reads the options it has)."""
-    solver: Solver = solver_class(name).from_config(dims, limits, config)
+def build_solver(name: str, dims: Sequence[int], options: SolverOptions) -> Solver:
+    """The solver ``name`` for levels of dimensions ``dims``, with its own options (its
+    module's options dataclass: ``ProjectorOptions``, ``CascadeOptions``; from a scenario,
+    ``hqp.config.build.solver_options``)."""
+    solver: Solver = solver_class(name).from_config(dims, options)
     return solver

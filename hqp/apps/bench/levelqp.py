@@ -22,22 +22,21 @@ import numpy as np
 
 from hqp.apps.bench.settings import BenchError
 from hqp.apps.bench.ticks import Recording, replay
+from hqp.core.contract import LevelQP
 from hqp.runtime.controller import Controller, ControlOutput
 from hqp.solvers.cascade import CascadeQPSolver, LevelProblem
 
 
 @dataclass
-class LevelQP:
+class CapturedQP:
     """One level QP of the cascade at one tick (see the module docstring); n = joints."""
 
     tick: int
     level: int
-    H: np.ndarray  # (n, n) [1/(kg m²)]
-    q: np.ndarray  # (n,) linear term −H g [rad/s²]
-    A: np.ndarray  # (k, n) independent equality rows, b = 0
+    #: P = H (n, n) [1/(kg m²)], c = −H g [rad/s²], A the (k, n) independent equality rows with
+    #: b = 0, the box (n,) [N m] or None; no inequality rows
+    problem: LevelQP
     n_eq: int  # the cascade's (zero-padded) equality count for this level
-    lb: np.ndarray | None  # (n,) [N m]
-    ub: np.ndarray | None
     free: np.ndarray  # (n,) the closed form N_i g_i [N m]
     cascade: np.ndarray  # (n,) the cascade's δ_i in the loop [N m]
     solutions: dict[str, np.ndarray | None] = field(default_factory=dict)
@@ -47,14 +46,14 @@ class LevelQP:
 
 def capture_level_qps(
     controller: Controller, rec: Recording, warmup: int, ticks: int
-) -> tuple[list[LevelQP], int]:
+) -> tuple[list[CapturedQP], int]:
     """Replay the cascade and keep every level QP of the timed ticks as the cascade solved it.
     Ticks where a level was not solved are skipped (their δ is a fallback, not a QP solution);
     returns (QPs, skipped ticks)."""
     solver = controller.solver
     if not isinstance(solver, CascadeQPSolver):
         raise BenchError(f"capturing level QPs needs the cascade, got {solver.name}")
-    qps: list[LevelQP] = []
+    qps: list[CapturedQP] = []
     pending: list[tuple[int, LevelProblem, np.ndarray]] = []
     skipped = 0
 
@@ -81,50 +80,53 @@ def capture_level_qps(
     return qps, skipped
 
 
-def _level_qp(tick: int, level: int, p: LevelProblem, delta: np.ndarray) -> LevelQP:
+def _level_qp(tick: int, level: int, p: LevelProblem, delta: np.ndarray) -> CapturedQP:
     H = p.H.copy()
     A = p.A[: p.rank].copy()
     lb = None if p.lb is None else p.lb.copy()
     ub = None if p.ub is None else p.ub.copy()
-    return LevelQP(tick, level, H, -H @ p.g, A, p.A.shape[0], lb, ub, p.free.copy(), delta)
+    problem = LevelQP(H, -H @ p.g, A, np.zeros(p.rank), box_lower=lb, box_upper=ub)
+    return CapturedQP(tick, level, problem, p.A.shape[0], p.free.copy(), delta)
 
 
-def _kkt_point(qp: LevelQP, lower: np.ndarray, upper: np.ndarray):
+def _kkt_point(qp: CapturedQP, lower: np.ndarray, upper: np.ndarray):
     """The minimiser with the bounds ``lower``/``upper`` (boolean masks) active, by one direct
     KKT solve, and its multipliers r = Hx + q + Aᵀλ on the fixed entries."""
-    assert qp.lb is not None and qp.ub is not None  # (only QPs with a box get here)
-    n = qp.H.shape[0]
+    p = qp.problem
+    H, q, A, lb, ub = p.P, p.c, p.A, p.box_lower, p.box_upper
+    assert lb is not None and ub is not None  # (only QPs with a box get here)
+    n = H.shape[0]
     fixed = lower | upper
     x = np.zeros(n)
-    x[lower], x[upper] = qp.lb[lower], qp.ub[upper]
+    x[lower], x[upper] = lb[lower], ub[upper]
     free = ~fixed
-    k = qp.A.shape[0]
-    Hf = qp.H[np.ix_(free, free)]
-    Af = qp.A[:, free]
+    k = A.shape[0]
+    Hf = H[np.ix_(free, free)]
+    Af = A[:, free]
     K = np.block([[Hf, Af.T], [Af, np.zeros((k, k))]])
-    rhs = np.concatenate(
-        [-(qp.q[free] + qp.H[np.ix_(free, fixed)] @ x[fixed]), -qp.A[:, fixed] @ x[fixed]]
-    )
+    rhs = np.concatenate([-(q[free] + H[np.ix_(free, fixed)] @ x[fixed]), -A[:, fixed] @ x[fixed]])
     sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
     x[free] = sol[: free.sum()]
     lam = sol[free.sum() :]
-    r = qp.H @ x + qp.q + qp.A.T @ lam
+    r = H @ x + q + A.T @ lam
     return x, r
 
 
-def _certified(qp: LevelQP, x: np.ndarray, tol: float = 1e-9) -> np.ndarray | None:
+def _certified(qp: CapturedQP, x: np.ndarray, tol: float = 1e-9) -> np.ndarray | None:
     """Polish a candidate solution on its active set and return it if it meets the KKT
     conditions of the (strictly convex, hence uniquely solved) QP; else None."""
-    assert qp.lb is not None and qp.ub is not None  # (only QPs with a box get here)
-    scale = max(1.0, float(np.abs(qp.lb).max()), float(np.abs(qp.ub).max()))
-    lower = np.abs(x - qp.lb) <= 1e-7 * scale
-    upper = (np.abs(x - qp.ub) <= 1e-7 * scale) & ~lower
+    p = qp.problem
+    q, A, lb, ub = p.c, p.A, p.box_lower, p.box_upper
+    assert lb is not None and ub is not None  # (only QPs with a box get here)
+    scale = max(1.0, float(np.abs(lb).max()), float(np.abs(ub).max()))
+    lower = np.abs(x - lb) <= 1e-7 * scale
+    upper = (np.abs(x - ub) <= 1e-7 * scale) & ~lower
     y, r = _kkt_point(qp, lower, upper)
-    gscale = max(1.0, float(np.abs(qp.q).max()))
+    gscale = max(1.0, float(np.abs(q).max()))
     ok = (
-        np.all(y >= qp.lb - tol * scale)
-        and np.all(y <= qp.ub + tol * scale)
-        and (qp.A.shape[0] == 0 or np.abs(qp.A @ y).max() <= tol * gscale)
+        np.all(y >= lb - tol * scale)
+        and np.all(y <= ub + tol * scale)
+        and (A.shape[0] == 0 or np.abs(A @ y).max() <= tol * gscale)
         and np.all(np.abs(r[~(lower | upper)]) <= 1e-7 * gscale)  # stationarity where free
         and np.all(r[lower] >= -1e-7 * gscale)  # lower bound pushes up
         and np.all(r[upper] <= 1e-7 * gscale)
@@ -132,8 +134,9 @@ def _certified(qp: LevelQP, x: np.ndarray, tol: float = 1e-9) -> np.ndarray | No
     return y if ok else None
 
 
-def _reference(qp: LevelQP) -> None:
-    if qp.lb is None or (np.all(qp.free >= qp.lb) and np.all(qp.free <= qp.ub)):
+def _reference(qp: CapturedQP) -> None:
+    lb, ub = qp.problem.box_lower, qp.problem.box_upper
+    if lb is None or (np.all(qp.free >= lb) and np.all(qp.free <= ub)):
         qp.reference, qp.reference_kind = qp.free, "closed form"
         return
     for x in qp.solutions.values():

@@ -26,13 +26,12 @@ from hqp.apps.bench.settings import (
     _progress,
 )
 from hqp.apps.bench.ticks import Recording, Timing, _stats, interleave
-from hqp.config.build import build_controller, build_robot
+from hqp.config.build import build_controller, build_robot, solver_from_config
 from hqp.config.scenario import ControllerConfig, Scenario, parse_scenario
 from hqp.core.contract import TorqueLimits
 from hqp.core.errors import ConfigError
 from hqp.model.state import FLANGE, TOOL_TIP, RobotState
 from hqp.runtime.controller import Controller
-from hqp.solvers.registry import build_solver
 from hqp.tasks import CartesianImpedance, JointCompliance, Rcm, Task
 from hqp.tasks.joint_compliance import InitialPosture
 from hqp.tasks.rcm import RcmConfig
@@ -207,7 +206,7 @@ def _synthetic_controller(
     ``SYNTHETIC_TORQUE_LIMIT`` and the scenario's rank tolerance (and QP settings)."""
     limit = np.full(state.n, SYNTHETIC_TORQUE_LIMIT)
     limits = TorqueLimits(-limit, limit)
-    solver_obj = build_solver(solver, [task.dim for task in tasks], limits, cc)
+    solver_obj = solver_from_config(solver, [task.dim for task in tasks], cc)
     return Controller(state, tasks, solver_obj, limits)
 
 

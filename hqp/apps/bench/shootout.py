@@ -19,7 +19,7 @@ from typing import Any, TypeAlias
 
 import numpy as np
 
-from hqp.apps.bench.levelqp import LevelQP, _reference
+from hqp.apps.bench.levelqp import CapturedQP, _reference
 from hqp.apps.bench.settings import (
     BACKEND_SETTINGS,
     PROXSUITE_COLD,
@@ -30,18 +30,20 @@ from hqp.apps.bench.settings import (
 )
 from hqp.apps.bench.ticks import _stats, interleave
 
-Solve: TypeAlias = Callable[[LevelQP], np.ndarray | None]
+Solve: TypeAlias = Callable[[CapturedQP], np.ndarray | None]
 """A solver of one level QP: its solution, or None when it failed."""
 _CASCADE = "cascade (in the loop)"  # the cascade's own δ_i, in the results as a solver
 
 
-def _qpsolvers_solve(name: str, qp: LevelQP, settings: dict) -> np.ndarray | None:
+def _qpsolvers_solve(name: str, qp: CapturedQP, settings: dict) -> np.ndarray | None:
     import qpsolvers
 
-    A = qp.A if qp.A.shape[0] else None
-    b = np.zeros(qp.A.shape[0]) if A is not None else None
+    p = qp.problem
+    A, b = (p.A, p.b) if p.A.shape[0] else (None, None)
     try:
-        x = qpsolvers.solve_qp(qp.H, qp.q, A=A, b=b, lb=qp.lb, ub=qp.ub, solver=name, **settings)
+        x = qpsolvers.solve_qp(
+            p.P, p.c, A=A, b=b, lb=p.box_lower, ub=p.box_upper, solver=name, **settings
+        )
     except Exception:  # a backend that fails raises its own exception types
         return None
     return None if x is None or not np.all(np.isfinite(x)) else np.asarray(x, dtype=float)
@@ -62,11 +64,11 @@ class ProxSuiteLevels:
         self.qps: dict[int, Any] = {}  # proxqp.dense.QP (proxsuite ships no type information)
         self.ready: dict[int, bool] = {}
 
-    def _qp(self, qp: LevelQP) -> Any:
+    def _qp(self, qp: CapturedQP) -> Any:
         level = self.qps.get(qp.level)
         if level is None:
-            n = qp.H.shape[0]
-            level = self.proxqp.dense.QP(n, qp.n_eq, 0, qp.lb is not None)
+            n = qp.problem.P.shape[0]
+            level = self.proxqp.dense.QP(n, qp.n_eq, 0, qp.problem.box_lower is not None)
             s = level.settings
             s.eps_abs, s.eps_rel = PROXSUITE_SETTINGS["eps_abs"], PROXSUITE_SETTINGS["eps_rel"]
             s.verbose, s.max_iter_in = False, 50
@@ -74,14 +76,14 @@ class ProxSuiteLevels:
             self.qps[qp.level], self.ready[qp.level] = level, False
         return level
 
-    def solve(self, qp: LevelQP) -> tuple[np.ndarray | None, int]:
+    def solve(self, qp: CapturedQP) -> tuple[np.ndarray | None, int]:
         IG = self.proxqp.InitialGuess
         level = self._qp(qp)
-        n = qp.H.shape[0]
-        A = np.zeros((qp.n_eq, n))
-        A[: qp.A.shape[0]] = qp.A
-        args: tuple[np.ndarray | None, ...] = (qp.H, qp.q, A, np.zeros(qp.n_eq), None, None, None)
-        args += (qp.lb, qp.ub) if qp.lb is not None else ()
+        p = qp.problem
+        A = np.zeros((qp.n_eq, p.n_var))
+        A[: p.A.shape[0]] = p.A
+        args: tuple[np.ndarray | None, ...] = (p.P, p.c, A, np.zeros(qp.n_eq), None, None, None)
+        args += (p.box_lower, p.box_upper) if p.box_lower is not None else ()
         iterations = 0
         attempts = (True, False) if self.warm and self.ready[qp.level] else (False,)
         for warm in attempts:
@@ -128,7 +130,7 @@ class _QPJob:
     """One solver through the QPs in order (``interleave`` it with the others): a chunk of
     consecutive QPs at a time, so a solver runs warm as in a controller."""
 
-    def __init__(self, name: str, solve: Solve, qps: list[LevelQP]) -> None:
+    def __init__(self, name: str, solve: Solve, qps: list[CapturedQP]) -> None:
         self.name, self.solve, self.qps = name, solve, qps
         self.times = np.zeros(len(qps))
         self.j = 0
@@ -148,7 +150,7 @@ class _QPJob:
         self.j = stop
 
 
-def qp_shootout(qps: list[LevelQP], backends: Sequence[str]) -> dict:
+def qp_shootout(qps: list[CapturedQP], backends: Sequence[str]) -> dict:
     """Solve every captured QP with ProxSuite's own API (warm and cold) and each backend;
     per solver: times [us], failures, max abs error [N m] against the reference."""
     iterations: dict[str, list[int]] = {}
@@ -188,7 +190,7 @@ def _proxsuite_solvers(iterations: dict[str, list[int]]) -> dict[str, Solve]:
     iterations.update({name: [] for name in variants})
 
     def proxsuite(levels: ProxSuiteLevels, name: str) -> Solve:
-        def solve(qp: LevelQP) -> np.ndarray | None:
+        def solve(qp: CapturedQP) -> np.ndarray | None:
             x, its = levels.solve(qp)
             iterations[name].append(its)
             return x
@@ -207,7 +209,7 @@ def _backend_solvers(backends: Sequence[str]) -> dict[str, Solve]:
     return {name: backend(name, BACKEND_SETTINGS[name]) for name in backends}
 
 
-def _time_solvers(solvers: dict[str, Solve], qps: list[LevelQP]) -> dict[str, np.ndarray]:
+def _time_solvers(solvers: dict[str, Solve], qps: list[CapturedQP]) -> dict[str, np.ndarray]:
     """Run every solver through ``qps`` (interleaved, quietly) and record each solution in
     ``qp.solutions``; returns the solve times [ns] per solver."""
     jobs = {name: _QPJob(name, solve, qps) for name, solve in solvers.items()}
@@ -219,8 +221,8 @@ def _time_solvers(solvers: dict[str, Solve], qps: list[LevelQP]) -> dict[str, np
 
 def _solver_entry(
     name: str,
-    qps: list[LevelQP],
-    referenced: list[tuple[LevelQP, np.ndarray]],
+    qps: list[CapturedQP],
+    referenced: list[tuple[CapturedQP, np.ndarray]],
     times: np.ndarray | None,
     iterations: list[int] | None,
 ) -> dict[str, Any]:
@@ -253,14 +255,14 @@ def _solver_entry(
     return entry
 
 
-def _active_bound_count(referenced: list[tuple[LevelQP, np.ndarray]]) -> int:
+def _active_bound_count(referenced: list[tuple[CapturedQP, np.ndarray]]) -> int:
     """How many QPs have their reference on a bound (within 1e-9 N m)."""
     return sum(
         1
         for qp, reference in referenced
-        if qp.lb is not None
-        and qp.ub is not None
-        and (np.any(reference <= qp.lb + 1e-9) or np.any(reference >= qp.ub - 1e-9))
+        if (lb := qp.problem.box_lower) is not None
+        and (ub := qp.problem.box_upper) is not None
+        and (np.any(reference <= lb + 1e-9) or np.any(reference >= ub - 1e-9))
     )
 
 

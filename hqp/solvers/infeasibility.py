@@ -1,0 +1,66 @@
+"""Cascade levels whose rows may be infeasible (``hqp.solvers.cascade``): level 1's joint rows
+against the torque box, an inequality level's rows taken as hard rows.
+
+Such a level's cold solve gets FIRST_CHUNKS chunks; if it fails, the rows' least violation over
+the box decides (``LevelEngine.rows_infeasible``): infeasible rows are widened (level 1: the box
+holds, the joint rows widen to the box point nearest 0) or get their slack (an inequality level)
+at once; feasible ones resume the cold solve. ProxSuite does not converge on an infeasible QP:
+it spent its whole budget first (1,000-2,200 Newton steps, up to 18 ms a tick at random states
+of lateral.yaml; bench/README.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hqp.core.contract import LevelStatus
+from hqp.solvers.engine import LevelEngine, LevelResult
+from hqp.solvers.levels import LevelProblem
+from hqp.solvers.notes import not_converged_note, widened_note
+
+#: Chunks of the cold solve a level whose rows may be infeasible gets before its least violation
+#: decides (module docstring).
+FIRST_CHUNKS = 1
+
+
+def solve_maybe_infeasible(
+    engine: LevelEngine, i: int, problem: LevelProblem, eps: float
+) -> LevelResult:
+    """Level i's QP where its rows C may be infeasible: FIRST_CHUNKS of the cold solve, then,
+    if that failed, the rest of it only where the rows' least violation says they can hold (the
+    failed result, with the Newton steps of all attempts, otherwise)."""
+    first = engine.solve(i, problem, eps, budget=FIRST_CHUNKS)
+    if first.infeasible:
+        return first  # (proved by the active-set method)
+    if first.delta is not None or engine.chunks <= FIRST_CHUNKS:
+        return first  # (solved, or nothing left to resume)
+    infeasible, steps = engine.rows_infeasible(i, problem, eps)
+    first.iterations += steps
+    if infeasible:
+        first.note = not_converged_note(i, first.proxsuite_status, first.iterations)
+        return first
+    rest = engine.solve(i, problem, eps, skip=FIRST_CHUNKS)
+    rest.iterations += first.iterations
+    if rest.delta is None:
+        rest.note = not_converged_note(i, rest.proxsuite_status, rest.iterations)
+    return rest
+
+
+def widened(
+    engine: LevelEngine, problem: LevelProblem, failed: LevelResult, eps: float
+) -> LevelResult:
+    """Level 1 after a failed solve with rows (``failed``): the torque box and the joint rows
+    may be incompatible; the box holds, the rows widen to the box point nearest 0, solved to
+    ProxSuite's tolerance ``eps``."""
+    near = np.zeros_like(problem.g)
+    if problem.lb is not None and problem.ub is not None:
+        near = np.clip(near, problem.lb, problem.ub)
+    retry = engine.solve(0, problem.widened_to(near), eps)
+    if retry.delta is None or problem.C is None or problem.l is None or problem.u is None:
+        return failed
+    a = problem.C @ near
+    excess = max(float(np.max(problem.l - a)), float(np.max(a - problem.u)), 0.0)
+    retry.iterations += failed.iterations
+    retry.status = LevelStatus.SATURATED
+    retry.note = widened_note(excess)
+    return retry
