@@ -404,7 +404,7 @@ def test_the_compiled_row_basis_spans_the_python_one_and_drops_the_same_rows():
 def test_a_stack_the_compiled_tick_does_not_cover_runs_in_python_with_one_notice(capsys):
     """A task type with no compiled twin (here a subclass of one that has one, as a new task
     would be): the controller runs wholly in Python, and says so once per process."""
-    from hqp.config.scenario import build
+    from hqp.config import build
     from hqp.tasks.joint_compliance import JointCompliance
 
     class NewPosture(JointCompliance):
@@ -429,7 +429,7 @@ def test_a_stack_beyond_the_compiled_sizes_runs_in_python_with_one_notice(capsys
     is the Python tick's."""
     import copy
 
-    from hqp.config.scenario import build
+    from hqp.config import build
 
     core = load_core()
     # (tick.hpp's required_size: the rows, and the cascade's largest polish 3n + 2 Σm + 3 max m)

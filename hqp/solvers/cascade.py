@@ -135,7 +135,7 @@ class CascadeQPSolver:
             first, ProxSuite only where it cannot decide; False: ProxSuite alone.
 
     The torque box is the caller's, given at each ``solve`` (without one, the cascade is the
-    projector). n, the number of joints, comes from the first tick. Level i's QP has
+    projector). n, the number of joints, comes from the first tick (its box, or its M). Level i's QP has
     n_eq = min(rows above it, n) ≥ rank B equality rows, fixed: rows beyond rank B are zero with
     zero right-hand side, which ProxQP's proximal steps absorb. A level's QP is reallocated
     only when its shape changes (joint limits or fixtures appear): its rows and variables are
@@ -220,8 +220,8 @@ class CascadeQPSolver:
         augmented Jacobians (``augmented_jacobians``: of the equality levels, an inequality
         level's rows bind the levels below as inequalities), computed here if None."""
         n = dynamics.M.shape[0]
-        if self.n is None:
-            self.n = n
+        if self.n is None:  # (the first tick: the box's size, or M's)
+            self.n = n if limits is None else limits.lower.size
         if n != self.n or len(terms) != len(self.dims):
             raise SolverError(
                 f"expected {len(self.dims)} terms for n = {self.n}, got {len(terms)} for n = {n}"
