@@ -88,6 +88,7 @@ import yaml
 
 import hqp
 from hqp.config.build import build_controller
+from hqp.core.contract import augmented_jacobians
 from hqp.core.linalg import whiten
 from hqp.sim.mujoco_plant import Plant
 from hqp.sim.mujoco_plant import run as runmod
@@ -404,7 +405,7 @@ def level_samples(data: dict, base: Path, result: runmod.RunResult, masses) -> d
             t = float(log["t"][k])
             o = controller.compute(t, log["q"][k], log["qdot"][k])
             st = controller.state
-            rows = controller.solver.augmented_jacobians(o.terms, st.M_chol)
+            rows = augmented_jacobians(controller.solver, o.terms, st.M_chol)
             for i, (task, term) in enumerate(zip(controller.tasks, o.terms, strict=True)):
                 J = term.bound.J if term.bound is not None else term.J
                 Linv = _nullspace_mobility(J, rows.basis(i), st.M_chol)

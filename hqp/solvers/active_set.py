@@ -115,21 +115,10 @@ def _solve(Linv_t, c, A, b, rank, normals, bounds, held, feasible):
     R = np.zeros((N, N))
     mult = np.zeros(N)  # the active rows' multipliers, in the order they were added
     active: list[int] = []  # the active inequality rows (the equalities come first in R)
-    x = -J @ (J.T @ c)  # the unconstrained minimum
-    q = 0
-    for k in range(rank):  # the equalities, each with a full step; never dropped
-        n = A[k]
-        d = J.T @ n
-        z = J[:, q:] @ d[q:]
-        r = _back_substitute(R, d, q)
-        nz = float(z @ n)
-        if not nz > DEPENDENCE_TOL * float(d @ d):
-            return FAILED, None, 0, False, active
-        t = (b[k] - n @ x) / nz
-        x = x + t * z
-        mult[:q] -= t * r
-        q = _add(J, R, d, q)
-        mult[q - 1] = t
+    x = _equalities(J, R, mult, -J @ (J.T @ c), A, b, rank)  # from the unconstrained minimum
+    if x is None:
+        return FAILED, None, 0, False, active
+    q = rank
     steps, budget = 0, 4 * (bounds.size + N) + 10
     size = 1.0 + np.abs(bounds)
     while True:
@@ -174,6 +163,25 @@ def _solve(Linv_t, c, A, b, rank, normals, bounds, held, feasible):
                 active.append(p)
                 break
             q = _drop(J, R, mult, active, drop - rank, rank, q)
+
+
+def _equalities(J, R, mult, x: np.ndarray, A, b, rank: int) -> np.ndarray | None:
+    """The first ``rank`` rows of A x = b made active from x (J, R and the multipliers updated
+    in place), each with a full step; None where one depends on those before it."""
+    for q in range(rank):  # (never dropped)
+        n = A[q]
+        d = J.T @ n
+        z = J[:, q:] @ d[q:]
+        r = _back_substitute(R, d, q)
+        nz = float(z @ n)
+        if not nz > DEPENDENCE_TOL * float(d @ d):
+            return None
+        t = (b[q] - n @ x) / nz
+        x = x + t * z
+        mult[:q] -= t * r
+        _add(J, R, d, q)
+        mult[q] = t
+    return x
 
 
 def inequality_rows(qp: LevelQP) -> tuple[np.ndarray, np.ndarray]:

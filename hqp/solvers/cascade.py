@@ -135,13 +135,13 @@ class CascadeQPSolver:
             first, ProxSuite only where it cannot decide; False: ProxSuite alone.
 
     The torque box is the caller's, given at each ``solve`` (without one, the cascade is the
-    projector). n, the number of joints, comes from the first tick (its box, or its M). Level i's QP has
-    n_eq = min(rows above it, n) ≥ rank B equality rows, fixed: rows beyond rank B are zero with
-    zero right-hand side, which ProxQP's proximal steps absorb. A level's QP is reallocated
-    only when its shape changes (joint limits or fixtures appear): its rows and variables are
-    fixed by the stack. ``LevelRecord.iterations`` counts the active-set method's steps and
-    ProxSuite's Newton steps (``info.iter``) of the tick, warm attempt and cold retry together:
-    at most WARM_MAX_ITER·MAX_ITER_IN + max_iter·MAX_ITER_IN of ProxSuite's
+    projector). n, the number of joints, comes from the first tick (its box, or its M). Level
+    i's QP has n_eq = min(rows above it, n) ≥ rank B equality rows, fixed: rows beyond rank B
+    are zero with zero right-hand side, which ProxQP's proximal steps absorb. A level's QP is
+    reallocated only when its shape changes (joint limits or fixtures appear): its rows and
+    variables are fixed by the stack. ``LevelRecord.iterations`` counts the active-set method's
+    steps and ProxSuite's Newton steps (``info.iter``) of the tick, warm attempt and cold retry
+    together: at most WARM_MAX_ITER·MAX_ITER_IN + max_iter·MAX_ITER_IN of ProxSuite's
     (``hqp.solvers.engine``).
 
     ``recorder``: if set, called as ``recorder(i, problem, delta)`` after each level i whose
