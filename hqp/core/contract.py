@@ -170,7 +170,7 @@ class LevelQP:
         return self.box_lower is not None and self.box_upper is not None
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # (not frozen: built per level every tick, a frozen one costs 3-4x)
 class LevelRecord:
     """What one level of the hierarchy did this tick.
 
@@ -192,7 +192,7 @@ class LevelRecord:
     rank_dropped: int = 0
 
 
-@dataclass(frozen=True)
+@dataclass
 class Solution:
     """A solver's answer for one tick.
 
