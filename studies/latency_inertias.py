@@ -12,6 +12,7 @@ from latency_conditions import BLOCKED, PAYLOAD, PAYLOAD_ERROR, PERIOD, SAMPLE, 
 from latency_measure import scenario, simulate
 
 import hqp
+from hqp.core.contract import augmented_jacobians
 from hqp.core.linalg import whiten
 from hqp.sim.run import RunResult
 
@@ -37,7 +38,7 @@ def level_samples(data: dict, base: Path, result: RunResult, masses) -> dict:
             t = float(log["t"][k])
             o = controller.compute(t, log["q"][k], log["qdot"][k])
             st = controller.state
-            rows = controller.solver.augmented_jacobians(o.terms, st.M_chol)
+            rows = augmented_jacobians(controller.solver, o.terms, st.M_chol)
             for i, (task, term) in enumerate(zip(controller.tasks, o.terms, strict=True)):
                 J = term.bound.J if term.bound is not None else term.J
                 Linv = _nullspace_mobility(J, rows.basis(i), st.M_chol)

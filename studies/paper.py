@@ -104,7 +104,7 @@ def rcm_inertia_along(scenario: hqp.Scenario, log) -> dict:
         out["lambda_kg"].append(value)
         out["omega_rad_s"].append(float(np.sqrt(rcm.stiffness / value)))
         out["zeta"].append(float(rcm.damping / (2 * np.sqrt(rcm.stiffness * value))))
-        levels = step.solution.levels
+        levels = step.solution.deltas
         out["tip_induced_rcm_accel"].append(float(np.linalg.norm(J_rcm @ st.M_inv @ levels[0])))
         out["own_rcm_accel"].append(float(np.linalg.norm(J_rcm @ st.M_inv @ levels[1])))
     return out
