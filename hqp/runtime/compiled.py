@@ -147,6 +147,15 @@ class CompiledTick:
         )
         for task in controller.tasks:
             add_task(self.tick, task)
+        self._set_solver(controller)
+        self._set_inputs(controller)
+        self._views(controller)
+        from hqp.runtime.controller import ControlOutput
+
+        self._output = ControlOutput  # (an import in the tick would cost ~1 us a call)
+
+    def _set_solver(self, controller: Controller) -> None:
+        """The cascade's settings and joint limits, where the solver is the cascade."""
         from hqp.solvers.cascade import CascadeQPSolver
 
         solver = controller.solver
@@ -164,6 +173,9 @@ class CompiledTick:
                     jl.q_lower, jl.q_upper, jl.velocity, jl.deceleration, jl.period
                 )
         self.cascade = isinstance(solver, CascadeQPSolver)
+
+    def _set_inputs(self, controller: Controller) -> None:
+        """The measurement ranges and the external-torque compensation the tick checks, uses."""
         if controller.ranges is not None:
             r = controller.ranges
             self.tick.set_ranges(
@@ -185,10 +197,6 @@ class CompiledTick:
                 external.needs_measurement,
                 external.needs_reported_torque,
             )
-        self._views(controller)
-        from hqp.runtime.controller import ControlOutput
-
-        self._output = ControlOutput  # (an import in the tick would cost ~1 us a call)
 
     def _views(self, controller: Controller) -> None:
         """One output buffer for the C++ tick to write into, and the views of it that the
