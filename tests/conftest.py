@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,19 @@ import hqp
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+
+
+def compiled_core():
+    """hqp._core, or a skip where it is not built; with CI=true a failure (the install builds
+    it there, so its absence would leave the compiled tick untested)."""
+    from hqp.runtime.compiled import load_core
+
+    core = load_core()
+    if core is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("hqp._core is not built (CI=true): the compiled tick is untested")
+        pytest.skip("hqp._core is not built (pip install -e . builds it)")
+    return core
 
 
 def without_events(config: Path, folder: Path) -> Path:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import compiled_core
 from scipy.optimize import linprog
 
 from hqp.core.contract import LevelQP
@@ -164,7 +165,7 @@ def test_the_compiled_method_is_the_python_one():
     statuses on random level-shaped QPs; where solved, the same steps, active rows and optimum
     to rounding, before and after the refinement. (Where the rows are infeasible, the steps
     through dependent rows before the proof differ by rounding: measured ±1-14 of 1,000.)"""
-    core = pytest.importorskip("hqp._core")
+    core = compiled_core()
     rng = np.random.default_rng(11)
     compared = 0
     for k in range(300):

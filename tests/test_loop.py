@@ -17,11 +17,10 @@ import sys
 import mujoco
 import numpy as np
 import pytest
-from conftest import CONFIGS, ROOT
+from conftest import CONFIGS, ROOT, compiled_core
 
 import hqp
 from hqp.core.contract import LevelRecord, Solution
-from hqp.runtime.compiled import load_core
 from hqp.runtime.controller import ControlOutput
 from hqp.sim.loop import DIVERGENCE_VELOCITY_FACTOR, quick_state_check, state_divergence
 from hqp.sim.mujoco_plant import MujocoPlant
@@ -116,8 +115,8 @@ CASES = {
 @pytest.mark.parametrize("case", CASES, ids=list(CASES))
 def test_the_run_loop_gives_the_step_by_step_trajectory_bit_for_bit(case):
     name, controller = CASES[case]
-    if controller.get("backend") == "compiled" and load_core() is None:
-        pytest.skip("hqp._core is not built")
+    if controller.get("backend") == "compiled":
+        compiled_core()
     scenario = _shortened(name, **controller)
     run = simulate(scenario, duration=DURATION)
     assert run.stable, run.stop_reason

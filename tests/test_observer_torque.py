@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import CONFIGS
+from conftest import CONFIGS, compiled_core
 
 import hqp
 from hqp.config.build import build_controller, initial_state
@@ -79,11 +79,11 @@ def test_the_reported_torque_is_required_and_checked_as_a_measurement(backend):
     assert np.all(np.isfinite(out.tau_c))
 
 
-@pytest.mark.skipif(load_core() is None, reason="hqp._core is not built")
 def test_the_backends_integrate_the_same_reported_torque():
     """Both backends over 200 ticks of random states and random reported torques (a latency and
     losses make them anything within the torque box): the torque and the estimate within 1e-9
     relative."""
+    compiled_core()
     controllers = [build_controller(_scenario("reported", b)) for b in ("python", "compiled")]
     q0, _ = initial_state(_scenario("reported"))
     rng = np.random.default_rng(4)
