@@ -1,4 +1,4 @@
-"""The compiled tick (hqp._core, hqp/compiled.py) against the Python tick, its reference.
+"""The compiled tick (hqp._core, hqp/runtime/compiled.py) against the Python tick, its reference.
 
 Open-loop: at 1,000 seeded random states (q within the joint ranges, |q̇| up to the velocity
 limits, t over the run) for every task type and reference the compiled tick covers, both RCM

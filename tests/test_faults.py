@@ -134,7 +134,7 @@ def test_external_torque_controller_needs_a_finite_measured_torque():
 @pytest.mark.parametrize("backend", ["python", "compiled"])
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_inputs_of_the_wrong_kind_are_refused_saying_what_to_pass(paper_scenario, solver, backend):
-    """The input contract (hqp/inputs.py; tests/test_fuzz.py drives it with random garbage):
+    """The input contract (hqp/model/inputs.py; tests/test_fuzz.py drives it with random garbage):
     the same StateError from either backend and solver, whatever the values."""
     c = hqp.build_controller(paper_scenario, solver, backend=backend)
     q, v = hqp.initial_state(paper_scenario)

@@ -347,7 +347,8 @@ def comparable(out) -> bool:
     return out.solution.solved and scale <= SCALE_COMPARED
 
 
-# -- the contract (README, hqp/inputs.py), written again independently ------------------------
+# -- the contract (README, hqp/model/inputs.py), written again independently
+# ------------------------
 def not_real_numbers(x, n: int) -> bool:
     """Whether ``x`` is no (n,) array of real numbers: what the tick refuses by its type."""
     if isinstance(x, np.ma.MaskedArray) and np.ma.getmaskarray(x).any():

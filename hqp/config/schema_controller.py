@@ -76,8 +76,9 @@ class QPConfig(Strict):
 
 class ControllerConfig(Strict):
     solver: str = "projector"  # a name of hqp.runtime.controller.SOLVERS
-    # where the tick runs: "python" (the reference) or "compiled" (hqp._core, hqp/compiled.py;
-    # a controller it does not cover yet runs in Python, with a one-line notice)
+    # where the tick runs: "python" (the reference) or "compiled" (hqp._core,
+    # hqp/runtime/compiled.py; a controller it does not cover yet runs in Python, with a one-line
+    # notice)
     backend: Literal["python", "compiled"] = "compiled"
     compensation: CompensationConfig = CompensationConfig()
     rank_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-6
