@@ -1,6 +1,7 @@
-# The compiled control tick, hqp._core (src/hqp_core/), built by scikit-build-core from
-# pyproject.toml against the C++ libraries that the Pinocchio, Coal and ProxSuite wheels ship (their
-# headers, libraries and CMake configs live under site-packages/cmeel.prefix).
+# The compiled control tick, hqp._core: the headers of include/hqp/ (the target hqp::core,
+# cmake/hqp_core.cmake) and the bindings of src/python/, built by scikit-build-core from
+# pyproject.toml against the C++ libraries that the Pinocchio, Coal and ProxSuite wheels ship
+# (their headers, libraries and CMake configs live under site-packages/cmeel.prefix).
 cmake_minimum_required(VERSION 3.22)
 project(hqp_core LANGUAGES CXX)
 set(CMAKE_CXX_STANDARD 17)
@@ -16,17 +17,14 @@ execute_process(
 list(APPEND CMAKE_PREFIX_PATH "${CMEEL_PREFIX}")
 
 find_package(nanobind CONFIG REQUIRED)
-find_package(pinocchio REQUIRED)
-find_package(coal REQUIRED)
-# header-only; its `proxsuite` component needs Eigen and cereal (proxsuite[build])
-find_package(proxsuite REQUIRED COMPONENTS proxsuite)
+include(cmake/hqp_core.cmake)
 
 # NOMINSIZE: nanobind builds for size (-Os) by default, which left Eigen's small dense kernels
 # out of line: the tick took 25 us instead of 9.6 us (paper.yaml's stack, measured here).
-nanobind_add_module(_core NB_STATIC NOMINSIZE src/hqp_core/bindings.cpp)
-# Not -march=native: Eigen's alignment would then differ from the Pinocchio libraries' (their
-# Data no longer matched their Model: an assertion in a debug build, a crash in a release one).
-target_link_libraries(_core PRIVATE pinocchio::pinocchio coal::coal proxsuite::proxsuite)
+nanobind_add_module(_core NB_STATIC NOMINSIZE src/python/module.cpp src/python/references.cpp
+                    src/python/solvers.cpp src/python/tick.cpp)
+target_link_libraries(_core PRIVATE hqp::core)
+hqp_warnings(_core)
 # The build's cmeel prefix is a temporary one (pip's isolated build): at run time the module
 # finds libpinocchio_*.so and libcoal.so in the installed wheels' prefix, next to the package.
 set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib")

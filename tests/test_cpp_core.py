@@ -1,4 +1,4 @@
-"""The core without Python: src/hqp_core/'s headers include nothing of Python or nanobind, and a
+"""The core without Python: include/hqp/'s headers include nothing of Python or nanobind, and a
 C++ program (tests/cpp/paper_controller.cpp) that builds the paper's controller from C++ alone
 (the robot from its MJCF, the stack from the parameters of the Python controller of
 configs/paper.yaml, with the projector or with the cascade and joint limits) computes the
@@ -26,7 +26,7 @@ import hqp
 from hqp.run import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-CORE = ROOT / "src" / "hqp_core"
+CORE = ROOT / "include" / "hqp"
 PROGRAM = ROOT / "tests" / "cpp"
 
 #: relative agreement of tau_c with the Python tick (max |Δτ_c| / ‖τ_c‖∞ per tick)
@@ -73,7 +73,8 @@ def program(tmp_path_factory) -> tuple[Path, float]:
     ).stdout.strip()
     build = tmp_path_factory.mktemp("paper_controller")
     configure = [cmake, "-S", str(PROGRAM), "-B", str(build), f"-DCMAKE_PREFIX_PATH={prefix}"]
-    configure += ["-DCMAKE_BUILD_TYPE=Release"]
+    # (HQP_WERROR: a compiler warning in our own code fails this build, so CI catches it here)
+    configure += ["-DCMAKE_BUILD_TYPE=Release", "-DHQP_WERROR=ON"]
     if shutil.which("ninja"):
         configure += ["-G", "Ninja"]
     start = time.perf_counter()
@@ -271,7 +272,7 @@ def test_paper_controller_from_cpp_matches_the_python_tick(
     record_property("cpp_max_relative_difference", float(relative.max()))
     record_property("cpp_allocations_per_tick", allocations)
     # after its first call the tick allocates no heap memory (its matrices have a maximum size,
-    # state.hpp's kMaxSize; the QPs and row bases are allocated on the first call), the cascade
+    # types.hpp's kMaxSize; the QPs and row bases are allocated on the first call), the cascade
     # included: its levels are solved by the dual active-set method, in place. ProxSuite's dense
     # solver, which only solves what that method cannot decide, allocates inside its iterations
     # (its PrimalLDLT refactorisation forms the KKT matrix through Eigen temporaries): where it

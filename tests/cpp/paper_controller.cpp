@@ -1,5 +1,5 @@
-// The paper's controller from C++ alone: the robot from its MJCF (hqp_core/robot.hpp), the
-// stack and gains from a parameter file, the compiled tick (hqp_core/tick.hpp) run over the
+// The paper's controller from C++ alone: the robot from its MJCF (<hqp/robot.hpp>), the
+// stack and gains from a parameter file, the compiled tick (<hqp/tick.hpp>) run over the
 // states of a second file, the commanded torques tau_c written to a third. No Python: this
 // program is what "the core can be used without Python" means, and tests/test_cpp_core.py
 // builds it, writes the parameter file from the Python controller of configs/paper.yaml and
@@ -45,8 +45,8 @@
 #include <execinfo.h>
 #include <unistd.h>
 
-#include "robot.hpp"
-#include "tick.hpp"
+#include <hqp/robot.hpp>
+#include <hqp/tick.hpp>
 
 using namespace hqp;
 
@@ -163,8 +163,12 @@ void* operator new(std::size_t size) { return allocate_or_throw(size); }
 void* operator new[](std::size_t size) { return allocate_or_throw(size); }
 void* operator new(std::size_t size, const std::nothrow_t&) noexcept { return allocate(size); }
 void* operator new[](std::size_t size, const std::nothrow_t&) noexcept { return allocate(size); }
-void* operator new(std::size_t size, std::align_val_t a) { return allocate_or_throw(size, static_cast<std::size_t>(a)); }
-void* operator new[](std::size_t size, std::align_val_t a) { return allocate_or_throw(size, static_cast<std::size_t>(a)); }
+void* operator new(std::size_t size, std::align_val_t a) {
+  return allocate_or_throw(size, static_cast<std::size_t>(a));
+}
+void* operator new[](std::size_t size, std::align_val_t a) {
+  return allocate_or_throw(size, static_cast<std::size_t>(a));
+}
 void* operator new(std::size_t size, std::align_val_t a, const std::nothrow_t&) noexcept {
   return allocate(size, static_cast<std::size_t>(a));
 }
@@ -235,7 +239,8 @@ double number(const std::string& word) {
   char* end = nullptr;
   errno = 0;
   const double x = std::strtod(word.c_str(), &end);
-  if (end == word.c_str() || *end != '\0' || errno == ERANGE) throw std::invalid_argument("not a number: '" + word + "'");
+  if (end == word.c_str() || *end != '\0' || errno == ERANGE)
+    throw std::invalid_argument("not a number: '" + word + "'");
   return x;
 }
 
@@ -369,14 +374,14 @@ Controller build(const std::vector<Block>& blocks) {
     if (const Line* frame = blocks[i].find("frame")) frames.push_back(frame->words.at(0));
   std::optional<Vec3> trocar;
   if (const Line* line = top.find("trocar")) trocar = Vec3(numbers(*line, 3));
-  auto state = std::make_unique<State>(robot.model, frames, robot.tool_length, trocar);
+  Model model(robot.model, frames, robot.tool_length, trocar);
 
   // the torque box (hqp.build.torque_limits): the data sheet's limits, or per_joint, times scale
   const Line* per_joint = top.find("torque_per_joint");
   const Vec limit = scalar(top.get("torque_scale")) * (per_joint ? numbers(*per_joint, n) : robot.torque_limits);
   std::optional<Vec> friction;
   if (const Line* line = top.find("friction")) friction = numbers(*line, n);
-  c.tick = std::make_unique<Tick>(std::move(state), -limit, limit, flag(top.get("gravity")), flag(top.get("coriolis")),
+  c.tick = std::make_unique<Tick>(std::move(model), -limit, limit, flag(top.get("gravity")), flag(top.get("coriolis")),
                                   friction, scalar(top.get("rank_tol")));
   // the measurements the tick accepts (hqp.controller.JointRanges)
   const Vec ranges = numbers(top.get("ranges"), 2);
@@ -395,8 +400,8 @@ Controller build(const std::vector<Block>& blocks) {
   }
   if (const Line* line = top.find("joint_limits")) {
     const Vec v = numbers(*line, 4 * n + 1);
-    c.tick->set_joint_limits(JointLimits(v.segment(0, n), v.segment(n, n), v.segment(2 * n, n),
-                                         v.segment(3 * n, n), v(4 * n)));
+    c.tick->set_joint_limits(
+        JointLimits(v.segment(0, n), v.segment(n, n), v.segment(2 * n, n), v.segment(3 * n, n), v(4 * n)));
   }
   return c;
 }

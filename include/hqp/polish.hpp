@@ -10,7 +10,7 @@
 #include <limits>
 #include <optional>
 
-#include "state.hpp"
+#include <hqp/types.hpp>
 
 namespace hqp {
 
@@ -32,10 +32,10 @@ using Flags = FixedVector<bool>;
 using Indices = FixedVector<Eigen::Index>;
 using Sides = FixedVector<int>;
 
-constexpr double kActiveTol = 1e-6;       // hqp.polish.ACTIVE_TOL
+constexpr double kActiveTol = 1e-6;        // hqp.polish.ACTIVE_TOL
 constexpr double kFeasibilityTol = 1e-12;  // hqp.polish.FEASIBILITY_TOL
-constexpr int kMaxChanges = 8;            // hqp.polish.MAX_CHANGES
-constexpr double kRankTol = 1e-12;        // hqp.polish.RANK_TOL
+constexpr int kMaxChanges = 8;             // hqp.polish.MAX_CHANGES
+constexpr double kRankTol = 1e-12;         // hqp.polish.RANK_TOL
 
 //! The least-norm least-squares solution of A x = b, singular values below eps max(rows, cols)
 //! of the largest dropped (numpy's lstsq with its default rcond). By an SVD, which keeps its
@@ -124,8 +124,7 @@ inline bool signed_multipliers_exist(const Vec& gradient, const Mat& E0, const M
 //! false if the active rows cannot all hold (hqp.polish._kkt: the active box rows fix their
 //! variables exactly and are eliminated; the other rows by a null-space method).
 inline bool kkt(const QpArrays& qp, const Mat& E0, const Vec& e0, const Mat& G, const Vec& lo, const Vec& hi,
-                const Sides& side, const Indices& active, Eigen::Index first_box, Vec& x,
-                Vec& multipliers) {
+                const Sides& side, const Indices& active, Eigen::Index first_box, Vec& x, Vec& multipliers) {
   const Eigen::Index N = qp.n_var(), na = static_cast<Eigen::Index>(active.size()), r0 = E0.rows();
   Flags free(N, true);
   x = Vec::Zero(N);
@@ -201,6 +200,65 @@ inline bool kkt(const QpArrays& qp, const Mat& E0, const Vec& e0, const Mat& G, 
   return true;
 }
 
+//! The rows of G active at x (within kActiveTol of a bound): side -1 at the lower bound, +1 at
+//! the upper (the nearer where both are), +1 where the bounds are equal (fixed).
+inline void initial_sides(const Mat& G, const Vec& lo, const Vec& hi, const Vec& x, Flags& fixed, Sides& side) {
+  const Vec g0 = G * x;
+  for (Eigen::Index i = 0; i < G.rows(); ++i) {
+    fixed[i] = lo(i) == hi(i);
+    const bool up = (hi(i) - g0(i)) <= kActiveTol * (1.0 + std::abs(hi(i)));
+    const bool down = (g0(i) - lo(i)) <= kActiveTol * (1.0 + std::abs(lo(i)));
+    if (down) side[i] = -1;
+    if (up && !(down && (g0(i) - lo(i)) < (hi(i) - g0(i)))) side[i] = 1;
+    if (fixed[i]) side[i] = 1;
+  }
+}
+
+//! The active row, not fixed, farthest from its bound at ``point`` relative to its value; -1 if
+//! none.
+inline Eigen::Index farthest_active(const Mat& G, const Vec& lo, const Vec& hi, const Sides& side, const Flags& fixed,
+                                    const Indices& active, const Vec& point) {
+  Eigen::Index farthest = -1;
+  double widest = -std::numeric_limits<double>::infinity();
+  for (const Eigen::Index r : active) {
+    if (fixed[r]) continue;
+    const double g = G.row(r).dot(point);
+    const double gap = (side[r] > 0 ? hi(r) - g : g - lo(r)) / (1.0 + std::abs(g));
+    if (gap > widest) widest = gap, farthest = r;
+  }
+  return farthest;
+}
+
+//! The inactive row that x violates most, each side relative to its own bound and to the size
+//! of the row's terms (rounding), made active at the side it violates, where it violates it by
+//! more than kFeasibilityTol; whether there was one.
+inline bool activate_most_violated(const Mat& G, const Vec& lo, const Vec& hi, const Vec& x, Sides& side) {
+  const Vec g = G * x;
+  Eigen::Index most = -1;
+  double over_max = -std::numeric_limits<double>::infinity();
+  const Vec size = (G.cwiseAbs() * x.cwiseAbs()).array() + 1.0;
+  for (Eigen::Index i = 0; i < G.rows(); ++i) {
+    if (side[i]) continue;
+    const double over =
+        std::max((g(i) - hi(i)) / (size(i) + std::abs(hi(i))), (lo(i) - g(i)) / (size(i) + std::abs(lo(i))));
+    if (over > over_max) over_max = over, most = i;
+  }
+  if (most < 0 || !(over_max > kFeasibilityTol)) return false;
+  side[most] = g(most) > hi(most) ? 1 : -1;
+  return true;
+}
+
+//! Whether the top-left m x m triangle of R has every |R_jj| above kRankTol max |R_jj| (false
+//! for NaN). (A loop: GCC 12 took Eigen's reductions of R's diagonal for reads of uninitialised
+//! memory.)
+inline bool independent(const Mat& R, Eigen::Index m) {
+  double largest = 0.0;
+  for (Eigen::Index j = 0; j < m; ++j) largest = std::max(largest, std::abs(R(j, j)));
+  for (Eigen::Index j = 0; j < m; ++j)
+    if (!(std::abs(R(j, j)) > kRankTol * largest)) return false;
+  return true;
+}
+
 }  // namespace polish_detail
 
 //! The KKT point of ``qp`` with the rows ``active`` of [C; I] at their bounds (``sides``: +1
@@ -255,8 +313,7 @@ inline bool refine(const QpArrays& qp, int rank, const polish_detail::Indices& a
     Eigen::HouseholderQR<Mat> qr(Eft);  // E_f^T = Q [R1; 0]
     Q = qr.householderQ();
     const Mat R1 = qr.matrixQR().topRows(m).triangularView<Eigen::Upper>();
-    const Vec d = R1.diagonal().cwiseAbs();
-    if (!(d.minCoeff() > kRankTol * d.maxCoeff())) return false;
+    if (!independent(qr.matrixQR(), m)) return false;  // (R1's diagonal)
     xf = Q.leftCols(m) * R1.transpose().triangularView<Eigen::Lower>().solve(e);
   }
   if (nf > m) {
@@ -293,17 +350,9 @@ inline std::optional<Vec> polish(const QpArrays& qp, int rank, const Vec& x) {
   const Vec e0 = qp.b.head(rank);
   Flags fixed(rows, false);
   Sides side(rows, 0);
-  const Vec g0 = G * x;
-  for (Eigen::Index i = 0; i < rows; ++i) {
-    fixed[i] = lo(i) == hi(i);
-    const bool up = (hi(i) - g0(i)) <= kActiveTol * (1.0 + std::abs(hi(i)));
-    const bool down = (g0(i) - lo(i)) <= kActiveTol * (1.0 + std::abs(lo(i)));
-    if (down) side[i] = -1;
-    if (up && !(down && (g0(i) - lo(i)) < (hi(i) - g0(i)))) side[i] = 1;
-    if (fixed[i]) side[i] = 1;
-  }
+  initial_sides(G, lo, hi, x, fixed, side);
   const Eigen::Index first_box = rows - (qp.box ? N : 0);  // variable j's box is row first_box + j
-  Vec x_new, multipliers, point = x;  // point: where the active rows were last chosen
+  Vec x_new, multipliers, point = x;                       // point: where the active rows were last chosen
   for (int change = 0; change <= kMaxChanges; ++change) {
     Indices active;
     for (Eigen::Index i = 0; i < rows; ++i)
@@ -311,14 +360,7 @@ inline std::optional<Vec> polish(const QpArrays& qp, int rank, const Vec& x) {
     const Eigen::Index na = static_cast<Eigen::Index>(active.size());
     if (!kkt(qp, E0, e0, G, lo, hi, side, active, first_box, x_new, multipliers)) {
       // the active rows cannot all hold: free the one farthest from its bound at the last point
-      Eigen::Index farthest = -1;
-      double widest = -std::numeric_limits<double>::infinity();
-      for (const Eigen::Index r : active) {
-        if (fixed[r]) continue;
-        const double g = G.row(r).dot(point);
-        const double gap = (side[r] > 0 ? hi(r) - g : g - lo(r)) / (1.0 + std::abs(g));
-        if (gap > widest) widest = gap, farthest = r;
-      }
+      const Eigen::Index farthest = farthest_active(G, lo, hi, side, fixed, active, point);
       if (farthest < 0) return std::nullopt;
       side[farthest] = 0;
       continue;
@@ -346,21 +388,7 @@ inline std::optional<Vec> polish(const QpArrays& qp, int rank, const Vec& x) {
         continue;
       }
     }
-    const Vec g = G * x_new;
-    Eigen::Index most = -1;
-    double over_max = -std::numeric_limits<double>::infinity();
-    // each side relative to its own bound and to the size of the row's terms (rounding)
-    const Vec size = (G.cwiseAbs() * x_new.cwiseAbs()).array() + 1.0;
-    for (Eigen::Index i = 0; i < rows; ++i) {
-      if (side[i]) continue;
-      const double over = std::max((g(i) - hi(i)) / (size(i) + std::abs(hi(i))),
-                                   (lo(i) - g(i)) / (size(i) + std::abs(lo(i))));
-      if (over > over_max) over_max = over, most = i;
-    }
-    if (most >= 0 && over_max > kFeasibilityTol) {
-      side[most] = g(most) > hi(most) ? 1 : -1;
-      continue;
-    }
+    if (activate_most_violated(G, lo, hi, x_new, side)) continue;
     return x_new;
   }
   return std::nullopt;

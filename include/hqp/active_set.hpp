@@ -7,7 +7,7 @@
 #include <cmath>
 #include <limits>
 
-#include "polish.hpp"
+#include <hqp/polish.hpp>
 
 namespace hqp {
 

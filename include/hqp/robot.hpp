@@ -32,7 +32,7 @@
 #include <string>
 #include <vector>
 
-#include "state.hpp"
+#include <hqp/model.hpp>
 
 namespace hqp {
 
@@ -120,7 +120,8 @@ inline MjcfExtras read_extras(const std::string& path) {
         }
     }
   }
-  if (extras.base_body.empty()) throw std::invalid_argument("the robot's MJCF has no named base body under <worldbody>");
+  if (extras.base_body.empty())
+    throw std::invalid_argument("the robot's MJCF has no named base body under <worldbody>");
   return extras;
 }
 
@@ -143,7 +144,8 @@ inline Robot load_robot(const std::string& path, const RobotOptions& options) {
   // The base: Pinocchio's parser ignores the pose of the first body; the correction (the
   // wanted base pose times the inverse of the parsed one) goes on everything attached to the
   // universe.
-  if (!model.existFrame(extras.base_body)) throw std::invalid_argument("no frame for the base body " + extras.base_body);
+  if (!model.existFrame(extras.base_body))
+    throw std::invalid_argument("no frame for the base body " + extras.base_body);
   const pinocchio::SE3 base(pinocchio::rpy::rpyToMatrix(options.base_rpy(0), options.base_rpy(1), options.base_rpy(2)),
                             options.base_position);
   const pinocchio::SE3 fix = base * model.frames[model.getFrameId(extras.base_body)].placement.inverse();
@@ -189,8 +191,8 @@ inline Robot load_robot(const std::string& path, const RobotOptions& options) {
     for (pinocchio::JointIndex j = 1; j < static_cast<pinocchio::JointIndex>(model.njoints); ++j) {
       const pinocchio::Inertia& inertia = model.inertias[j];
       const Mat3 rotational = options.inertia_scale * inertia.inertia().matrix();
-      model.inertias[j] = pinocchio::Inertia(options.mass_scale * inertia.mass(), inertia.lever(),
-                                             pinocchio::Symmetric3(rotational));
+      model.inertias[j] =
+          pinocchio::Inertia(options.mass_scale * inertia.mass(), inertia.lever(), pinocchio::Symmetric3(rotational));
     }
   return robot;
 }

@@ -1,15 +1,19 @@
-// The paper's solver in C++: dynamically consistent null-space projectors with the truncated
-// inverse of hqp/linalg.py (the row basis of the inertia-whitened augmented Jacobian). The
-// reference is hqp/projector.py and hqp/linalg.py.
+// The row bases of the levels' augmented Jacobians, with the truncated inverse of hqp/linalg.py
+// (the row basis of the inertia-whitened augmented Jacobian), shared by the projector, the
+// cascade and the external torque's compensation. The reference is hqp/linalg.py.
 #pragma once
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 #include <Eigen/SVD>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
-#include "tasks.hpp"
+#include <hqp/term.hpp>
+#include <hqp/types.hpp>
 
 namespace hqp {
 
@@ -31,10 +35,10 @@ using Svd = Eigen::JacobiSVD<Mat>;
 
 //! A level's decompositions, kept from tick to tick (their work arrays are then allocated once).
 struct RowBasisWork {
-  Mat Wt;                         // (n, m) W^T = L^-1 J_A^T
-  Eigen::HouseholderQR<Mat> qr;   // of W^T = Q R
-  Mat R_inv;                      // (m, m)
-  Svd svd;                        // the truncated SVD, where the QR cannot certify full rank
+  Mat Wt;                        // (n, m) W^T = L^-1 J_A^T
+  Eigen::HouseholderQR<Mat> qr;  // of W^T = Q R
+  Mat R_inv;                     // (m, m)
+  Svd svd;                       // the truncated SVD, where the QR cannot certify full rank
 };
 
 //! How far inside the rank threshold the QR's certificate must be: sigma_min / sigma_max at least
@@ -119,7 +123,7 @@ inline Mat nullspace_task_inertia(const Mat& J, const Mat& L, const RowBasis* ba
 //! Kept by the tick from one tick to the next: its SVDs and bases are then allocated once.
 class AugmentedJacobians {
  public:
-  explicit AugmentedJacobians(const double& rank_tol) : rank_tol_(rank_tol) {}
+  explicit AugmentedJacobians(double rank_tol) : rank_tol_(rank_tol) {}
 
   //! This tick's rows. ``equalities_only``: an inequality level (a term with a bound) adds no
   //! rows for the levels below (the cascade's hqp.levels.equality_rows).
@@ -155,7 +159,7 @@ class AugmentedJacobians {
   }
 
  private:
-  const double& rank_tol_;
+  double rank_tol_;
   const Mat* L_ = nullptr;
   std::vector<RowBasisWork> work_;  // each level's decompositions, kept for their work arrays
   Mat stacked_;
@@ -163,33 +167,5 @@ class AugmentedJacobians {
   std::vector<RowBasis> bases_;
   FixedVector<bool, kMaxSize + 1> fresh_;
 };
-
-struct ProjectorResult {
-  Vec tau;
-  std::vector<Vec> levels;
-  std::vector<int> dropped;
-};
-
-//! tau = J_1^T F_1 + sum_i N_i J_i^T F_i (hqp.projector.ProjectorSolver.solve).
-inline void projector_solve(const std::vector<Term>& terms, const Mat& L, const Mat& M_inv, AugmentedJacobians& rows,
-                            ProjectorResult& out) {
-  out.tau = Vec::Zero(M_inv.rows());
-  out.levels.clear();
-  out.dropped.clear();
-  for (size_t i = 0; i < terms.size(); ++i) {
-    const Term& term = terms[i];
-    const RowBasis* basis = rows.basis(i);
-    Vec F = term.F;
-    if (term.acceleration) F += nullspace_task_inertia(term.J, L, basis) * *term.acceleration;
-    Vec g = term.J.transpose() * F;
-    if (basis && basis->rank()) {
-      const Vec y = basis->B * (M_inv * g);
-      g -= basis->B.transpose() * (y.array() / basis->sigma.array().square()).matrix();
-    }
-    out.dropped.push_back(basis ? basis->dropped : 0);
-    out.tau += g;
-    out.levels.push_back(g);
-  }
-}
 
 }  // namespace hqp

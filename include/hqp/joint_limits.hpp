@@ -6,7 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "state.hpp"
+#include <hqp/types.hpp>
 
 namespace hqp {
 
@@ -19,8 +19,11 @@ struct AccelerationBounds {
 class JointLimits {
  public:
   JointLimits(Vec q_lower, Vec q_upper, Vec velocity, Vec deceleration, double period)
-      : q_lower_(std::move(q_lower)), q_upper_(std::move(q_upper)), velocity_(std::move(velocity)),
-        deceleration_(std::move(deceleration)), period_(period) {
+      : q_lower_(std::move(q_lower)),
+        q_upper_(std::move(q_upper)),
+        velocity_(std::move(velocity)),
+        deceleration_(std::move(deceleration)),
+        period_(period) {
     const auto n = q_lower_.size();
     if (q_upper_.size() != n || velocity_.size() != n || deceleration_.size() != n)
       throw std::invalid_argument("joint limits need q_lower, q_upper, velocity, deceleration of one size");
@@ -54,10 +57,10 @@ class JointLimits {
     const double dt = period_;
     const double position = 2.0 * (q_max - q - dt * v) / (dt * dt);
     const double velocity = (v_max - v) / dt;
-    const double discriminant = A * A * std::pow(dt, 4) - 4.0 * A * std::pow(dt, 3) * v + 8.0 * A * dt * dt * (q_max - q);
-    const double viability = discriminant >= 0.0
-                                 ? (-(2.0 * dt * v + A * dt * dt) + std::sqrt(discriminant)) / (2.0 * dt * dt)
-                                 : -A;
+    const double discriminant =
+        A * A * std::pow(dt, 4) - 4.0 * A * std::pow(dt, 3) * v + 8.0 * A * dt * dt * (q_max - q);
+    const double viability =
+        discriminant >= 0.0 ? (-(2.0 * dt * v + A * dt * dt) + std::sqrt(discriminant)) / (2.0 * dt * dt) : -A;
     return std::min(std::min(position, velocity), viability);
   }
 
