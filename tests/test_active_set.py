@@ -161,7 +161,7 @@ def test_a_row_missed_by_rounding_at_a_vertex_is_left_out(bound, expected):
 
 
 def test_the_compiled_method_is_the_python_one():
-    """hqp/solvers/active_set.py and src/hqp_core/active_set.hpp, step by step the same method: the
+    """hqp/solvers/active_set.py and include/hqp/active_set.hpp, step by step the same method: the
     same statuses on random level-shaped QPs; where solved, the same steps, active rows and optimum
     to rounding, before and after the refinement. (Where the rows are infeasible, the steps
     through dependent rows before the proof differ by rounding: measured ±1-14 of 1,000.)"""

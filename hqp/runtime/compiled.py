@@ -1,4 +1,4 @@
-"""The compiled tick (``hqp._core``, C++ in ``src/hqp_core/``): the Python side.
+"""The compiled tick ``hqp._core`` (C++: ``include/hqp/``, ``src/python/``): the Python side.
 
 ``controller.backend: compiled`` (or ``--backend compiled``) runs the tick of a Python
 ``Controller`` in C++: the state update (Pinocchio, Coal), the tasks' terms, ĥ, the projector
@@ -45,13 +45,8 @@ if TYPE_CHECKING:
     from hqp.tasks.references import PointReference
 
 
-#: per level, the doubles after ``dropped`` in the buffer (tick.hpp's ``Tick::write``)
-LEVEL_FIELDS = 6
-#: cascade.hpp's LevelStatus, in its order
-_STATUSES = [
-    LevelStatus.SOLVED, LevelStatus.SATURATED, LevelStatus.NOT_CONVERGED,
-    LevelStatus.INVALID_INPUT, LevelStatus.SKIPPED,
-]  # fmt: skip
+#: a level's fields in the tick's output, in their order (tick.hpp's ``walk_level``)
+LEVEL_FIELDS = ("status", "iterations", "primal", "dual", "note", "note_value")
 
 
 def _proxsuite_statuses() -> list[str]:
@@ -61,6 +56,15 @@ def _proxsuite_statuses() -> list[str]:
 
 
 _PROXSUITE_STATUS = _proxsuite_statuses()
+
+
+def _level_statuses() -> list[LevelStatus]:
+    """The C++ LevelStatus codes (``hqp._core.LevelStatus``) as the Python ones, by name."""
+    core = load_core()
+    if core is None:
+        return []
+    codes = core.LevelStatus.__members__.values()
+    return [LevelStatus[code.name] for code in sorted(codes, key=lambda code: code.value)]
 
 
 def load_core():
@@ -150,6 +154,7 @@ class CompiledTick:
         self._set_solver(controller)
         self._set_inputs(controller)
         self._views(controller)
+        self._statuses = _level_statuses()
         from hqp.runtime.controller import ControlOutput
 
         self._output = ControlOutput  # (an import in the tick would cost ~1 us a call)
@@ -200,47 +205,41 @@ class CompiledTick:
 
     def _views(self, controller: Controller) -> None:
         """One output buffer for the C++ tick to write into, and the views of it that the
-        tick's output hands out (hqp._core's ``Tick.write`` gives the layout)."""
+        tick's output hands out, at the offsets the C++ gives (``Tick.layout``: its fields'
+        name, task, offset and size, the one definition of the layout being tick.hpp's
+        ``walk``)."""
         from hqp.core.contract import TaskBound
         from hqp.tasks.base import TaskTerm
 
         n = controller.state.n
-        self.out = np.zeros(self.tick.output_size)
-        out, k = self.out, 0
+        self.out = out = np.zeros(self.tick.output_size)
+        fields = {(task, name): (k, size) for name, task, k, size in self.tick.layout}
 
-        def take(size: int, shape: tuple[int, ...] | None = None) -> np.ndarray:
-            nonlocal k
+        def take(name: str, task: int = -1, shape: tuple[int, ...] | None = None) -> np.ndarray:
+            k, size = fields[task, name]
             view = out[k : k + size]
-            k += size
             view.flags.writeable = False
             return view if shape is None else view.reshape(shape)
 
-        self._tau_c, self._tau, self._h = take(n), take(n), take(n)
-        # clipped, the rows dropped over all levels, whether every level is plain
-        self._clipped, self._dropped_total, self._plain = 3 * n, 3 * n + 1, 3 * n + 2
-        k += 3
+        self._tau_c, self._tau, self._h = take("tau_c"), take("tau"), take("h")
+        self._clipped, self._dropped_total, self._plain = (
+            fields[-1, name][0] for name in ("clipped", "dropped_total", "plain")
+        )
         self.terms, self._deltas, self._dropped, self._level_fields = [], [], [], []
-        for task in controller.tasks:
+        for i, task in enumerate(controller.tasks):
             m = task.dim
-            value, reference, error, F = take(m), take(m), take(m), take(m)
             has_acceleration = task.is_inequality or getattr(task, "feedforward_enabled", False)
-            k += 1
-            acceleration = take(m)
-            J = take(m * n, (m, n))
-            self._deltas.append(take(n))
-            self._dropped.append(k)
-            k += 1
-            self._level_fields.append(k)
-            k += LEVEL_FIELDS
             bound = None
             if task.is_inequality:
-                bound = TaskBound(take(m * n, (m, n)), take(m))
-            self.terms.append(
-                TaskTerm(
-                    J, F, error, reference, value, acceleration if has_acceleration else None, bound
-                )
-            )
-        assert k == out.size
+                bound = TaskBound(take("bound_J", i, (m, n)), take("bound_lower", i))
+            term = TaskTerm(
+                take("J", i, (m, n)), take("F", i), take("error", i), take("reference", i),
+                take("value", i), take("acceleration", i) if has_acceleration else None, bound,
+            )  # fmt: skip
+            self.terms.append(term)
+            self._deltas.append(take("level", i))
+            self._dropped.append(fields[i, "dropped"][0])
+            self._level_fields.append([fields[i, name][0] for name in LEVEL_FIELDS])
         self.solution = Solution(self._tau, tuple(LevelRecord(delta) for delta in self._deltas))
         # whether the solution's records hold the values of a tick with no row dropped (every
         # level plain): then a tick that is so again keeps them (its δ_i are views)
@@ -330,15 +329,15 @@ class CompiledTick:
         for the cascade, its status, counts and note."""
         out, records, notes = self.out, [], []
         fields = zip(self._deltas, self._dropped, self._level_fields, strict=True)
-        for i, (delta, d, k) in enumerate(fields):
+        for i, (delta, d, at) in enumerate(fields):
             dropped = int(out.item(d))
             if not self.cascade:
                 records.append(LevelRecord(delta, rank_dropped=dropped))
                 continue
-            status, iterations, primal, dual, note, value = out[k : k + LEVEL_FIELDS]
+            status, iterations, primal, dual, note, value = (out.item(k) for k in at)
             records.append(
                 LevelRecord(
-                    delta, _STATUSES[int(status)], int(iterations), float(primal), float(dual),
+                    delta, self._statuses[int(status)], int(iterations), float(primal), float(dual),
                     dropped,
                 )
             )  # fmt: skip
@@ -347,22 +346,24 @@ class CompiledTick:
         return Solution(self._tau, tuple(records), "; ".join(notes))
 
     def _note(self, i: int, kind: int, value: float, iterations: int) -> str:
-        """Level i's message, in the Python cascade's words (cascade.hpp's ``Note``)."""
+        """Level i's message, in the Python cascade's words (``hqp._core.Note``: the C++
+        ``Note`` of level_problem.hpp, by name)."""
         from hqp.solvers import notes as level_notes
 
-        if kind == 1:
+        note = load_core().Note(kind)
+        if note.name == "INVALID_TERM":
             return level_notes.invalid_note(i)
-        if kind == 2:
+        if note.name == "NOT_CONVERGED":
             return level_notes.not_converged_note(i, _PROXSUITE_STATUS[int(value)], iterations)
-        if kind == 3:
+        if note.name == "SATURATED":
             limits = self.controller.limits
             lo, hi = limits.lower - self._h, limits.upper - self._h
             return level_notes.saturation_note(i, value, lo, hi)
-        if kind == 4:
+        if note.name == "MISSED_BOUND":
             return level_notes.missed_bound_note(i, value)
-        if kind == 5:
+        if note.name == "WIDENED":
             return level_notes.widened_note(value)
-        if kind == 7:
+        if note.name == "INFEASIBLE":
             return level_notes.infeasible_note(i, int(value))
         return level_notes.INVALID_DYNAMICS_NOTE
 

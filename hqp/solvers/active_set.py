@@ -17,7 +17,7 @@ whole iteration budget (bench/README.md).
 
 The factorisation is the paper's: J = L⁻ᵀ Q with P = L Lᵀ and R upper triangular, such that
 the first q columns of J map the q active rows onto R; adding or dropping a row updates J and
-R by Givens rotations. The C++ twin is ``src/hqp_core/active_set.hpp``, step by step the same.
+R by Givens rotations. The C++ twin is ``include/hqp/active_set.hpp``, step by step the same.
 """
 
 from __future__ import annotations

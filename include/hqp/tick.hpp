@@ -13,6 +13,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <hqp/cascade.hpp>
@@ -115,77 +116,119 @@ class Tick {
   //! The joint limits the cascade keeps (hqp.joint_limits); the projector ignores them.
   void set_joint_limits(JointLimits limits) { joint_limits_.emplace(std::move(limits)); }
 
-  //! The size of ``write``'s output: tau_c, tau, h, clipped, the rows dropped over all levels,
-  //! whether every level is plain (solved in closed form, without a note), then per task value, reference,
-  //! error, F, has_acceleration, acceleration, J (row-major), its level's torque, dropped, then
-  //! its level's status, iterations, primal and dual residual, note and note value
-  //! (cascade.hpp's Note), then, for an inequality task, its bound's J (row-major) and lower.
-  size_t output_size() const {
+  //! The output's fields, in their order, the one definition of its layout: ``write`` copies
+  //! them, ``layout`` lists their offsets. ``visit(name, task, size, data)`` gets each field
+  //! (``task``: its task's index, -1 for the tick's own; ``data``: ``size`` doubles, or nullptr
+  //! where the field is not written this tick) and ``matrix(name, task, J)`` each row-major
+  //! (rows, n) matrix: tau_c, tau, h, clipped, the rows dropped over all levels, whether every
+  //! level is plain (solved in closed form, without a note), then per task value, reference,
+  //! error, F, has_acceleration, acceleration, J, its level's torque, dropped, its level's status,
+  //! iterations, primal and dual residual, note and note value (``Note``), then, for an
+  //! inequality task, its bound's J and lower. The sizes are the model's and the tasks'
+  //! dimensions; before the first tick every ``data`` is nullptr (``layout`` reads none).
+  template <class Visit, class Matrix>
+  void walk(Visit&& visit, Matrix&& matrix) const {
+    const TickData& w = work_;
     const size_t n = model_.n;
-    size_t size = 3 * n + 3;
-    for (const auto& task : tasks_) {
-      const size_t m = task->dim();
-      size += 5 * m + 1 + m * n + n + 1 + kLevelFields;
-      if (task->inequality()) size += m * n + m;
+    const bool ticked = w.terms.size() == tasks_.size() && w.levels.size() == tasks_.size() &&
+                        w.dropped.size() == tasks_.size() && w.tau_c.size() == model_.n;
+    auto data = [ticked](const Vec& x) { return ticked ? x.data() : nullptr; };
+    visit("tau_c", -1, n, data(w.tau_c));
+    visit("tau", -1, n, data(w.tau));
+    visit("h", -1, n, data(w.h));
+    const double clipped = w.clipped ? 1.0 : 0.0;
+    const double dropped = ticked ? dropped_total() : 0.0, plain = ticked && plain_levels() ? 1.0 : 0.0;
+    visit("clipped", -1, 1, ticked ? &clipped : nullptr);
+    visit("dropped_total", -1, 1, ticked ? &dropped : nullptr);
+    visit("plain", -1, 1, ticked ? &plain : nullptr);
+    for (size_t i = 0; i < tasks_.size(); ++i) walk_task(i, ticked, visit, matrix);
+  }
+  template <class Visit, class Matrix>
+  void walk_task(size_t i, bool ticked, Visit&& visit, Matrix&& matrix) const {
+    const int task = static_cast<int>(i);
+    const size_t m = tasks_[i]->dim(), n = model_.n;
+    const Term* term = ticked ? &work_.terms[i] : nullptr;
+    auto data = [term](const Vec& x) { return term ? x.data() : nullptr; };
+    static const Vec none;
+    visit("value", task, m, data(term ? term->value : none));
+    visit("reference", task, m, data(term ? term->reference : none));
+    visit("error", task, m, data(term ? term->error : none));
+    visit("F", task, m, data(term ? term->F : none));
+    const bool accelerates = term && term->acceleration;
+    const double has_acceleration = accelerates ? 1.0 : 0.0, dropped = term ? work_.dropped[i] : 0.0;
+    visit("has_acceleration", task, 1, term ? &has_acceleration : nullptr);
+    visit("acceleration", task, m, accelerates ? term->acceleration->data() : nullptr);
+    matrix("J", task, m, term ? &term->J : nullptr);
+    visit("level", task, n, term ? work_.levels[i].data() : nullptr);
+    visit("dropped", task, 1, term ? &dropped : nullptr);
+    walk_level(i, term != nullptr, visit);
+    if (tasks_[i]->inequality()) {
+      matrix("bound_J", task, m, term ? &term->bound_J : nullptr);
+      visit("bound_lower", task, m, data(term ? term->bound_lower : none));
     }
-    return size;
+  }
+  //! Level i's status, iterations, primal and dual residual, note and note value (zeros but
+  //! for the cascade).
+  template <class Visit>
+  void walk_level(size_t i, bool ticked, Visit&& visit) const {
+    double fields[kLevelFields] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    if (ticked && cascade_) {
+      const LevelResult& r = work_.cascade.results[i];
+      fields[0] = static_cast<int>(r.status), fields[1] = r.iterations, fields[2] = r.primal_residual;
+      fields[3] = r.dual_residual, fields[4] = static_cast<int>(r.note), fields[5] = r.note_value;
+    }
+    static const char* const names[kLevelFields] = {"status", "iterations", "primal", "dual", "note", "note_value"};
+    for (size_t f = 0; f < kLevelFields; ++f) visit(names[f], static_cast<int>(i), 1, ticked ? &fields[f] : nullptr);
+  }
+  //! The rows dropped over all levels, for the output's summary of them.
+  double dropped_total() const {
+    int dropped = 0;
+    for (int d : work_.dropped) dropped += d;
+    return dropped;
+  }
+  //! Whether every level is plain: solved in closed form, without a note (then a tick's levels
+  //! are read without their fields: hqp/runtime/compiled.py).
+  bool plain_levels() const {
+    if (!cascade_) return true;
+    for (const LevelResult& r : work_.cascade.results)
+      if (!(r.status == LevelStatus::solved && r.iterations == 0 && r.primal_residual == 0.0 &&
+            r.dual_residual == 0.0 && r.note == Note::none))
+        return false;
+    return true;
   }
   static constexpr size_t kLevelFields = 6;
+
+  //! The size of ``write``'s output (``walk``'s fields).
+  size_t output_size() const {
+    size_t size = 0;
+    walk([&size](const char*, int, size_t s, const double*) { size += s; },
+         [&size, this](const char*, int, size_t rows, const Mat*) { size += rows * model_.n; });
+    return size;
+  }
+  //! Each field's offset in ``write``'s output: (name, task, offset, size), in their order.
+  std::vector<std::tuple<std::string, int, size_t, size_t>> layout() const {
+    std::vector<std::tuple<std::string, int, size_t, size_t>> fields;
+    size_t k = 0;
+    walk([&](const char* name, int task, size_t s, const double*) { fields.emplace_back(name, task, k, s), k += s; },
+         [&](const char* name, int task, size_t rows, const Mat*) {
+           fields.emplace_back(name, task, k, rows * model_.n), k += rows * model_.n;
+         });
+    return fields;
+  }
+  //! The last tick's output into ``out`` (``output_size`` doubles); a field not written this
+  //! tick (an absent acceleration) keeps what ``out`` held.
   void write(double* out) const {
-    const int n = model_.n;
-    auto put = [&out](const Vec& x) {
-      std::copy(x.data(), x.data() + x.size(), out);
-      out += x.size();
-    };
-    const TickData& w = work_;
-    put(w.tau_c);
-    put(w.tau);
-    put(w.h);
-    *out++ = w.clipped ? 1.0 : 0.0;
-    // a summary of the levels' fields, so that a tick like most (no row dropped; every level
-    // solved in closed form, without a note) is read without them (hqp/compiled.py)
-    int dropped = 0;
-    for (int d : w.dropped) dropped += d;
-    *out++ = dropped;
-    bool plain = true;
-    if (cascade_)
-      for (const LevelResult& r : w.cascade.results)
-        plain = plain && r.status == LevelStatus::solved && r.iterations == 0 && r.primal_residual == 0.0 &&
-                r.dual_residual == 0.0 && r.note == Note::none;
-    *out++ = plain ? 1.0 : 0.0;
-    for (size_t i = 0; i < w.terms.size(); ++i) {
-      const Term& term = w.terms[i];
-      put(term.value);
-      put(term.reference);
-      put(term.error);
-      put(term.F);
-      *out++ = term.acceleration ? 1.0 : 0.0;
-      if (term.acceleration) put(*term.acceleration);
-      else out += term.value.size();
-      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(out, term.J.rows(), n) =
-          term.J;
-      out += term.J.rows() * n;
-      put(w.levels[i]);
-      *out++ = w.dropped[i];
-      if (cascade_) {
-        const LevelResult& r = w.cascade.results[i];
-        *out++ = static_cast<double>(static_cast<int>(r.status));
-        *out++ = r.iterations;
-        *out++ = r.primal_residual;
-        *out++ = r.dual_residual;
-        *out++ = static_cast<double>(static_cast<int>(r.note));
-        *out++ = r.note_value;
-      } else {
-        std::fill(out, out + kLevelFields, 0.0);
-        out += kLevelFields;
-      }
-      if (tasks_[i]->inequality()) {
-        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(out, term.bound_J.rows(),
-                                                                                           n) = term.bound_J;
-        out += term.bound_J.rows() * n;
-        put(term.bound_lower);
-      }
-    }
+    const size_t n = model_.n;
+    walk(
+        [&out](const char*, int, size_t size, const double* data) {
+          if (data) std::copy(data, data + size, out);
+          out += size;
+        },
+        [&out, n](const char*, int, size_t rows, const Mat* J) {
+          if (J)
+            Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(out, J->rows(), n) = *J;
+          out += rows * n;
+        });
   }
 
   void set_external(int levels, double gain, double period, bool sensor, bool reported = false) {

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include <hqp/active_set.hpp>
+#include <hqp/level_problem.hpp>
 #include <hqp/row_basis.hpp>
 #include <hqp/types.hpp>
 
@@ -86,6 +87,22 @@ void bind_solvers(nb::module_& m) {
         nb::arg("l"), nb::arg("u"), nb::arg("lb"), nb::arg("ub"), nb::arg("rank"), nb::arg("feasible") = false);
   m.def("row_basis", &basis_of, nb::arg("J_A"), nb::arg("L"), nb::arg("rank_tol"));
   m.def("required_size", &required_size, nb::arg("n"), nb::arg("dims"), nb::arg("inequality"), nb::arg("cascade"));
+  // the codes a tick's output carries per level (Tick.layout's "status" and "note"), by name
+  nb::enum_<LevelStatus>(m, "LevelStatus")
+      .value("SOLVED", LevelStatus::solved)
+      .value("SATURATED", LevelStatus::saturated)
+      .value("NOT_CONVERGED", LevelStatus::not_converged)
+      .value("INVALID_INPUT", LevelStatus::invalid_input)
+      .value("SKIPPED", LevelStatus::skipped);
+  nb::enum_<Note>(m, "Note")
+      .value("NONE", Note::none)
+      .value("INVALID_TERM", Note::invalid_term)
+      .value("NOT_CONVERGED", Note::not_converged)
+      .value("SATURATED", Note::saturated)
+      .value("MISSED_BOUND", Note::missed_bound)
+      .value("WIDENED", Note::widened)
+      .value("INVALID_DYNAMICS", Note::invalid_dynamics)
+      .value("INFEASIBLE", Note::infeasible);
 }
 
 }  // namespace hqp::python

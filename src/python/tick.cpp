@@ -5,6 +5,7 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
 #include <chrono>
@@ -170,6 +171,8 @@ double time_floor(const Tick& tick, const Ref& q, const Ref& v, int count) {
 //! The step, its timings, the estimate, the reset and the online references.
 void def_run(TickClass& c) {
   c.def_prop_ro("output_size", &Tick::output_size);
+  // the output's fields: (name, task (-1: the tick's own), offset, size), in their order
+  c.def_prop_ro("layout", &Tick::layout);
   c.def("step", &step, nb::arg("t").noconvert(), nb::arg("q").noconvert(), nb::arg("v").noconvert(), nb::arg("out"),
         nb::arg("tau_ext").noconvert().none() = nb::none(), nb::arg("tau_applied").noconvert().none() = nb::none());
   c.def("time_compute", &time_compute);
