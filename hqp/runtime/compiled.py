@@ -311,7 +311,7 @@ class CompiledTick:
             raise non_finite_term_error(self.controller.tasks[code - 1].name, t)
         dropped, plain = out.item(self._dropped_total), out.item(self._plain)
         if dropped or not self._no_drops or (self.cascade and not (plain and self._plain_levels)):
-            self.solution = self._read_solution()
+            self._read_solution()
             self._no_drops, self._plain_levels = not dropped, bool(plain)
         return self._output(
             self._tau_c.copy(), self._tau.copy(), self._h.copy(), self.terms, self.solution,
@@ -324,26 +324,25 @@ class CompiledTick:
             f"the compiled {self.controller.solver.name} failed at t = {seconds(t)}: {error}"
         )
 
-    def _read_solution(self) -> Solution:
-        """The tick's solution from the buffer: per level its δ (a view), the rows dropped and,
-        for the cascade, its status, counts and note."""
-        out, records, notes = self.out, [], []
-        fields = zip(self._deltas, self._dropped, self._level_fields, strict=True)
-        for i, (delta, d, at) in enumerate(fields):
-            dropped = int(out.item(d))
-            if not self.cascade:
-                records.append(LevelRecord(delta, rank_dropped=dropped))
-                continue
-            status, iterations, primal, dual, note, value = (out.item(k) for k in at)
-            records.append(
-                LevelRecord(
-                    delta, self._statuses[int(status)], int(iterations), float(primal), float(dual),
-                    dropped,
-                )
-            )  # fmt: skip
+    def _read_solution(self) -> None:
+        """The tick's per-level records from the buffer, in place (the solution, as its δ_i
+        views, is valid until the next tick): the rows dropped and, for the cascade, its
+        status, counts and note."""
+        item, notes = self.out.item, []
+        levels = self.solution.levels
+        if not self.cascade:
+            for record, d in zip(levels, self._dropped, strict=True):
+                record.rank_dropped = int(item(d))
+            return
+        fields = zip(levels, self._dropped, self._level_fields, strict=True)
+        for i, (record, d, at) in enumerate(fields):
+            status, iterations, primal, dual, note, value = [item(k) for k in at]
+            record.status, record.iterations = self._statuses[int(status)], int(iterations)
+            record.primal_residual, record.dual_residual = float(primal), float(dual)
+            record.rank_dropped = int(item(d))
             if note:
                 notes.append(self._note(i, int(note), float(value), int(iterations)))
-        return Solution(self._tau, tuple(records), "; ".join(notes))
+        self.solution.message = "; ".join(notes)
 
     def _note(self, i: int, kind: int, value: float, iterations: int) -> str:
         """Level i's message, in the Python cascade's words (``hqp._core.Note``: the C++
