@@ -1,4 +1,4 @@
-// The dual active-set solve of one level QP (hqp/active_set.py, whose docstring has the method:
+// The dual active-set solve of one level QP (hqp/solvers/active_set.py, whose docstring has the method:
 // Goldfarb and Idnani 1983), step by step the Python one's, in storage allocated once.
 #pragma once
 
@@ -15,12 +15,12 @@ namespace active_set {
 
 enum class Status : int { solved = 0, infeasible = 1, failed = 2 };
 
-constexpr double kViolationTol = 1e-12;     // hqp.active_set.VIOLATION_TOL
-constexpr double kDependenceTol = 1e-14;    // hqp.active_set.DEPENDENCE_TOL
-constexpr double kInfeasibilityTol = 1e-9;  // hqp.active_set.INFEASIBILITY_TOL
-constexpr double kHeldTol = 1e-6;           // hqp.active_set.HELD_TOL
-constexpr int kMaxRestarts = 3;             // hqp.active_set.MAX_RESTARTS
-constexpr double kFar = 0.5e30;             // hqp.active_set.FAR
+constexpr double kViolationTol = 1e-12;     // hqp.solvers.active_set.VIOLATION_TOL
+constexpr double kDependenceTol = 1e-14;    // hqp.solvers.active_set.DEPENDENCE_TOL
+constexpr double kInfeasibilityTol = 1e-9;  // hqp.solvers.active_set.INFEASIBILITY_TOL
+constexpr double kHeldTol = 1e-6;           // hqp.solvers.active_set.HELD_TOL
+constexpr int kMaxRestarts = 3;             // hqp.solvers.active_set.MAX_RESTARTS
+constexpr double kFar = 0.5e30;             // hqp.solvers.active_set.FAR
 
 //! One inequality row n^T x >= f: row ``index`` of C (``box`` false) or of the identity, with
 //! ``sign`` +1 (its lower bound) or -1 (its upper bound, negated).
@@ -34,7 +34,7 @@ struct Row {
 class DualActiveSet {
  public:
   //! After a solve: the active rows, as rows of [C; I], and their sides (+1 the upper bound, -1
-  //! the lower one), in the order they became active (hqp.active_set.Result).
+  //! the lower one), in the order they became active (hqp.solvers.active_set.Result).
   void active_rows(const QpArrays& a, polish_detail::Indices& rows, polish_detail::Sides& sides) const {
     rows.clear();
     sides.clear();
@@ -45,7 +45,7 @@ class DualActiveSet {
     }
   }
 
-  //! (status, steps); ``x`` the optimum where solved (hqp.active_set.dual_active_set).
+  //! (status, steps); ``x`` the optimum where solved (hqp.solvers.active_set.dual_active_set).
   //! ``feasible``: the rows are known to have a point (never infeasible).
   std::pair<Status, int> solve(const QpArrays& a, int rank, Vec& x, bool feasible) {
     const Eigen::Index N = a.n_var();
@@ -71,7 +71,7 @@ class DualActiveSet {
   }
 
  private:
-  //! One pass of the method, the held rows left out (hqp.active_set._solve); ``restart``: a row
+  //! One pass of the method, the held rows left out (hqp.solvers.active_set._solve); ``restart``: a row
   //! was held after partial steps towards it.
   std::pair<Status, int> pass(const QpArrays& a, int rank, Vec& x, bool feasible, bool& restart) {
     const Eigen::Index N = a.n_var();
@@ -151,7 +151,7 @@ class DualActiveSet {
     }
   }
 
-  //! Every finite bound as a row, in hqp.active_set.inequality_rows's order.
+  //! Every finite bound as a row, in hqp.solvers.active_set.inequality_rows's order.
   void rows(const QpArrays& a) {
     rows_.clear();
     const Eigen::Index k = a.C.rows();
@@ -219,7 +219,7 @@ class DualActiveSet {
       J_(i, k) = c * J_(i, k) - s * first;
     }
   }
-  //! The row with d = J^T n made active (hqp.active_set._add); returns the new q.
+  //! The row with d = J^T n made active (hqp.solvers.active_set._add); returns the new q.
   Eigen::Index add(Eigen::Index q) {
     for (Eigen::Index j = d_.size() - 1; j > q; --j) {
       double h, c, s;
@@ -231,7 +231,7 @@ class DualActiveSet {
     R_.col(q).head(q + 1) = d_.head(q + 1);
     return q + 1;
   }
-  //! The k-th active inequality made inactive (hqp.active_set._drop); returns the new q.
+  //! The k-th active inequality made inactive (hqp.solvers.active_set._drop); returns the new q.
   Eigen::Index drop_row(Eigen::Index k, int rank, Eigen::Index q) {
     const Eigen::Index j0 = rank + k;
     for (Eigen::Index j = j0; j < q - 1; ++j) {

@@ -1,4 +1,4 @@
-// The cascade of torque QPs in C++ (hqp/cascade.py and hqp/levels.py, whose docstrings have
+// The cascade of torque QPs in C++ (hqp/solvers/cascade.py and hqp/solvers/levels.py, whose docstrings have
 // the math): each level's QP built from its term (level_problem.hpp) and solved by
 // level_solver.hpp's engines, the levels in order, each keeping what the levels above achieved.
 // Equality levels with the torque or the task objective, the joint-acceleration rows,
@@ -31,9 +31,9 @@ struct CascadeResult {
 //! The cascade: its constant model (CascadeModel) and its workspace, kept from tick to tick.
 class Cascade {
  public:
-  static constexpr double kInequalityRegularisation = 1e-6;  // hqp.levels.INEQUALITY_REGULARISATION
-  static constexpr double kPinFactor = 1e3;                  // hqp.cascade.PIN_FACTOR
-  static constexpr double kSaturationTol = 1e-6;             // hqp.cascade.SATURATION_TOL
+  static constexpr double kInequalityRegularisation = 1e-6;  // hqp.solvers.levels.INEQUALITY_REGULARISATION
+  static constexpr double kPinFactor = 1e3;                  // hqp.solvers.cascade.PIN_FACTOR
+  static constexpr double kSaturationTol = 1e-6;             // hqp.solvers.cascade.SATURATION_TOL
 
   //! ``inequality``: per level, whether it is an inequality level (its term carries a bound).
   Cascade(std::vector<int> dims, std::vector<bool> inequality, Vec lower, Vec upper, CascadeSettings settings)
@@ -46,7 +46,7 @@ class Cascade {
   //! Forget the warm starts: the next tick solves every level cold.
   void reset() { solver_.reset(); }
 
-  //! The hierarchy's tau within the box (hqp.cascade.CascadeQPSolver.solve).
+  //! The hierarchy's tau within the box (hqp.solvers.cascade.CascadeQPSolver.solve).
   void solve(const std::vector<Term>& terms, const Mat& L, const Mat& M_inv, const Vec& h,
              const AccelerationBounds* bounds, AugmentedJacobians& rows, CascadeResult& out) {
     const Eigen::Index n = M_inv.rows();
@@ -103,7 +103,7 @@ class Cascade {
 
  private:
   //! Level i's rows (C, l, u): the joint-acceleration box less what the drift and the levels
-  //! above accelerate, and each inequality level above (hqp.levels.stacked_rows).
+  //! above accelerate, and each inequality level above (hqp.solvers.levels.stacked_rows).
   bool stacked_rows(const AccelerationBounds* bounds, const Vec& tau, size_t i, Mat& C, Vec& l, Vec& u) const {
     const Eigen::Index n = H_.rows();
     Eigen::Index k = bounds ? n : 0;

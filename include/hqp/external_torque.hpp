@@ -1,5 +1,5 @@
 // The external-torque estimate and the torque that keeps it out of the top levels: the C++ twin
-// of hqp/disturbance.py.
+// of hqp/runtime/disturbance.py.
 #pragma once
 
 #include <cmath>
@@ -12,7 +12,7 @@
 namespace hqp {
 
 //! The estimate of tau_ext and the torque that keeps it out of the top levels
-//! (hqp.disturbance.ExternalTorqueCompensation): the momentum observer or a low-passed sensor.
+//! (hqp.runtime.disturbance.ExternalTorqueCompensation): the momentum observer or a low-passed sensor.
 class ExternalTorque {
  public:
   ExternalTorque(int levels, double gain, double period, bool sensor, bool reported = false)

@@ -1,5 +1,5 @@
 // Joint position and velocity limits as a box on the next step's joint acceleration: the
-// position, velocity and viability bounds of hqp/joint_limits.py (its docstring has the
+// position, velocity and viability bounds of hqp/solvers/joint_limits.py (its docstring has the
 // derivation), per joint.
 #pragma once
 
@@ -11,7 +11,7 @@
 namespace hqp {
 
 //! A box on the commanded joint acceleration qddot = M^-1 tau + drift [rad/s^2]
-//! (hqp.solver.AccelerationBounds).
+//! (hqp.core.contract.AccelerationBounds).
 struct AccelerationBounds {
   Vec lower, upper, drift;
 };

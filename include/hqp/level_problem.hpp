@@ -1,4 +1,4 @@
-// One level of the cascade as a QP (hqp/levels.py, whose docstring has the math): its objective,
+// One level of the cascade as a QP (hqp/solvers/levels.py, whose docstring has the math): its objective,
 // equalities, box and rows, its ProxSuite arrays, and what its solve reports.
 #pragma once
 
@@ -11,13 +11,13 @@
 
 namespace hqp {
 
-//! "No bound" in a QP's rows and box (hqp.levels.INFINITY).
+//! "No bound" in a QP's rows and box (hqp.solvers.levels.INFINITY).
 inline constexpr double kInfinity = 1e30;
 
-//! hqp.solver.LevelStatus, in the order Python maps them.
+//! hqp.core.contract.LevelStatus, in the order Python maps them.
 enum class LevelStatus : int { solved = 0, saturated = 1, not_converged = 2, invalid_input = 3, skipped = 4 };
 
-//! What the Python side writes into a level's message (hqp.cascade's notes); value: the number
+//! What the Python side writes into a level's message (hqp.solvers.cascade's notes); value: the number
 //! the note quotes.
 enum class Note : int {
   none = 0,
@@ -41,7 +41,7 @@ struct LevelResult {
   bool infeasible = false;  // not solved: the active-set method proved the rows infeasible
 };
 
-//! One level's QP (hqp.levels.LevelProblem).
+//! One level's QP (hqp.solvers.levels.LevelProblem).
 struct LevelProblem {
   Mat H;  // M^-1, symmetrised
   Vec g;  // J^T F (0 for an inequality level)

@@ -1,4 +1,4 @@
-// The engines of the cascade's level QPs (hqp/cascade.py's _solve_level and its helpers):
+// The engines of the cascade's level QPs (hqp/solvers/engine.py's level solve and its helpers):
 // ProxSuite's dense QPs, one per level and shape, allocated before the first solve and
 // warm-started from the previous tick; the dual active-set method for a cold level; the least
 // violation that decides whether a level's rows can hold at all; the polish to the KKT point.
@@ -25,7 +25,7 @@ struct CascadeSettings {
   int max_iter = 100;
   double eps_abs = 1e-10;
   std::optional<double> task_weight;  // mu of the task objective; nullopt: the torque objective
-  bool active_set = true;             // a cold level by the dual active-set method first (hqp.active_set)
+  bool active_set = true;             // a cold level by the dual active-set method first (hqp.solvers.active_set)
 };
 
 //! The constant part of a cascade: its levels' sizes and kinds, the torque box, the settings.
@@ -56,7 +56,7 @@ struct CascadeModel {
     for (size_t j = 0; j < i; ++j) above += dims[j];
     return static_cast<int>(std::min<Eigen::Index>(above, n));
   }
-  //! ProxSuite's cold solve in chunks of this many outer iterations (hqp.cascade.COLD_CHUNK).
+  //! ProxSuite's cold solve in chunks of this many outer iterations (hqp.solvers.cascade.COLD_CHUNK).
   static constexpr int kColdChunk = 10;
   int chunks() const { return (settings.max_iter + kColdChunk - 1) / kColdChunk; }
 };
@@ -64,10 +64,10 @@ struct CascadeModel {
 //! The QPs of every level and their solvers' storage, kept from tick to tick.
 class LevelSolver {
  public:
-  static constexpr int kWarmMaxIter = 20;            // hqp.cascade.WARM_MAX_ITER
-  static constexpr int kMaxIterIn = 20;              // hqp.cascade.MAX_ITER_IN
-  static constexpr int kFirstChunks = 1;             // hqp.cascade.FIRST_CHUNKS
-  static constexpr double kInfeasibilityTol = 1e-9;  // hqp.cascade.INFEASIBILITY_TOL
+  static constexpr int kWarmMaxIter = 20;            // hqp.solvers.cascade.WARM_MAX_ITER
+  static constexpr int kMaxIterIn = 20;              // hqp.solvers.cascade.MAX_ITER_IN
+  static constexpr int kFirstChunks = 1;             // hqp.solvers.cascade.FIRST_CHUNKS
+  static constexpr double kInfeasibilityTol = 1e-9;  // hqp.solvers.cascade.INFEASIBILITY_TOL
   using QP = proxsuite::proxqp::dense::QP<double>;
   using Shape = std::tuple<Eigen::Index, Eigen::Index, Eigen::Index>;  // (variables, equalities, rows)
 
@@ -105,7 +105,7 @@ class LevelSolver {
 
   //! Level i's QP where its rows may be infeasible: kFirstChunks of the cold solve, then, if
   //! that failed, the rest only where the rows' least violation says they can hold
-  //! (hqp.cascade._solve_maybe_infeasible).
+  //! (hqp.solvers.cascade._solve_maybe_infeasible).
   LevelResult solve_maybe_infeasible(const CascadeModel& model, size_t i, const LevelProblem& p, double eps) {
     LevelResult first = solve(model, i, p, eps, kFirstChunks);
     if (first.infeasible) return first;                               // (proved by the active-set method)
@@ -120,7 +120,7 @@ class LevelSolver {
 
   //! Level i's QP: the active-set method where it is cold (with CascadeSettings::active_set),
   //! else ProxSuite warm-started from the previous result for kWarmMaxIter outer iterations
-  //! where that converged, then cold after cleanup, in chunks (hqp.cascade._solve_level).
+  //! where that converged, then cold after cleanup, in chunks (hqp.solvers.cascade._solve_level).
   //! ``budget``: at most that many chunks of the cold solve; ``resume``: the chunks after
   //! kFirstChunks only, from where the budgeted call stopped (solve_maybe_infeasible).
   LevelResult solve(const CascadeModel& model, size_t i, const LevelProblem& p, double eps,
@@ -183,7 +183,7 @@ class LevelSolver {
     auto& qp_ptr = (phase ? slots_[i].phase_qps : slots_[i].qps)[shape];
     if (!qp_ptr) {
       const auto [n_var, n_eq, n_in] = shape;
-      // (hqp.cascade.DENSE_BACKEND: the default row-updated factorisation stalls and read out of
+      // (hqp.solvers.cascade.DENSE_BACKEND: the default row-updated factorisation stalls and read out of
       // bounds here on one level sequence)
       qp_ptr = std::make_unique<QP>(n_var, n_eq, n_in, true, HessianType::Dense, DenseBackend::PrimalLDLT);
       auto& s = qp_ptr->settings;
@@ -267,7 +267,7 @@ class LevelSolver {
   }
 
   //! The level's QP (slot.arrays) by the dual active-set method (exact); nullopt where
-  //! ProxSuite's cold solve is to go on (hqp.cascade._active_set).
+  //! ProxSuite's cold solve is to go on (hqp.solvers.cascade._active_set).
   std::optional<LevelResult> by_active_set(Slot& slot, const LevelProblem& p, bool may_be_infeasible) {
     const auto [status, steps] = active_set_.solve(slot.arrays, p.rank, x_, !may_be_infeasible);
     slot.warm = false;  // (ProxSuite's last result is stale)
@@ -281,7 +281,7 @@ class LevelSolver {
       return result;
     }
     if (status != active_set::Status::solved) return std::nullopt;
-    // one KKT solve on the method's active set (hqp.cascade._active_set)
+    // one KKT solve on the method's active set (hqp.solvers.cascade._active_set)
     active_set_.active_rows(slot.arrays, active_, sides_);
     if (refine(slot.arrays, p.rank, active_, sides_, refined_)) x_ = refined_;
     auto [delta, slack] = p.split(x_);
@@ -294,7 +294,7 @@ class LevelSolver {
   //! (whether the rows l <= C delta <= u of ``p``, which has no slack, cannot hold within its
   //! box and equalities; the Newton steps spent): the least violation min 1/2 |s|^2 s.t.
   //! A delta = 0, l <= C delta + s <= u, lb <= delta <= ub, solved cold and polished
-  //! (hqp.cascade._rows_infeasible); undecided (false) where it is not solved either.
+  //! (hqp.solvers.cascade._rows_infeasible); undecided (false) where it is not solved either.
   std::pair<bool, int> rows_infeasible(const CascadeModel& model, size_t i, const LevelProblem& p, double eps) {
     using namespace proxsuite::proxqp;
     const QpArrays& a = slots_[i].arrays;  // (p's, as solve just wrote them)

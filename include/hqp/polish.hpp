@@ -1,4 +1,4 @@
-// The active-set polish of a level QP's solution (hqp/polish.py, whose docstring has the
+// The active-set polish of a level QP's solution (hqp/solvers/polish.py, whose docstring has the
 // method): ProxSuite's answer made the exact KKT point where the active set settles.
 #pragma once
 
@@ -15,7 +15,7 @@
 namespace hqp {
 
 //! One QP as ProxSuite's dense init takes it: min 1/2 x^T P x + c^T x, A x = b, l <= C x <= u,
-//! and, where ``box``, lb <= x <= ub (hqp.levels.LevelProblem.qp_arrays).
+//! and, where ``box``, lb <= x <= ub (hqp.solvers.levels.LevelProblem.qp_arrays).
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor, kMaxSize, kMaxSize>;
 
 struct QpArrays {
@@ -32,10 +32,10 @@ using Flags = FixedVector<bool>;
 using Indices = FixedVector<Eigen::Index>;
 using Sides = FixedVector<int>;
 
-constexpr double kActiveTol = 1e-6;        // hqp.polish.ACTIVE_TOL
-constexpr double kFeasibilityTol = 1e-12;  // hqp.polish.FEASIBILITY_TOL
-constexpr int kMaxChanges = 8;             // hqp.polish.MAX_CHANGES
-constexpr double kRankTol = 1e-12;         // hqp.polish.RANK_TOL
+constexpr double kActiveTol = 1e-6;        // hqp.solvers.polish.ACTIVE_TOL
+constexpr double kFeasibilityTol = 1e-12;  // hqp.solvers.polish.FEASIBILITY_TOL
+constexpr int kMaxChanges = 8;             // hqp.solvers.polish.MAX_CHANGES
+constexpr double kRankTol = 1e-12;         // hqp.solvers.polish.RANK_TOL
 
 //! The least-norm least-squares solution of A x = b, singular values below eps max(rows, cols)
 //! of the largest dropped (numpy's lstsq with its default rcond). By an SVD, which keeps its
@@ -93,7 +93,7 @@ inline Vec nnls(const Mat& E, const Vec& f) {
 
 //! Whether gradient + E0^T y + G^T z = 0 has a solution with each z of its row's sign (>= 0 at
 //! an upper bound, <= 0 at a lower one, free where pinned): bounded least squares decides
-//! (hqp.polish._signed_multipliers_exist). The free multipliers are projected out, the signed
+//! (hqp.solvers.polish._signed_multipliers_exist). The free multipliers are projected out, the signed
 //! ones found by NNLS.
 inline bool signed_multipliers_exist(const Vec& gradient, const Mat& E0, const Mat& G, const Sides& side,
                                      const Flags& fixed) {
@@ -121,7 +121,7 @@ inline bool signed_multipliers_exist(const Vec& gradient, const Mat& E0, const M
 }
 
 //! x and the active rows' multipliers of the KKT system with the active rows as equalities;
-//! false if the active rows cannot all hold (hqp.polish._kkt: the active box rows fix their
+//! false if the active rows cannot all hold (hqp.solvers.polish._kkt: the active box rows fix their
 //! variables exactly and are eliminated; the other rows by a null-space method).
 inline bool kkt(const QpArrays& qp, const Mat& E0, const Vec& e0, const Mat& G, const Vec& lo, const Vec& hi,
                 const Sides& side, const Indices& active, Eigen::Index first_box, Vec& x, Vec& multipliers) {
@@ -264,7 +264,7 @@ inline bool independent(const Mat& R, Eigen::Index m) {
 //! The KKT point of ``qp`` with the rows ``active`` of [C; I] at their bounds (``sides``: +1
 //! the upper, -1 the lower) as equalities, into ``x``, for an active set known to be right and
 //! independent; false where the rows are dependent or the reduced objective is not positive
-//! definite (hqp.polish.refine: the box rows fix their variables, the others by a QR of E^T).
+//! definite (hqp.solvers.polish.refine: the box rows fix their variables, the others by a QR of E^T).
 inline bool refine(const QpArrays& qp, int rank, const polish_detail::Indices& active,
                    const polish_detail::Sides& sides, Vec& x) {
   using namespace polish_detail;
@@ -328,7 +328,7 @@ inline bool refine(const QpArrays& qp, int rank, const polish_detail::Indices& a
 }
 
 //! The exact optimum near ``x`` of ``qp``, of which the first ``rank`` rows of A are
-//! independent; nullopt where the active set does not settle (hqp.polish.polish).
+//! independent; nullopt where the active set does not settle (hqp.solvers.polish.polish).
 inline std::optional<Vec> polish(const QpArrays& qp, int rank, const Vec& x) {
   using namespace polish_detail;
   const Eigen::Index N = qp.n_var(), k = qp.C.rows();

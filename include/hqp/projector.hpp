@@ -1,5 +1,5 @@
 // The paper's solver in C++: dynamically consistent null-space projectors (eqs. 3-5) with the
-// truncated inverse of row_basis.hpp. The reference is hqp/projector.py.
+// truncated inverse of row_basis.hpp. The reference is hqp/solvers/projector.py.
 #pragma once
 
 #include <vector>
@@ -14,7 +14,7 @@ struct ProjectorResult {
   std::vector<int> dropped;
 };
 
-//! tau = J_1^T F_1 + sum_i N_i J_i^T F_i (hqp.projector.ProjectorSolver.solve).
+//! tau = J_1^T F_1 + sum_i N_i J_i^T F_i (hqp.solvers.projector.ProjectorSolver.solve).
 inline void projector_solve(const std::vector<Term>& terms, const Mat& L, const Mat& M_inv, AugmentedJacobians& rows,
                             ProjectorResult& out) {
   out.tau = Vec::Zero(M_inv.rows());

@@ -1,6 +1,6 @@
-// The row bases of the levels' augmented Jacobians, with the truncated inverse of hqp/linalg.py
+// The row bases of the levels' augmented Jacobians, with the truncated inverse of hqp/core/linalg.py
 // (the row basis of the inertia-whitened augmented Jacobian), shared by the projector, the
-// cascade and the external torque's compensation. The reference is hqp/linalg.py.
+// cascade and the external torque's compensation. The reference is hqp/core/linalg.py.
 #pragma once
 
 #include <Eigen/Cholesky>
@@ -45,7 +45,7 @@ struct RowBasisWork {
 //! this many times rank_tol, by bounds that hold whatever the rounding of the SVD would be.
 inline constexpr double kCertificateMargin = 2.0;
 
-//! The row basis of hqp/linalg.py's ``row_basis``, computed the cheap way where it can be.
+//! The row basis of hqp/core/linalg.py's ``row_basis``, computed the cheap way where it can be.
 //!
 //! Python's reference takes the SVD W = U S V^T of the whitened rows W = J_A L^-T (M = L L^T)
 //! and keeps B = U_k^T J_A, sigma = s_k: the rows whose singular value exceeds rank_tol s_0.
@@ -100,7 +100,7 @@ inline void row_basis(const Mat& J_A, const Mat& L, double rank_tol, RowBasisWor
   basis.dropped = m - k;
 }
 
-//! Lambda_{i|N} = (J M^-1 N J^T)^-1 with the damped inverse of hqp.linalg.nullspace_task_inertia.
+//! Lambda_{i|N} = (J M^-1 N J^T)^-1 with the damped inverse of hqp.core.linalg.nullspace_task_inertia.
 inline Mat nullspace_task_inertia(const Mat& J, const Mat& L, const RowBasis* basis, double damping = 1e-5) {
   const Mat J_white = whiten(J, L);
   Mat P = J_white;
@@ -119,14 +119,14 @@ inline Mat nullspace_task_inertia(const Mat& J, const Mat& L, const RowBasis* ba
   return eig.eigenvectors() * f.asDiagonal() * eig.eigenvectors().transpose();
 }
 
-//! Each level's row basis of the rows above it, once per tick (hqp.linalg.AugmentedJacobians).
+//! Each level's row basis of the rows above it, once per tick (hqp.core.linalg.AugmentedJacobians).
 //! Kept by the tick from one tick to the next: its SVDs and bases are then allocated once.
 class AugmentedJacobians {
  public:
   explicit AugmentedJacobians(double rank_tol) : rank_tol_(rank_tol) {}
 
   //! This tick's rows. ``equalities_only``: an inequality level (a term with a bound) adds no
-  //! rows for the levels below (the cascade's hqp.levels.equality_rows).
+  //! rows for the levels below (the cascade's hqp.solvers.levels.equality_rows).
   void reset(const std::vector<Term>& terms, const Mat& L, bool equalities_only = false) {
     L_ = &L;
     int rows = 0;

@@ -1,6 +1,6 @@
 // The per-tick state (Pinocchio's Data, as against its Model): what one tick needs, computed
 // once from (q, qdot) by update(model, data, q, v), and the frame quantities the tasks read.
-// The reference is hqp/state.py's RobotState; every quantity here is computed the same way (the
+// The reference is hqp/model/state.py's RobotState; every quantity here is computed the same way (the
 // same Pinocchio calls, the same Coal query) and tested against it (tests/test_compiled.py).
 #pragma once
 
@@ -23,7 +23,7 @@
 
 namespace hqp {
 
-//! The tool shaft against the trocar point, as the RCM task needs it (hqp.state.ShaftGeometry).
+//! The tool shaft against the trocar point, as the RCM task needs it (hqp.model.state.ShaftGeometry).
 struct Shaft {
   double distance = 0.0;
   Vec3 nearest_point = Vec3::Zero();

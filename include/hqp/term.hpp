@@ -12,7 +12,7 @@ struct Term {
   Mat J;
   Vec F, error, reference, value;
   std::optional<Vec> acceleration;
-  //! an inequality task's exact rows bound_J qddot >= bound_lower (hqp.solver.TaskBound), for
+  //! an inequality task's exact rows bound_J qddot >= bound_lower (hqp.core.contract.TaskBound), for
   //! the cascade; has_bound false for an equality task
   bool has_bound = false;
   Mat bound_J;

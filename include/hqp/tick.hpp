@@ -1,4 +1,4 @@
-// One control tick in C++ (hqp.controller.Controller._tick): the state update, each task's term,
+// One control tick in C++ (hqp.runtime.controller.Controller._tick): the state update, each task's term,
 // the compensation h (with the external torque's, where configured), the row bases, the solver
 // (the projector, or the cascade of QPs with the joint limits), the clip to the torque box.
 // The tick's constant configuration (TickModel, with the robot's Model) is apart from its
@@ -39,7 +39,7 @@ inline bool finite(const Term& term) {
          (!term.has_bound || (term.bound_J.allFinite() && term.bound_lower.allFinite()));
 }
 
-//! The measurements a tick accepts (hqp.controller.JointRanges' fast check).
+//! The measurements a tick accepts (hqp.runtime.controller.JointRanges' fast check).
 struct Ranges {
   Vec lo, hi;  // (n,) [rad]
   Vec vmax;    // (n,) [rad/s], |qdot| <= vmax
@@ -86,7 +86,7 @@ class Tick {
     check_sizes();
   }
 
-  //! The measurements the tick accepts (hqp.controller.JointRanges' fast check).
+  //! The measurements the tick accepts (hqp.runtime.controller.JointRanges' fast check).
   void set_ranges(Vec lo, Vec hi, Vec vmax) { config_.ranges = Ranges{std::move(lo), std::move(hi), std::move(vmax)}; }
   //! Whether q and v are finite and within the ranges (NaN fails every comparison).
   bool accepts(const Eigen::Ref<const DynVec>& q, const Eigen::Ref<const DynVec>& v) const {
@@ -97,7 +97,7 @@ class Tick {
            (v.array().abs() <= r.vmax.array()).all();
   }
 
-  //! The largest |tau_ext| a measurement may have (hqp.controller.JointRanges.tau_ext_max).
+  //! The largest |tau_ext| a measurement may have (hqp.runtime.controller.JointRanges.tau_ext_max).
   void set_torque_range(Vec tau_ext_max) { config_.tau_ext_max = std::move(tau_ext_max); }
   //! Whether a measured external torque has one finite entry per joint, within its range.
   bool accepts_torque(const Eigen::Ref<const DynVec>& tau_ext) const {
@@ -105,7 +105,7 @@ class Tick {
     return !config_.tau_ext_max || (tau_ext.array().abs() <= config_.tau_ext_max->array()).all();
   }
 
-  //! The cascade in place of the projector (hqp.cascade), with the torque box of the clip.
+  //! The cascade in place of the projector (hqp.solvers.cascade), with the torque box of the clip.
   void set_cascade(CascadeSettings settings) {
     std::vector<int> dims;
     std::vector<bool> inequality;
@@ -113,7 +113,7 @@ class Tick {
     cascade_.emplace(std::move(dims), std::move(inequality), config_.lower, config_.upper, settings);
     check_sizes();
   }
-  //! The joint limits the cascade keeps (hqp.joint_limits); the projector ignores them.
+  //! The joint limits the cascade keeps (hqp.solvers.joint_limits); the projector ignores them.
   void set_joint_limits(JointLimits limits) { joint_limits_.emplace(std::move(limits)); }
 
   //! The output's fields, in their order, the one definition of its layout: ``write`` copies
@@ -366,7 +366,7 @@ class Tick {
 
   //! The joint limits as a box on qddot = M^-1 tau + drift, the drift being what h and the
   //! estimated external torque accelerate beyond the model's C qdot + g + b qdot
-  //! (hqp.controller.Controller._acceleration_bounds); nullptr without joint limits.
+  //! (hqp.runtime.controller.Controller._acceleration_bounds); nullptr without joint limits.
   const AccelerationBounds* acceleration_bounds() {
     if (!joint_limits_) return nullptr;
     AccelerationBounds& bounds = work_.bounds;

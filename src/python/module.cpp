@@ -1,5 +1,5 @@
 // nanobind bindings of the compiled tick: hqp._core. Built by scikit-build-core from
-// pyproject.toml (CMakeLists.txt); the Python side is hqp/compiled.py. Each area is bound in its
+// pyproject.toml (CMakeLists.txt); the Python side is hqp/runtime/compiled.py. Each area is bound in its
 // own source: solvers.cpp, references.cpp, tick.cpp.
 #include <nanobind/nanobind.h>
 #include <nanobind/stl/string.h>
@@ -34,7 +34,7 @@ nb::dict build_info() {
 }  // namespace
 
 NB_MODULE(_core, m) {
-  m.doc() = "The compiled control tick (hqp.compiled is its Python side).";
+  m.doc() = "The compiled control tick (hqp.runtime.compiled is its Python side).";
   m.def("build_info", &build_info);
   // the largest size of a tick's vectors and matrices (types.hpp): larger stacks run in Python
   m.attr("MAX_SIZE") = hqp::kMaxSize;

@@ -70,7 +70,7 @@ nb::tuple dual_active_set(const MatX& P, const DynVec& c, const MatX& A, const D
 }
 
 //! A level's row basis as the tick computes it (the QR where it certifies full rank, else the
-//! truncated SVD), for the tests against hqp.linalg.row_basis: (B, sigma, dropped).
+//! truncated SVD), for the tests against hqp.core.linalg.row_basis: (B, sigma, dropped).
 nb::tuple basis_of(const MatX& J_A, const MatX& L, double rank_tol) {
   if (L.rows() != L.cols() || J_A.cols() != L.rows() || J_A.rows() > kMaxSize || L.rows() > kMaxSize)
     throw std::invalid_argument("row_basis: inconsistent or oversized arrays");

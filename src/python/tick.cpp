@@ -1,5 +1,5 @@
 // The controller of hqp._core (tick.hpp's Tick): built from the Python controller's model and
-// settings, its tasks added one by one, then stepped once per tick (hqp/compiled.py).
+// settings, its tasks added one by one, then stepped once per tick (hqp/runtime/compiled.py).
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>

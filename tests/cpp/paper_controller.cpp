@@ -383,7 +383,7 @@ Controller build(const std::vector<Block>& blocks) {
   if (const Line* line = top.find("friction")) friction = numbers(*line, n);
   c.tick = std::make_unique<Tick>(std::move(model), -limit, limit, flag(top.get("gravity")), flag(top.get("coriolis")),
                                   friction, scalar(top.get("rank_tol")));
-  // the measurements the tick accepts (hqp.controller.JointRanges)
+  // the measurements the tick accepts (hqp.runtime.controller.JointRanges)
   const Vec ranges = numbers(top.get("ranges"), 2);
   c.tick->set_ranges(robot.q_lower.array() - ranges(0), robot.q_upper.array() + ranges(0),
                      ranges(1) * robot.velocity_limits);
