@@ -8,7 +8,9 @@
     ├── ControllerError (RuntimeError) the controller refuses to compute a torque this tick
     │   └── StateError                 a measurement it cannot use (wrong shape, not finite)
     │       └── MeasurementError       a measurement out of the joints' ranges
-    └── RenderError                    a video, a still or the live view that cannot be made
+    ├── RenderError                    a video, a still or the live view that cannot be made
+    ├── PlantFault                     the plant cannot go on (a real arm's reflex, its link)
+    └── ArmError                       a real arm the command cannot or will not drive
 
 ``SweepError`` and ``BenchError`` (``hqp.apps.sweep``, ``hqp.apps.bench``) derive from ``HqpError``
 too. The robot loader's ``robots.RobotError`` stays outside (``robots`` imports nothing of ``hqp``);
@@ -78,3 +80,14 @@ class MeasurementError(StateError):
     def __init__(self, message: str, quantity: str, joint: str, value: float) -> None:
         super().__init__(message)
         self.quantity, self.joint, self.value = quantity, joint, value
+
+
+class PlantFault(HqpError):
+    """The plant cannot go on mid-run (a real arm's reflex or lost link, a state it sent that
+    is not finite): the run loop ends with this message as its stop reason."""
+
+
+class ArmError(HqpError):
+    """A real arm that cannot be driven or is refused before any motion: unreachable, another
+    protocol, another robot than the scenario's, too far from the start posture, a model that
+    does not match the controller's."""

@@ -17,7 +17,8 @@ command of tick ``link.source[k]``, written into ``tau_applied``; otherwise the 
 is without the link. The measurement noise is added to the (q, q̇) the controller receives. A
 controller whose observer integrates the reported torque gets, with the measurement of tick j,
 the torque the plant held over the period before it (``tau_applied`` of tick j − 1, or
-``tau_c`` without a link; zeros at tick 0).
+``tau_c`` without a link; zeros at tick 0). A plant whose drives hold another torque than τ_c
+(``Plant.held``: a real arm's rate limit) has it logged as ``tau_applied`` and reported.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hqp.core.errors import HqpError, RenderError
+from hqp.core.errors import HqpError, PlantFault, RenderError
 from hqp.sim.plant import Measurement
 
 if TYPE_CHECKING:
@@ -102,12 +103,15 @@ def run_loop(
     controller's refusal, an interrupt). ``robot``: the controller's model of the plant (joint
     names, velocity limits); ``bar``: a progress bar (tqdm's ``update``); ``link``, ``noise``:
     the fieldbus model; ``sink``: what watches the loop, with the first tick it asks for."""
-    if link is not None and link.active and not log.applied:
-        raise ValueError("a run with an active link needs a RunLog that records tau_applied")
+    if ((link is not None and link.active) or plant.held is not None) and not log.applied:
+        raise ValueError("a run with an active link or a plant's held torque needs a RunLog "
+                         "that records tau_applied")
     try:
         return _run(plant, controller, log, robot, bar, link, noise, sink) or "completed"
     except RenderError:
         raise  # (the sink's, not the controller's: the run cannot go on as asked)
+    except PlantFault as fault:  # (a real arm's reflex, its link: the plant's own words)
+        return f"stopped at t = {log.done * period:.3f} s: {fault}"
     except HqpError as error:
         return f"controller stopped at t = {log.done * period:.3f} s: {error}"
     except KeyboardInterrupt:
@@ -147,7 +151,8 @@ def _run(
     reported = external and controller.external.needs_reported_torque  # type: ignore[union-attr]
     Q, V, TAU_EXT, POINTS = log.q, log.qdot, log.tau_ext, log.points
     TAU_C, APPLIED = log.tau_c, log.tau_applied
-    REPORTED, NONE_YET = (APPLIED if linked else TAU_C), np.zeros(Q.shape[1])
+    held = plant.held  # (a real arm's rate-limited torque, else None)
+    REPORTED, NONE_YET = (APPLIED if linked or held is not None else TAU_C), np.zeros(Q.shape[1])
     fault, read, apply, advance = plant.fault, plant.read, plant.apply, plant.advance
     compute, record = controller.compute, log.record_output
     watch, next_frame = sink if sink is not None else (None, -1)
@@ -181,6 +186,8 @@ def _run(
             apply(applied)
         else:
             apply(out.tau_c)
+        if held is not None:  # (what the drives hold: the plant's own torque limits applied)
+            APPLIED[k] = held
         advance()
         log.done = k + 1
         if not log.done % BAR_TICKS:
