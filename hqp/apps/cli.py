@@ -1,4 +1,4 @@
-"""The ``hqp`` command line: check, run, compare, view, bench, sweep, margins.
+"""The ``hqp`` command line: check, run, compare, view, bench, sweep, margins, drive.
 
 Exit status: 0 success, 1 a run that failed (diverged, solver failure, outputs that could not
 be written), 2 bad input (a config that does not validate, a missing file, a --duration or --out
@@ -24,6 +24,7 @@ from hqp.apps.cli_commands import (
     sweep_command,
     view_command,
 )
+from hqp.apps.cli_drive import add_drive
 from hqp.apps.cli_options import (
     add_backend,
     add_camera,
@@ -78,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     _add_margins(sub)
     _add_bench(sub)
+    add_drive(sub)
     return parser
 
 

@@ -113,7 +113,7 @@ class FrankaPlant:
 
     def apply(self, tau_c: np.ndarray) -> None:
         gravity = pin.computeGeneralizedGravity(self.model, self.data, self.q)
-        self.send(tau_c - gravity)
+        self.limited += self.send(tau_c - gravity)
         np.add(self.last, gravity, out=self.held)
         if self.cycles < self.compute.size:
             self.compute[self.cycles] = time.perf_counter() - self._received
@@ -172,15 +172,14 @@ class FrankaPlant:
         self.state = state
         return state
 
-    def send(self, tau: np.ndarray, finished: bool = False) -> None:
+    def send(self, tau: np.ndarray, finished: bool = False) -> bool:
         """Command ``tau`` [N m] (the robot adds gravity), within the torque limits and the
-        rate limit from the last command; raises ``PlantFault`` on libfranka's error."""
+        rate limit from the last command; whether the rate limit changed it. Raises
+        ``PlantFault`` on libfranka's error."""
         if not math.isfinite(tau.dot(tau)):  # (never sent: the last command is held)
             tau = self.last
         wanted = np.clip(tau, self._lower, self._upper, out=self._wanted)
         sent = np.clip(wanted, self.last - RATE_LIMIT, self.last + RATE_LIMIT, out=self._sent)
-        if self.t0 is not None and not np.array_equal(sent, wanted):
-            self.limited += 1
         command = self._torques(sent.tolist())
         command.motion_finished = finished
         try:
@@ -189,7 +188,9 @@ class FrankaPlant:
             self.error = _one_line(error)
             self.finished = True
             raise PlantFault(self.error) from None
+        limited = not np.array_equal(sent, wanted)
         self.last[:] = sent
+        return limited
 
     def _come_to_rest(self) -> None:
         """Joint damping until the arm rests, then the torque ramped to zero (rate-limited)."""

@@ -1,0 +1,236 @@
+"""The Franka link without an arm: the models it exports, its plant's cycle (against a fake of
+pylibfranka's ActiveControl), the checks before motion. tests/test_franka_sim.py drives
+franka-sim through the real client."""
+
+from __future__ import annotations
+
+import math
+import socket
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hqp.arms.drive import arm_scenario
+from hqp.arms.export import arm_urdf, simulator_mjcf
+from hqp.arms.franka_plant import RATE_LIMIT, FrankaPlant
+from hqp.arms.preflight import check_model, check_robot, reach, refuse_start
+from hqp.config.build import build_controller, build_robot, initial_state
+from hqp.config.scenario import load_scenario
+from hqp.core.errors import ArmError, ConfigError
+from hqp.model.state import FLANGE, TOOL_TIP
+from hqp.sim.run import run_plant
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "panda_franka.yaml"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = arm_scenario(load_scenario(CONFIG))
+    robot = build_robot(scenario.robot)
+    return scenario, robot
+
+
+def _symmetric(M: np.ndarray) -> np.ndarray:
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def _payload_inertia(robot) -> pin.Inertia:
+    p = robot.payload
+    return pin.Inertia(p.mass, np.array(p.com), np.eye(3) * p.inertia)
+
+
+def test_the_urdf_is_the_arm_without_armature_and_with_the_payload_added_at_the_flange(setup):
+    """libfranka's model of the arm (the URDF, plus the load at the flange, as libfranka adds
+    it) is the controller's less its rotor armature, at random postures: M, g and C q̇."""
+    scenario, robot = setup
+    urdf = pin.buildModelFromXML(arm_urdf(robot))
+    flange = urdf.frames[urdf.getFrameId("link8")].placement
+    urdf.appendBodyToJoint(urdf.njoints - 1, _payload_inertia(robot), flange)
+    ours = robot.pin_model
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        v = rng.uniform(-1, 1, robot.nq)
+        a, b = urdf.createData(), ours.createData()
+        M_urdf = _symmetric(pin.crba(urdf, a, q))
+        M_ours = _symmetric(pin.crba(ours, b, q)) - np.diag(robot.armature)
+        np.testing.assert_allclose(M_urdf, M_ours, atol=1e-12)
+        np.testing.assert_allclose(pin.rnea(urdf, a, q, v, 0 * v), pin.rnea(ours, b, q, v, 0 * v),
+                                   atol=1e-11)  # fmt: skip
+    limits = [j.find("limit").attrib for j in ET.fromstring(arm_urdf(robot)).iter("joint")
+              if j.get("type") == "revolute"]  # fmt: skip
+    assert [float(x["effort"]) for x in limits] == list(robot.torque_limits)
+
+
+def test_the_simulator_mjcf_has_the_plants_friction_and_the_controllers_dynamics(setup):
+    """The MJCF franka-sim is given: the scenario's armature, viscous and dry friction on its
+    joints, and MuJoCo's M of it equals the controller's (Pinocchio's) at random postures."""
+    scenario, robot = setup
+    model = mujoco.MjModel.from_xml_string(simulator_mjcf(scenario, robot))
+    dofs = [model.joint(name).dofadr[0] for name in robot.joint_names]
+    np.testing.assert_array_equal(model.dof_armature[dofs], robot.armature)
+    np.testing.assert_array_equal(model.dof_frictionloss[dofs], [0.2] * 7)
+    np.testing.assert_array_equal(model.dof_damping[dofs], [0.5] * 7)
+    data, ours = mujoco.MjData(model), robot.pin_model
+    for q in np.random.default_rng(4).uniform(robot.q_lower, robot.q_upper, (10, robot.nq)):
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        M = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, M)
+        np.testing.assert_allclose(M, _symmetric(pin.crba(ours, ours.createData(), q)), atol=1e-9)
+
+
+class _Time:
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+    def to_sec(self) -> float:
+        return self.t
+
+
+class _State:
+    def __init__(self, q, t: float) -> None:
+        self.q, self.dq, self.time = list(q), [0.0] * len(q), _Time(t)
+        self.tau_ext_hat_filtered = [0.0] * len(q)
+        self.control_command_success_rate = 1.0
+
+
+class _Torques:
+    def __init__(self, values) -> None:
+        self.tau_J, self.motion_finished = list(values), False
+
+
+class FakeControl:
+    """pylibfranka's ActiveControl at a posture that does not move: readOnce gives the state,
+    writeOnce keeps the commands; ``fail_at``: the cycle whose read raises libfranka's error,
+    ``nan_at``: the cycle whose state is not finite."""
+
+    def __init__(self, q, fail_at: int | None = None, nan_at: int | None = None) -> None:
+        self.q, self.k, self.sent = np.array(q, float), 0, []
+        self.fail_at, self.nan_at = fail_at, nan_at
+
+    def readOnce(self):
+        self.k += 1
+        if self.k == self.fail_at:
+            raise RuntimeError('libfranka: Move command aborted: motion aborted by reflex! '
+                               '["joint_velocity_violation"]')  # fmt: skip
+        q = self.q.copy()
+        if self.k == self.nan_at:
+            q[2] = np.nan
+        return _State(q, 100.0 + 1e-3 * self.k), None
+
+    def writeOnce(self, command) -> None:
+        self.sent.append(command)
+
+
+def _plant(setup, control, ticks=50):
+    scenario, robot = setup
+    controller = build_controller(scenario, robot=robot)
+    model = controller.state.model
+    frames = (model.getFrameId(FLANGE), model.getFrameId(TOOL_TIP))
+    return controller, FrankaPlant(control, _Torques, model, frames, robot.torque_limits, ticks)
+
+
+def test_the_plant_sends_tau_c_less_gravity_rate_limited_and_logs_what_the_joints_hold(setup):
+    scenario, robot = setup
+    q0, _ = initial_state(scenario)
+    q0[1] += math.radians(0.5)  # (the tip 4 mm off its reference: a torque the limit shapes)
+    control = FakeControl(q0)
+    controller, plant = _plant(setup, control)
+    result = run_plant(plant, controller, scenario, robot, duration=0.05)
+    assert result.stop_reason == "completed" and plant.cycles == 50
+    sent = np.array([c.tau_J for c in control.sent[:50]])
+    g = pin.computeGeneralizedGravity(plant.model, plant.model.createData(), q0)
+    wanted = np.clip(result.log["tau_c"] - g, -robot.torque_limits, robot.torque_limits)
+    expected, last, limited = [], np.zeros(7), 0
+    for w in wanted:  # (each change within RATE_LIMIT of the last command)
+        last = np.clip(w, last - RATE_LIMIT, last + RATE_LIMIT)
+        expected.append(last)
+        limited += not np.array_equal(last, w)
+    np.testing.assert_allclose(sent, expected, rtol=0, atol=1e-12)
+    assert plant.limited == limited and 0 < limited < 50  # (from zero torque: it binds at first)
+    np.testing.assert_allclose(result.log["tau_applied"], sent + g, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result.log["t"], 1e-3 * np.arange(50), atol=1e-9)  # robot time
+    assert control.sent[-1].motion_finished  # (close ended the motion)
+
+
+@pytest.mark.parametrize(
+    ("fault", "words"),
+    [({"fail_at": 21}, 'motion aborted by reflex! ["joint_velocity_violation"]'),
+     ({"nan_at": 21}, "the arm sent a non-finite joint state")],
+)  # fmt: skip
+def test_a_reflex_or_a_non_finite_state_stops_the_run_with_one_line(setup, fault, words):
+    scenario, robot = setup
+    q0, _ = initial_state(scenario)
+    control = FakeControl(q0, **fault)
+    controller, plant = _plant(setup, control)
+    result = run_plant(plant, controller, scenario, robot, duration=0.05)
+    assert result.stop_reason == f"stopped at t = 0.020 s: {words}" or (
+        words.startswith("motion") and result.stop_reason.endswith(words)
+    )
+    assert "\n" not in result.stop_reason and not result.stable
+    assert result.summary["franka_error"].endswith(words) and len(result.log["t"]) == 20
+    if "nan_at" in fault:  # (still connected: the motion is ended, its torque held)
+        assert control.sent[-1].motion_finished
+        np.testing.assert_array_equal(control.sent[-1].tau_J, control.sent[-2].tau_J)
+
+
+def test_the_checks_before_motion_refuse_in_one_line(setup):
+    scenario, robot = setup
+    with pytest.raises(ArmError, match=r"^the scenario's robot is 'iiwa7', but the arm at h "):
+        check_robot("iiwa7", "h")
+    check_robot("panda", "h")
+    q0, _ = initial_state(scenario)
+    off = q0.copy()
+    off[3] += math.radians(5.0)
+    with pytest.raises(ArmError, match=r"5\.0 deg from the scenario's start posture at joint4"):
+        refuse_start(off, q0, robot.joint_names, math.radians(2.0))
+    refuse_start(q0 + math.radians(1.0), q0, robot.joint_names, math.radians(2.0))
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(ArmError, match=r"^127\.0\.0\.1 refused the connection on port \d+: "):
+        reach("127.0.0.1", port=port)
+    with pytest.raises(ArmError, match=r"^(192\.0\.2\.1 (did not answer|refused)|cannot reach)"):
+        reach("192.0.2.1", timeout=0.2)  # (TEST-NET-1: routed nowhere; a network may refuse)
+    with pytest.raises(ConfigError, match="a Franka runs its torque control at 1 kHz"):
+        sim = scenario.simulation.model_copy(update={"control_period": 0.002})
+        arm_scenario(scenario.model_copy(update={"simulation": sim}))
+
+
+class _LibModel:
+    """libfranka's Model of a URDF (Pinocchio's, with the load at the flange)."""
+
+    def __init__(self, robot, mass: float) -> None:
+        self.model = pin.buildModelFromXML(arm_urdf(robot))
+        inertia = _payload_inertia(robot)
+        flange = self.model.frames[self.model.getFrameId("link8")].placement
+        self.model.appendBodyToJoint(self.model.njoints - 1, pin.Inertia(
+            mass, inertia.lever, inertia.inertia * mass / robot.payload.mass), flange)  # fmt: skip
+
+    def mass(self, state):
+        M = _symmetric(pin.crba(self.model, self.model.createData(), np.array(state.q)))
+        return M.flatten(order="F").tolist()
+
+    def coriolis(self, state):
+        q, v = np.array(state.q), np.array(state.dq)
+        data = self.model.createData()
+        return (pin.rnea(self.model, data, q, v, 0 * v)
+                - pin.computeGeneralizedGravity(self.model, data, q)).tolist()  # fmt: skip
+
+    def gravity(self, state):
+        return [0.0] * 7  # (as franka-sim: no gravity sent)
+
+
+def test_the_model_check_holds_the_controller_to_libfrankas_model(setup):
+    scenario, robot = setup
+    q0, _ = initial_state(scenario)
+    model = build_controller(scenario, robot=robot).state.model
+    check = check_model(_LibModel(robot, 1.0), _State(q0, 0.0), model, robot.armature, 0.05)
+    assert check.passed and check.mass < 1e-12 and check.coriolis < 1e-12 and check.gravity is None
+    with pytest.raises(ArmError, match=r"^the controller's model is not the arm's .*mass matrix"):
+        check_model(_LibModel(robot, 4.0), _State(q0, 0.0), model, robot.armature, 0.05)
