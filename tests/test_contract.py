@@ -47,7 +47,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hqp.runtime", "hqp._core"),
     ("hqp.config",),
     ("hqp.sim",),
-    ("hqp.viz",),
+    ("hqp.viz", "hqp.arms"),
     ("hqp.apps",),
 )
 RANK = {folder: rank for rank, folders in enumerate(LAYERS) for folder in folders}

@@ -46,7 +46,7 @@ def _payload_inertia(robot) -> pin.Inertia:
 def test_the_urdf_is_the_arm_without_armature_and_with_the_payload_added_at_the_flange(setup):
     """libfranka's model of the arm (the URDF, plus the load at the flange, as libfranka adds
     it) is the controller's less its rotor armature, at random postures: M, g and C q̇."""
-    scenario, robot = setup
+    _, robot = setup
     urdf = pin.buildModelFromXML(arm_urdf(robot))
     flange = urdf.frames[urdf.getFrameId("link8")].placement
     urdf.appendBodyToJoint(urdf.njoints - 1, _payload_inertia(robot), flange)

@@ -272,6 +272,7 @@ class FrozenArm:
     def __init__(self, q0: np.ndarray, period: float, fault_at: int | None = None) -> None:
         self.q0, self.period, self.fault_at = q0, period, fault_at
         self.tick, self.given, self.closed = 0, [], False
+        self.held = None  # (it holds what it is given)
         self.points = np.array([[0.0, 0.5, 0.6], [0.0, 0.5, 0.3]])  # [m] flange, tool tip
 
     def fault(self) -> str | None:

@@ -16,7 +16,7 @@ def add_drive(sub) -> None:
     drive = sub.add_parser(
         "drive",
         help="run a scenario's controller on a Franka arm through libfranka (pip install "
-        "-e \".[franka]\") and write its log and summary",
+        '-e ".[franka]") and write its log and summary',
         description="Run the scenario's stack on the Franka at --host (torque control at 1 kHz, "
         "the compiled tick, the robot's own time as the references' clock). Before any motion "
         "it checks the host, the robot, the controller's model against libfranka's and the "
@@ -33,7 +33,7 @@ def add_drive(sub) -> None:
     drive.add_argument("--start-tolerance-deg", type=positive_float, default=2.0, metavar="DEG",
                        help="the largest joint error to the start posture" + default)  # fmt: skip
     drive.add_argument("--speed-deg-s", type=positive_float, default=10.0, metavar="DEG_S",
-                       help="the fastest joint's peak speed moving to the start" + default)  # fmt: skip
+                       help="the fastest joint's peak speed to the start" + default)  # fmt: skip
     drive.add_argument("--model-tolerance", type=positive_float, default=0.05, metavar="F",
                        help="the largest relative difference of the controller's model (mass "
                        "matrix, Coriolis, gravity) from libfranka's" + default)  # fmt: skip

@@ -67,10 +67,10 @@ class DriveOptions:
 
     move_to_start: bool = False
     start_tolerance: float = math.radians(2.0)
-    approach: Approach = Approach()
+    approach: Approach = field(default_factory=Approach)
     model_tolerance: float = 0.05
-    collision: Collision = Collision()
-    stop: StopSettings = StopSettings()
+    collision: Collision = field(default_factory=Collision)
+    stop: StopSettings = field(default_factory=StopSettings)
     realtime: bool | None = None
     extra: dict = field(default_factory=dict)
 
@@ -153,8 +153,10 @@ def _loaded_state(arm, mass: float, timeout: float = 2.0):
 def _configure(arm, scenario: Scenario, collision: Collision) -> float:
     """The collision thresholds and the tool's load (the scenario's payload) on the arm; the
     load's mass [kg]."""
-    arm.set_collision_behavior(list(collision.lower_torque), list(collision.upper_torque),
-                               list(collision.lower_force), list(collision.upper_force))  # fmt: skip
+    c = collision
+    arm.set_collision_behavior(
+        list(c.lower_torque), list(c.upper_torque), list(c.lower_force), list(c.upper_force)
+    )
     payload = scenario.robot.payload
     if payload is None:
         arm.set_load(0.0, [0.0, 0.0, 0.0], [0.0] * 9)

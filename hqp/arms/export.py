@@ -102,7 +102,7 @@ def _inertial(link: ET.Element, inertia: pin.Inertia) -> None:
     element = ET.SubElement(link, "inertial")
     ET.SubElement(element, "origin", {"xyz": _fmt(inertia.lever), "rpy": "0 0 0"})
     ET.SubElement(element, "mass", {"value": repr(float(inertia.mass))})
-    I = inertia.inertia  # noqa: E741 (about the centre of mass)
+    I = inertia.inertia
     ET.SubElement(element, "inertia", {
         "ixx": repr(float(I[0, 0])), "ixy": repr(float(I[0, 1])), "ixz": repr(float(I[0, 2])),
         "iyy": repr(float(I[1, 1])), "iyz": repr(float(I[1, 2])), "izz": repr(float(I[2, 2])),

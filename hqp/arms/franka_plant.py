@@ -124,7 +124,7 @@ class FrankaPlant:
 
     def facts(self) -> dict:
         done = self.compute[: min(self.cycles, self.compute.size)] * 1e6
-        stats = (np.percentile(done, [50, 99]).tolist() + [float(done.max())]) if done.size else []
+        stats = [*np.percentile(done, [50, 99]).tolist(), float(done.max())] if done.size else []
         return {
             "plant": "franka",
             "franka_cycles": self.cycles,

@@ -50,7 +50,7 @@ def reach(host: str, timeout: float = 3.0, port: int = FRANKA_PORT) -> None:
             f"{host} refused the connection on port {port}: is the robot's FCI activated in "
             "Desk (or the simulator running)?"
         ) from None
-    except (TimeoutError, socket.timeout):
+    except TimeoutError:
         raise ArmError(f"{host} did not answer on port {port} within {timeout:g} s") from None
     except OSError as error:
         raise ArmError(f"cannot reach {host} on port {port}: {error.strerror or error}") from None
@@ -83,7 +83,7 @@ def franka_module():
         import pylibfranka
     except ImportError:
         raise ArmError(
-            "pylibfranka is not installed: pip install -e \".[franka]\" (Franka's client library)"
+            'pylibfranka is not installed: pip install -e ".[franka]" (Franka\'s client library)'
         ) from None
     return pylibfranka
 

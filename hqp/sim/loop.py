@@ -104,8 +104,10 @@ def run_loop(
     names, velocity limits); ``bar``: a progress bar (tqdm's ``update``); ``link``, ``noise``:
     the fieldbus model; ``sink``: what watches the loop, with the first tick it asks for."""
     if ((link is not None and link.active) or plant.held is not None) and not log.applied:
-        raise ValueError("a run with an active link or a plant's held torque needs a RunLog "
-                         "that records tau_applied")
+        raise ValueError(
+            "a run with an active link or a plant's held torque needs a RunLog "
+            "that records tau_applied"
+        )
     try:
         return _run(plant, controller, log, robot, bar, link, noise, sink) or "completed"
     except RenderError:
@@ -141,8 +143,7 @@ def _run(
     noise: MeasurementNoise | None,
     sink: tuple[TickSink, int] | None,
 ) -> str | None:
-    """The ticks of ``run_loop`` (in the order of the module's docstring); why the plant or its
-    state stopped them, or None where the log is full and the plant has no fault."""
+    """The ticks of ``run_loop`` (the module's docstring's order); why they stopped, or None."""
     linked = link is not None and link.active
     diverged = _divergence_check(robot)
     add_noise = noise if noise is not None and noise.rng is not None else None
@@ -181,9 +182,8 @@ def _run(
         if k == next_frame and watch is not None:
             next_frame = watch(k, t, out)
         if linked:  # the drives hold tick source[k]'s command: delayed, or the last received
-            applied = APPLIED[k]
-            applied[:] = TAU_C[source[k]]
-            apply(applied)
+            APPLIED[k] = TAU_C[source[k]]
+            apply(APPLIED[k])
         else:
             apply(out.tau_c)
         if held is not None:  # (what the drives hold: the plant's own torque limits applied)

@@ -157,7 +157,7 @@ class MujocoPlant:
         #: [s] the control period, and the physics steps each holds a torque over
         self.period, self.substeps = sim.control_period, sim.substeps
         self.tick = 0  #: the control periods since ``reset`` (the plant's time: tick · period)
-        self.held = None  #: (the drives hold τ_c as given: ``Plant.held``)
+        self.held: np.ndarray | None = None  #: (the drives hold τ_c as given: ``Plant.held``)
         #: [N m s/rad] the plant's viscous joint friction: the scenario's, else the model's own
         self.joint_damping = plant_joint_damping(scenario, robot)
         #: [N m] the plant's dry joint friction: the scenario's, else the model's own

@@ -54,17 +54,16 @@ class Measurement:
 
 
 class Plant(Protocol):
-    """What the run loop drives: a simulator or a real arm (see the module's docstring).
+    """What the run loop drives: a simulator or a real arm (see the module's docstring)."""
 
-    Attributes:
-        held: where the torque the drives hold over a period differs from the ``tau_c`` given
-            to ``apply`` (a real arm's torque-rate limit), the (n,) torque held after the last
-            ``apply`` [N m], in τ_c's convention (gravity included); the loop logs it as
-            ``tau_applied`` and reports it to an observer that integrates the applied torque.
-            None: the drives hold τ_c as given (a simulator).
-    """
-
-    held: np.ndarray | None
+    @property
+    def held(self) -> np.ndarray | None:
+        """Where the torque the drives hold over a period differs from the ``tau_c`` given to
+        ``apply`` (a real arm's torque-rate limit), the (n,) torque held after the last
+        ``apply`` [N m], in τ_c's convention (gravity included); the loop logs it as
+        ``tau_applied`` and reports it to an observer that integrates the applied torque.
+        None: the drives hold τ_c as given (a simulator)."""
+        ...
 
     def fault(self) -> str | None:
         """Why the plant cannot go on, as the run's stop reason with its time (e.g. "diverged

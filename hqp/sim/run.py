@@ -258,7 +258,8 @@ def run_plant(
     ticks = round(duration / sim.control_period)
     trocar = None if scenario.scene.trocar is None else np.array(scenario.scene.trocar)
     link = Fieldbus(sim.link, ticks)
-    log = RunLog(ticks, robot.nq, controller.tasks, trocar, applied=link.active or plant.held is not None)
+    applied = link.active or plant.held is not None  # (a delayed or a rate-limited torque)
+    log = RunLog(ticks, robot.nq, controller.tasks, trocar, applied=applied)
     name = controller.solver.name
     desc = f"{scenario.name} [{name}]"
     start = time.perf_counter()
