@@ -234,3 +234,46 @@ def test_the_model_check_holds_the_controller_to_libfrankas_model(setup):
     assert check.passed and check.mass < 1e-12 and check.coriolis < 1e-12 and check.gravity is None
     with pytest.raises(ArmError, match=r"^the controller's model is not the arm's .*mass matrix"):
         check_model(_LibModel(robot, 4.0), _State(q0, 0.0), model, robot.armature, 0.05)
+
+
+class MassArm(FakeControl):
+    """An arm of unit inertia per joint (q̈ = τ [kg m²]), gravity compensated by the robot,
+    integrated over each 1 ms cycle; ``stuck``: a joint that does not move."""
+
+    def __init__(self, q, stuck: int | None = None) -> None:
+        super().__init__(q)
+        self.v, self.stuck, self.fastest = np.zeros_like(self.q), stuck, 0.0
+
+    def readOnce(self):
+        state, _ = super().readOnce()
+        state.dq = self.v.tolist()
+        return state, None
+
+    def writeOnce(self, command) -> None:
+        super().writeOnce(command)
+        self.v += 1e-3 * np.array(command.tau_J)
+        if self.stuck is not None:
+            self.v[self.stuck] = 0.0
+        self.q += 1e-3 * self.v
+        self.fastest = max(self.fastest, float(np.abs(self.v).max()))
+
+
+def test_the_motion_to_the_start_arrives_at_the_stated_speed_and_checks_the_hand_over(setup):
+    from hqp.arms.approach import Approach, approach
+
+    scenario, robot = setup
+    q0, _ = initial_state(scenario)
+    start = q0 + np.radians([5.0, -3.0, 2.0, 4.0, -2.0, 3.0, 1.0])
+    arm = MassArm(start)
+    _, plant = _plant(setup, arm)
+    settings = Approach(speed=math.radians(10.0))
+    handover = approach(plant, q0, settings, lambda q: 0.0)
+    assert handover.duration == pytest.approx(1.875 * 5.0 / 10.0 + settings.hold, abs=2e-3)
+    assert handover.joint_error <= settings.joint_tolerance
+    assert math.radians(9.0) < arm.fastest < math.radians(11.0)  # (the PD lags a little)
+    speeds = np.abs(np.diff(np.array([c.tau_J for c in arm.sent]), axis=0))
+    assert speeds.max() <= RATE_LIMIT + 1e-12  # (the commands' own rate limit)
+    stuck = MassArm(start, stuck=3)
+    _, plant = _plant(setup, stuck)
+    with pytest.raises(ArmError, match=r"^the hand-over is refused: .* 4\.000 deg from it"):
+        approach(plant, q0, settings, lambda q: 0.0)

@@ -66,21 +66,19 @@ def approach(plant, q0: np.ndarray, settings: Approach, rcm_distance) -> HandOve
     delta = q0 - start
     duration = max(SHORTEST, 1.875 * float(np.max(np.abs(delta))) / settings.speed)
     K, D = np.asarray(settings.stiffness), np.asarray(settings.damping)
-    Ki, integral = np.asarray(settings.integral), np.zeros_like(q0)
-    last = t_start
+    Ki, integral, bound = np.asarray(settings.integral), np.zeros_like(q0), settings.integral_bound
+    t = previous = 0.0  # [s] since the motion started, by the robot's clock
     while True:
-        t = state.time.to_sec() - t_start
         s, ds = _min_jerk(min(t / duration, 1.0))
         q_d, v_d = start + s * delta, (ds / duration) * delta if t < duration else 0.0 * delta
         error = q_d - plant.q
         if t >= duration:  # (holding: the integral takes out the dry friction)
-            integral = np.clip(integral + Ki * error * (t - (last - t_start)),
-                               -settings.integral_bound, settings.integral_bound)  # fmt: skip
+            integral = np.clip(integral + Ki * error * (t - previous), -bound, bound)
         plant.send(K * error + D * (v_d - plant.v) + integral)
         if t >= duration + settings.hold:
             break
-        last = state.time.to_sec()
-        state = plant.receive()
+        previous, state = t, plant.receive()
+        t = state.time.to_sec() - t_start
     joint_error = float(np.max(np.abs(plant.q - q0)))
     handover = HandOver(t, joint_error, rcm_distance(plant.q))
     _check(handover, settings)

@@ -72,7 +72,6 @@ class DriveOptions:
     collision: Collision = field(default_factory=Collision)
     stop: StopSettings = field(default_factory=StopSettings)
     realtime: bool | None = None
-    extra: dict = field(default_factory=dict)
 
 
 def arm_scenario(scenario: Scenario) -> Scenario:
@@ -131,7 +130,7 @@ def drive(
     result.summary.update(check.numbers())
     if isinstance(plant.handover, HandOver):
         result.summary.update(plant.handover.numbers())
-    result.summary.update(host=host, events_not_played=events, **options.extra)
+    result.summary.update(host=host, events_not_played=events)
     return result
 
 
