@@ -136,6 +136,8 @@ def _plant(setup, control, ticks=50):
 
 
 def test_the_plant_sends_tau_c_less_gravity_rate_limited_and_logs_what_the_joints_hold(setup):
+    """τ_c − g within the limits and 0.99 N m a cycle of the last command; the torque held over
+    a period (logged, and what the observer integrates) is the command sent a cycle before."""
     scenario, robot = setup
     q0, _ = initial_state(scenario)
     q0[1] += math.radians(0.5)  # (the tip 4 mm off its reference: a torque the limit shapes)
@@ -153,7 +155,8 @@ def test_the_plant_sends_tau_c_less_gravity_rate_limited_and_logs_what_the_joint
         limited += not np.array_equal(last, w)
     np.testing.assert_allclose(sent, expected, rtol=0, atol=1e-12)
     assert plant.limited == limited and 0 < limited < 50  # (from zero torque: it binds at first)
-    np.testing.assert_allclose(result.log["tau_applied"], sent + g, rtol=0, atol=1e-12)
+    before = np.vstack([np.zeros(7), sent[:-1]])  # (a command acts from the next cycle on)
+    np.testing.assert_allclose(result.log["tau_applied"], before + g, rtol=0, atol=1e-12)
     np.testing.assert_allclose(result.log["t"], 1e-3 * np.arange(50), atol=1e-9)  # robot time
     assert control.sent[-1].motion_finished  # (close ended the motion)
 

@@ -10,6 +10,13 @@ One cycle, as the loop drives it::
                   # limits, its change rate-limited (RATE_LIMIT per cycle), ActiveControl.writeOnce
     advance()     # nothing: the robot's next cycle is the next read's wait
 
+The command answered to a state acts from the robot's next cycle on: over the period that
+starts at a reading the joints hold the command sent one cycle before, plus the robot's gravity
+(``held``: the torque the run logs as applied and the momentum observer integrates). Taking
+the command just sent instead made the observer see each change of command as an external
+torque one cycle early, and on franka-sim the compensation of that estimate chattered against
+the rate limit on most cycles.
+
 The gravity the robot adds is taken as the controller's own gravity torque at the measured q
 (its model, its payload: the model check of ``hqp.arms.preflight`` holds it to libfranka's).
 A libfranka error (a reflex, a lost connection) or a non-finite state ends the run with one
@@ -74,7 +81,7 @@ class FrankaPlant:
         self.stop_settings = stop
         self.t0: float | None = None  # the robot's time at the hand-over [s]
         self.last = np.zeros(model.nv)  # the torque sent last [N m] (the robot adds gravity)
-        self.held = np.zeros(model.nv)  # that torque with the gravity: what the joints hold
+        self.held = np.zeros(model.nv)  # [N m] what the joints hold this period (gravity too)
         self.q, self.v = np.zeros(model.nv), np.zeros(model.nv)
         self.compute = np.zeros(max(ticks, 1))  # [s] from each state received to its command
         self.cycles = 0  # commands sent since the hand-over
@@ -113,8 +120,8 @@ class FrankaPlant:
 
     def apply(self, tau_c: np.ndarray) -> None:
         gravity = pin.computeGeneralizedGravity(self.model, self.data, self.q)
+        np.add(self.last, gravity, out=self.held)  # (this period's: the command sent before)
         self.limited += self.send(tau_c - gravity)
-        np.add(self.last, gravity, out=self.held)
         if self.cycles < self.compute.size:
             self.compute[self.cycles] = time.perf_counter() - self._received
         self.cycles += 1
