@@ -264,7 +264,7 @@ class MassArm(FakeControl):
 def test_the_motion_to_the_start_arrives_at_the_stated_speed_and_checks_the_hand_over(setup):
     from hqp.arms.approach import Approach, approach
 
-    scenario, robot = setup
+    scenario, _ = setup
     q0, _ = initial_state(scenario)
     start = q0 + np.radians([5.0, -3.0, 2.0, 4.0, -2.0, 3.0, 1.0])
     arm = MassArm(start)
