@@ -106,6 +106,7 @@ def drive(
     robot = build_robot(scenario.robot)
     controller = build_controller(scenario, robot=robot)
     q0, _ = initial_state(scenario)
+    _warm_up(controller, q0)
     arm = connect(host, realtime_kernel() if options.realtime is None else options.realtime)
     check_robot(robot.name, host)
     mass = _configure(arm, scenario, options.collision)
@@ -132,6 +133,15 @@ def drive(
         result.summary.update(plant.handover.numbers())
     result.summary.update(host=host, events_not_played=events)
     return result
+
+
+def _warm_up(controller, q0: np.ndarray, ticks: int = 3) -> None:
+    """A few ticks at q0, then everything of them forgotten (``Controller.reset``): the first
+    tick's one-time work (imports, the first allocations) is done before the arm waits on it."""
+    zeros = np.zeros_like(q0)
+    for k in range(ticks):
+        controller.compute(k * FRANKA_PERIOD, q0, zeros, zeros, zeros)
+    controller.reset()
 
 
 def _loaded_state(arm, mass: float, timeout: float = 2.0):

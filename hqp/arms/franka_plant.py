@@ -95,6 +95,16 @@ class FrankaPlant:
         #: what it returns is kept as ``handover``
         self.before_first: Callable[[FrankaPlant], object] | None = None
         self.handover: object | None = None
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """The cycle's computations once, before a cycle waits on them (a binding's first call
+        costs more than its later ones)."""
+        q = pin.neutral(self.model)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        _ = [self.data.oMf[f].translation for f in self.frames]
+        pin.computeGeneralizedGravity(self.model, self.data, q)
+        self._torques(self.last.tolist()).motion_finished = False
 
     # -- the plant protocol --------------------------------------------------------------
     def fault(self) -> str | None:
