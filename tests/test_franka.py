@@ -240,12 +240,14 @@ def test_the_model_check_holds_the_controller_to_libfrankas_model(setup):
 
 
 class MassArm(FakeControl):
-    """An arm of unit inertia per joint (q̈ = τ [kg m²]), gravity compensated by the robot,
-    integrated over each 1 ms cycle; ``stuck``: a joint that does not move."""
+    """An arm of decoupled joints (q̈ = τ / I, ``inertia`` I [kg m²] per joint, unit by
+    default), gravity compensated by the robot, integrated over each 1 ms cycle; ``stuck``: a
+    joint that does not move."""
 
-    def __init__(self, q, stuck: int | None = None) -> None:
+    def __init__(self, q, stuck: int | None = None, inertia=1.0) -> None:
         super().__init__(q)
         self.v, self.stuck, self.fastest = np.zeros_like(self.q), stuck, 0.0
+        self.inertia = np.broadcast_to(np.asarray(inertia, float), self.q.shape)
 
     def readOnce(self):
         state, _ = super().readOnce()
@@ -254,7 +256,7 @@ class MassArm(FakeControl):
 
     def writeOnce(self, command) -> None:
         super().writeOnce(command)
-        self.v += 1e-3 * np.array(command.tau_J)
+        self.v += 1e-3 * np.array(command.tau_J) / self.inertia
         if self.stuck is not None:
             self.v[self.stuck] = 0.0
         self.q += 1e-3 * self.v
@@ -280,3 +282,29 @@ def test_the_motion_to_the_start_arrives_at_the_stated_speed_and_checks_the_hand
     _, plant = _plant(setup, stuck)
     with pytest.raises(ArmError, match=r"^the hand-over is refused: .* 4\.000 deg from it"):
         approach(plant, q0, settings, lambda q: 0.0)
+
+
+def test_ctrl_c_brings_the_arm_to_rest_and_ends_the_motion(setup):
+    """An interrupt mid-run: the run ends "interrupted", then the joints are damped to rest and
+    the motion is ended, every command within the rate limit of the one before."""
+    scenario, robot = setup
+    q0, _ = initial_state(scenario)
+    arm = MassArm(q0, inertia=[1.7, 2.9, 1.6, 1.2, 0.25, 0.27, 0.2])  # (the Panda's, about)
+    arm.v[:] = np.radians([6.0, -4.0, 5.0, 3.0, -6.0, 4.0, 8.0])  # (moving when interrupted)
+    controller, plant = _plant(setup, arm, ticks=100)
+    compute, ticks = controller.compute, []
+
+    def interrupted(t, *args):
+        ticks.append(t)
+        if len(ticks) > 20:  # (tick 20)
+            raise KeyboardInterrupt
+        return compute(t, *args)
+
+    controller.compute = interrupted
+    result = run_plant(plant, controller, scenario, robot, duration=0.1)
+    assert result.stop_reason == "interrupted at t = 0.020 s" and result.interrupted
+    assert arm.sent[-1].motion_finished and plant.error is None
+    assert np.abs(arm.v).max() < plant.stop_settings.rest_speed
+    commands = np.array([c.tau_J for c in arm.sent])
+    assert np.abs(np.diff(commands, axis=0)).max() <= RATE_LIMIT + 1e-12
+    np.testing.assert_array_equal(commands[-1], 0.0)  # (the damping ramped down to nothing)
