@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import socket
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -308,3 +309,13 @@ def test_ctrl_c_brings_the_arm_to_rest_and_ends_the_motion(setup):
     commands = np.array([c.tau_J for c in arm.sent])
     assert np.abs(np.diff(commands, axis=0)).max() <= RATE_LIMIT + 1e-12
     np.testing.assert_array_equal(commands[-1], 0.0)  # (the damping ramped down to nothing)
+
+
+def test_without_pylibfranka_hqp_drive_says_so_in_one_line(monkeypatch, capsys):
+    from hqp.apps.cli import main
+
+    monkeypatch.setitem(sys.modules, "pylibfranka", None)  # (an import of it fails)
+    assert main(["drive", str(CONFIG), "--host", "127.0.0.1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ('hqp drive: pylibfranka is not installed: pip install -e ".[franka]" '
+                   "(Franka's client library)")  # fmt: skip
