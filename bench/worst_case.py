@@ -1,5 +1,6 @@
-"""The compiled cascade's worst case: every shipped scenario's controller (the cascade, compiled)
-at 30,000 valid states in five kinds of sequence, 6,000 each:
+"""The compiled cascade's worst case: every shipped scenario's controller (the cascade, compiled),
+with each QP engine (``controller.qp.engine``: ProxSuite, the dual active-set method), at 30,000
+valid states in five kinds of sequence, 6,000 each:
 
 - ``random``: q uniform in the joint ranges, |q̇| up to the velocity limits, t over the run;
 - ``singular``: random states with the wrist (joint 6 = 0) or the elbow (joint 4 = 0) straight
@@ -20,7 +21,7 @@ their best times is reported as ``retimed_worst_us``: the worst the tick itself 
 Prints a table per scenario (median, p99, p99.9 and worst tick [us]; ticks with a level left
 unsolved) and writes ``worst_case.csv`` next to the output it is given. Run:
 
-    python bench/worst_case.py [--out DIR] [--states N]
+    python bench/worst_case.py [--out DIR] [--states N] [--engines proxsuite,active_set]
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ import numpy as np
 
 import hqp
 from hqp.apps.bench.report import machine, versions
+from hqp.apps.cli_commands import with_overrides
 from hqp.config.build import build_controller, build_robot, initial_state
+from hqp.solvers.cascade import QP_ENGINES
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = ("random", "singular", "limits", "start", "jumps")
@@ -69,8 +72,8 @@ def states(kind: str, robot, scenario, rng: np.random.Generator, count: int):
         yield t, q, v
 
 
-def measure(path: Path, count: int, seed: int) -> list[dict]:
-    scenario = hqp.load_scenario(path)
+def measure(path: Path, count: int, seed: int, engine: str) -> list[dict]:
+    scenario = with_overrides(hqp.load_scenario(path), None, engine)
     robot = build_robot(scenario.robot)
     rows = []
     for kind in KINDS:
@@ -104,7 +107,7 @@ def measure(path: Path, count: int, seed: int) -> list[dict]:
                 best = min(best, tick_us(controller))
             retimed = max(retimed, best)
         rows.append({
-            "scenario": scenario.name, "kind": kind, "states": count,
+            "scenario": scenario.name, "engine": engine, "kind": kind, "states": count,
             "median_us": float(np.median(tick)), "p99_us": float(np.percentile(tick, 99)),
             "p999_us": float(np.percentile(tick, 99.9)), "worst_us": float(tick.max()),
             "retimed_worst_us": float(retimed), "call_median_us": float(np.median(call)),
@@ -123,20 +126,23 @@ def main() -> int:
     parser.add_argument("--out", default=str(ROOT / "bench" / "results"))
     parser.add_argument("--states", type=int, default=6000, help="per kind of sequence")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--engines", default=",".join(QP_ENGINES), help="QP engines, in order")
+    parser.add_argument("--configs", default="*", help="a glob of configs/ (default: all)")
     args = parser.parse_args()
+    engines = [e for e in args.engines.split(",") if e]
     m = machine()
     print(f"machine: {m['cpu']}, {m['cores']} cores; load average {m['load_average']}")
     print(f"versions: {versions()}")
     print(
-        f"{'scenario':<16}{'kind':<10}{'median':>8}{'p99':>8}{'p99.9':>8}{'worst':>8}"
+        f"{'scenario':<16}{'engine':<11}{'kind':<10}{'median':>8}{'p99':>8}{'p99.9':>8}{'worst':>8}"
         f"{'retimed':>9}{'call':>8}  unsolved   (tick inside C++ [us]; call: from Python)"
     )
     rows = []
-    for path in sorted((ROOT / "configs").glob("*.yaml")):
-        for row in measure(path, args.states, args.seed):
+    for path in sorted((ROOT / "configs").glob(f"{args.configs}.yaml")):
+        for row in (r for e in engines for r in measure(path, args.states, args.seed, e)):
             rows.append(row)
             print(
-                f"{row['scenario']:<16}{row['kind']:<10}{row['median_us']:>8.1f}"
+                f"{row['scenario']:<16}{row['engine']:<11}{row['kind']:<10}{row['median_us']:>8.1f}"
                 f"{row['p99_us']:>8.1f}{row['p999_us']:>8.1f}{row['worst_us']:>8.1f}"
                 f"{row['retimed_worst_us']:>9.1f}{row['call_median_us']:>8.1f}"
                 f"  {row['unsolved_ticks']}"

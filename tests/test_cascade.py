@@ -14,7 +14,7 @@ from conftest import random_configuration, reported_torque
 import hqp
 from hqp.core.contract import Dynamics, LevelStatus, TorqueLimits
 from hqp.core.linalg import row_basis
-from hqp.solvers.cascade import PIN_FACTOR, CascadeQPSolver
+from hqp.solvers.cascade import PIN_FACTOR, QP_ENGINES, CascadeQPSolver
 from hqp.solvers.projector import ProjectorSolver
 
 N = 7
@@ -280,8 +280,9 @@ def compare_levels_with_daqp(sol, terms, dyn, limits):
         )
 
 
+@pytest.mark.parametrize("engine", QP_ENGINES)
 @pytest.mark.parametrize("binding", [True, False])
-def test_each_level_matches_an_independent_qp_solver(binding):
+def test_each_level_matches_an_independent_qp_solver(binding, engine):
     """Each level's QP, rebuilt from the cascade's own τ_{i−1}, solved by daqp through qpsolvers.
     Against the brief's box the error can be larger where a pinned sliver of the box (below
     PIN_FACTOR × the tolerance above) lets δ move; it is printed, not asserted."""
@@ -294,7 +295,7 @@ def test_each_level_matches_an_independent_qp_solver(binding):
         ref = ProjectorSolver(dims).solve(terms, dyn)
         tau_c = ref.tau + dyn.h
         limits = binding_limits(rng, tau_c) if binding else wide_limits(ref.deltas, dyn.h)
-        sol = CascadeQPSolver(dims).solve(terms, dyn, limits=limits)
+        sol = CascadeQPSolver(dims, qp_engine=engine).solve(terms, dyn, limits=limits)
         for err, err_brief, active in compare_levels_with_daqp(sol, terms, dyn, limits):
             # the KKT point (hqp.solvers.polish), not only ProxSuite's tolerance on the residuals
             assert err <= 1e-9, (p, dims, err)
@@ -308,13 +309,14 @@ def test_each_level_matches_an_independent_qp_solver(binding):
     )
 
 
-def test_on_the_papers_robot(paper_scenario):
+@pytest.mark.parametrize("engine", QP_ENGINES)
+def test_on_the_papers_robot(paper_scenario, engine):
     """Real M, J, F and limits. At the paper's start the RCM row is nearly in the tip rows' span
     (σ_min/σ_max ≈ 3e-6): the cascade is the projector. At random states (most saturate the
     joint task; each a jump for the warm start) each level matches daqp."""
     controller = hqp.build_controller(paper_scenario, solver="projector", backend="python")
     dims, limits = [task.dim for task in controller.tasks], controller.limits
-    cascade = CascadeQPSolver(dims)  # the defaults, not the scenario's settings
+    cascade = CascadeQPSolver(dims, qp_engine=engine)  # the defaults, not the scenario's
     q0, v0 = hqp.initial_state(paper_scenario)
     out = controller.compute(0.0, q0, v0)
     st = controller.state
@@ -336,7 +338,8 @@ def test_on_the_papers_robot(paper_scenario):
     assert checked >= 150 and saturated >= 30
 
 
-def test_warm_started_levels_with_active_bounds_are_the_kkt_points(paper_scenario):
+@pytest.mark.parametrize("engine", QP_ENGINES)
+def test_warm_started_levels_with_active_bounds_are_the_kkt_points(paper_scenario, engine):
     """Along a smooth path (each tick a warm start from the previous one) with limits at 15 %
     of the data sheet, so that bounds are active on most ticks: every level is daqp's answer to
     1e-9 of its torque scale. Before the polish (hqp.solvers.polish) warm-started levels were seen
@@ -345,7 +348,7 @@ def test_warm_started_levels_with_active_bounds_are_the_kkt_points(paper_scenari
     dims = [task.dim for task in controller.tasks]
     nominal = controller.limits
     limits = TorqueLimits(0.15 * nominal.lower, 0.15 * nominal.upper)
-    cascade = CascadeQPSolver(dims)
+    cascade = CascadeQPSolver(dims, qp_engine=engine)
     q0, _ = hqp.initial_state(paper_scenario)
     st = controller.state
     checked = active = 0
@@ -465,7 +468,7 @@ def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within
     monkeypatch.setattr("hqp.solvers.engine.polish", lambda qp, rank, x: None)
     failures = 0
     for dims, terms, dyn, limits in binding_problems(405, 60):
-        sol = CascadeQPSolver(dims, max_iter=1, active_set=False).solve(terms, dyn, limits=limits)
+        sol = CascadeQPSolver(dims, max_iter=1, qp_engine="proxsuite").solve(terms, dyn, limits=limits)
         assert np.all(np.isfinite(sol.tau))
         tau_c = sol.tau + dyn.h
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)
@@ -536,11 +539,11 @@ def test_warm_start_is_used_on_a_slowly_varying_sequence():
     ticks, limits = varying_sequence(rng, dims, 300, speed=1.0, bind=0.7)
     # (ProxSuite alone: with the active-set method first, ProxSuite only finishes what that
     # cannot decide, and cold)
-    warm_solver = CascadeQPSolver(dims, active_set=False)
+    warm_solver = CascadeQPSolver(dims, qp_engine="proxsuite")
     warm, cold, bound = [], [], 0
     for k, (terms, dyn) in enumerate(ticks):
         sol = warm_solver.solve(terms, dyn, limits=limits)
-        fresh = CascadeQPSolver(dims, active_set=False).solve(terms, dyn, limits=limits)  # new
+        fresh = CascadeQPSolver(dims, qp_engine="proxsuite").solve(terms, dyn, limits=limits)  # new
         assert "not solved" not in sol.message, sol.message
         assert np.linalg.norm(sol.tau - fresh.tau) <= 1e-6 * max(np.linalg.norm(fresh.tau), 1)
         bound += "saturated" in sol.message
@@ -620,7 +623,7 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
 
     def run():
         controller = hqp.build_controller(scenario, "cascade_qp", robot=robot, backend="python")
-        controller.solver.active_set = False
+        controller.solver.qp_engine = "proxsuite"
         rng = np.random.default_rng(3)
         samples = states("random", robot, scenario, rng, 12)
         # (the observer integrates the torque the drives report: as in a run, the last command)

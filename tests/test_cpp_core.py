@@ -142,7 +142,8 @@ def parameters(scenario: hqp.Scenario, controller: hqp.Controller) -> str:
     if controller.solver.name == "cascade_qp":
         s = controller.solver
         weight = [] if s.task_weight is None else [s.task_weight]
-        lines.append(f"cascade {_numbers([s.rank_tol, s.max_iter, s.eps_abs, *weight])}")
+        engine = [float(s.active_set)]
+        lines.append(f"cascade {_numbers([s.rank_tol, s.max_iter, s.eps_abs, *engine, *weight])}")
     if controller.joint_limits is not None:
         jl = controller.joint_limits
         limits = [*jl.q_lower, *jl.q_upper, *jl.velocity, *jl.deceleration, jl.period]
@@ -215,24 +216,28 @@ def allocation_stacks(trace: str) -> dict[int, list[str]]:
     return stacks
 
 
-def cascade_with_limits(scenario: hqp.Scenario) -> hqp.Scenario:
-    """The paper's scenario with the cascade (the task objective) and lateral.yaml's joint
-    limits: every part of the cascade runs (the torque box, the joint rows, the objective)."""
+def cascade_with_limits(scenario: hqp.Scenario, engine: str = "proxsuite") -> hqp.Scenario:
+    """The paper's scenario with the cascade (the task objective, the QP ``engine``) and
+    lateral.yaml's joint limits: every part of the cascade runs (the torque box, the joint
+    rows, the objective)."""
     data = scenario.model_dump()
     lateral = hqp.load_scenario(ROOT / "configs" / "lateral.yaml").model_dump()
     data["controller"]["solver"] = "cascade_qp"
-    data["controller"]["qp"] = lateral["controller"]["qp"]
+    data["controller"]["qp"] = {**lateral["controller"]["qp"], "engine": engine}
     data["controller"]["joint_limits"] = lateral["controller"]["joint_limits"]
     return hqp.parse_scenario(data, "paper, cascade with joint limits")
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("solver", ["projector", "cascade"])
+@pytest.mark.parametrize("solver", ["projector", "cascade proxsuite", "cascade active_set"])
 def test_paper_controller_from_cpp_matches_the_python_tick(
     program, tmp_path, paper_scenario, record_property, solver
 ):
     executable, build_time = program
-    scenario = paper_scenario if solver == "projector" else cascade_with_limits(paper_scenario)
+    if solver == "projector":
+        scenario = paper_scenario
+    else:
+        scenario = cascade_with_limits(paper_scenario, solver.split()[1])
     controller = hqp.build_controller(scenario, backend="python")
     assert controller.backend == "python"
     states = paper_states(scenario)
@@ -271,20 +276,20 @@ def test_paper_controller_from_cpp_matches_the_python_tick(
     record_property("cpp_build_seconds", round(build_time, 1))
     record_property("cpp_max_relative_difference", float(relative.max()))
     record_property("cpp_allocations_per_tick", allocations)
-    # after its first call the tick allocates no heap memory (its matrices have a maximum size,
-    # types.hpp's kMaxSize; the QPs and row bases are allocated on the first call), the cascade
-    # included: its levels are solved by the dual active-set method, in place. ProxSuite's dense
-    # solver, which only solves what that method cannot decide, allocates inside its iterations
-    # (its PrimalLDLT refactorisation forms the KKT matrix through Eigen temporaries): where it
-    # runs, its allocations are told apart by their call stacks
+    # after its first call the tick allocates no heap memory of its own (its matrices have a
+    # maximum size, types.hpp's kMaxSize; the QPs and row bases are allocated on the first
+    # call). ProxSuite's dense solver allocates inside its iterations (its PrimalLDLT
+    # refactorisation forms the KKT matrix through Eigen temporaries): its allocations are told
+    # apart by their call stacks. The active-set engine solves its levels in place: none at all
     stacks = allocation_stacks(done.stderr)
     assert [len(stacks.get(k, [])) for k in range(1, len(states) + 1)] == allocations
     ours = {k: [s for s in stacks[k] if "proxsuite" not in s] for k in stacks if k > 1}
     assert not any(ours.values()), next(s[0] for s in ours.values() if s)
     proxsuite = [len(stacks.get(k, [])) for k in range(2, len(states) + 1)]
     print(f"ProxSuite's allocations per tick after the first: {proxsuite}")
-    # (before the active-set method, ProxSuite's were 5-34 a tick at the random states here)
-    assert not any(allocations[1:]), allocations
+    record_property("cpp_proxsuite_allocations_per_tick", proxsuite)
+    if solver != "cascade proxsuite":
+        assert not any(allocations[1:]), allocations
 
 
 def test_parameters_are_the_python_controllers(paper_scenario):

@@ -43,7 +43,7 @@ def run_command(args: argparse.Namespace) -> int:
     from hqp.config.scenario import load_scenario
     from hqp.sim.run import format_summary, simulate
 
-    scenario = _checked(_with_backend(load_scenario(args.config), args.backend), args)
+    scenario = _checked(_with_backend(load_scenario(args.config), args), args)
     out = _out(args, Path("runs") / scenario.name, "summary.json")
     recorder = _recorder(args, out, out / "video.mp4")
     result = simulate(scenario, solver=args.solver, progress=not args.quiet, sink=recorder)
@@ -70,7 +70,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     from hqp.apps.sweep import check_arguments, format_sweep_summary, run_sweep, write_sweep
     from hqp.config.scenario import load_scenario
 
-    scenario = _with_backend(load_scenario(args.config), args.backend)
+    scenario = _with_backend(load_scenario(args.config), args)
     check_arguments(args.runs, args.workers, args.seed)
     perturbations = _perturbations(args, scenario)
     local = min(args.workers or multiprocessing.cpu_count(), max(args.runs, 1))
@@ -117,7 +117,7 @@ def margins_command(args: argparse.Namespace) -> int:
     from hqp.apps.sweep import check_arguments
     from hqp.config.scenario import load_scenario
 
-    scenario = _with_backend(load_scenario(args.config), args.backend)
+    scenario = _with_backend(load_scenario(args.config), args)
     options = MarginOptions(
         d_max_m=1e-3 * args.d_max_mm, tip_error_m=1e-3 * args.tip_error_mm,
         latency_max=args.latency_max, loss_max=args.loss_max, loss_tolerance=args.loss_tol,
@@ -180,7 +180,7 @@ def compare_command(args: argparse.Namespace) -> int:
     from hqp.apps.outdir import prepare_out
     from hqp.config.scenario import load_scenario
 
-    scenario = _checked(_with_backend(load_scenario(args.config), args.backend), args)
+    scenario = _checked(_with_backend(load_scenario(args.config), args), args)
     out = _out(args, Path("runs") / f"{scenario.name}_compare", "compare.json")
     for name in SOLVER_PAIR:  # (each solver's outputs go in a subfolder)
         prepare_out(out / name)
@@ -218,7 +218,7 @@ def view_command(args: argparse.Namespace) -> int:
         print(f"hqp view: no viewer: {problem}; `hqp run --video` renders without one",
               file=sys.stderr)  # fmt: skip
         return EXIT_BAD_INPUT
-    scenario = _checked(_with_backend(load_scenario(args.config), args.backend), args)
+    scenario = _checked(_with_backend(load_scenario(args.config), args), args)
     view = LiveView(args.camera)
     try:
         result = simulate(scenario, solver=args.solver, sink=view)
@@ -266,6 +266,7 @@ def bench_command(args: argparse.Namespace) -> int:
         backends=backends,
         plots=not args.no_plots,
         backend=args.backend or "compiled",
+        qp_engine=args.qp_engine,
     )
     return main(options)
 
@@ -299,9 +300,18 @@ def _out(args: argparse.Namespace, default, marker: str):
     return out
 
 
-def _with_backend(scenario, backend: str | None):
-    """``scenario`` with ``controller.backend`` set to ``backend`` (None: as the file says)."""
-    if backend is None:
-        return scenario
-    controller = scenario.controller.model_copy(update={"backend": backend})
-    return scenario.model_copy(update={"controller": controller})
+def _with_backend(scenario, args: argparse.Namespace):
+    """``scenario`` with ``controller.backend`` and ``controller.qp.engine`` set as ``--backend``
+    and ``--qp-engine`` say (where not given: as the file says)."""
+    return with_overrides(scenario, args.backend, getattr(args, "qp_engine", None))
+
+
+def with_overrides(scenario, backend: str | None, qp_engine: str | None):
+    """``scenario`` with ``controller.backend`` = ``backend`` and ``controller.qp.engine`` =
+    ``qp_engine`` (None: unchanged)."""
+    cc = scenario.controller
+    if backend is not None:
+        cc = cc.model_copy(update={"backend": backend})
+    if qp_engine is not None:
+        cc = cc.model_copy(update={"qp": cc.qp.model_copy(update={"engine": qp_engine})})
+    return scenario if cc is scenario.controller else scenario.model_copy(update={"controller": cc})

@@ -103,7 +103,12 @@ def positive_float(text: str) -> float:
 
 
 def add_backend(parser, what: str) -> None:
+    """``--backend`` (where the tick runs: ``what``) and ``--qp-engine`` (what solves the
+    cascade's level QPs), both overriding the scenario file."""
     parser.add_argument("--backend", choices=("compiled", "python"), help=what)
+    parser.add_argument("--qp-engine", choices=("proxsuite", "active_set"),
+                        help="override controller.qp.engine: what solves the cascade's level "
+                        "QPs (default: the file's, else proxsuite)")  # fmt: skip
 
 
 def solver_name(name: str) -> str:

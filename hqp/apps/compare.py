@@ -49,6 +49,7 @@ def compare(
     report = {
         "scenario": scenario.name,
         "solvers": list(SOLVER_PAIR),
+        "qp_engine": scenario.controller.qp.engine,  # (what solved the cascade's level QPs)
         "ticks_compared": int(min(len(a["t"]), len(b["t"]))),
         "tau_max_abs_diff_nm": _max_abs_diff(a["tau_c"], b["tau_c"]),
         "q_max_abs_diff_rad": _max_abs_diff(a["q"], b["q"]),

@@ -58,6 +58,7 @@ def solver_options(name: str, cc: ControllerConfig) -> SolverOptions:
             max_iter=qp.max_iter,
             eps_abs=qp.eps_abs,
             task_weight=qp.task_weight if qp.objective == "task" else None,
+            qp_engine=qp.engine,
         )
     return ProjectorOptions(rank_tol=cc.rank_tolerance)
 

@@ -66,6 +66,11 @@ class JointLimitsConfig(Strict):
 
 
 class QPConfig(Strict):
+    # what solves a level's QP where its closed form misses a limit (hqp.solvers.engine):
+    # ``proxsuite``, ProxSuite's dense QP (warm-started, its least violation deciding infeasible
+    # rows); ``active_set``, the dual active-set method first (a bounded number of exact steps),
+    # ProxSuite only where that cannot decide
+    engine: Literal["proxsuite", "active_set"] = "proxsuite"
     max_iter: Annotated[int, Field(gt=0)] = 200
     eps_abs: Positive = 1e-10  # relative to each level's torque scale (see hqp.solvers.cascade)
     # what a level gives up when a limit binds (hqp.solvers.cascade.level_problem): ``torque``, the

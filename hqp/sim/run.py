@@ -280,6 +280,7 @@ def run_plant(
     summary = summarize(scenario, name, arrays, duration, wall, log.done * sim.substeps,
                         stop_reason)  # fmt: skip
     summary["backend"] = controller.backend  # where the tick ran: "python" or "compiled"
+    summary["qp_engine"] = getattr(controller.solver, "qp_engine", None)  # (the cascade's)
     summary["solver_first_failure"] = log.first_failure
     summary.update(torque_limit_numbers(arrays, controller.limits))
     summary.update(joint_limit_numbers(arrays, robot))

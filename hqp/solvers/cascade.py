@@ -45,11 +45,13 @@ Feasibility, whatever ĥ and the limits (``TorqueLimits`` ensures τ_min < τ_ma
   level is the designed behaviour: ``ok`` stays True.
 
 Each level that needs a QP (its unlimited optimum N_i g_i misses a limit) is solved by
-``hqp.solvers.engine``: cold by a dual active-set method (``hqp.solvers.active_set``: Goldfarb
-and Idnani's), which ends in a few steps at the exact optimum or proves the level's rows
-infeasible; ProxSuite solves the levels it cannot decide (a step budget spent, rows that miss
-only by rounding), polished to the KKT point (``hqp.solvers.polish``). Rows that may be
-infeasible are decided by their least violation (``hqp.solvers.infeasibility``).
+``hqp.solvers.engine``, by one of two engines (``qp_engine``): ``proxsuite``, the default,
+ProxSuite's dense QP, warm-started from the level's previous result, polished to the KKT point
+(``hqp.solvers.polish``); or ``active_set``, cold by a dual active-set method
+(``hqp.solvers.active_set``: Goldfarb and Idnani's), which ends in a bounded number of exact
+steps at the optimum or proves the level's rows infeasible, ProxSuite solving only the levels
+it cannot decide. Rows that may be infeasible are decided by their least violation
+(``hqp.solvers.infeasibility``), a QP ProxSuite solves.
 
 A level whose QP does not converge (``NOT_CONVERGED``), or whose J, F or acceleration is not
 finite (``INVALID_INPUT``), gets the fallback δ = 0 (at level 1: the point of the box nearest 0)
@@ -115,7 +117,11 @@ class CascadeOptions:
     max_iter: int = 100
     eps_abs: float = 1e-10
     task_weight: float | None = None
-    active_set: bool = True
+    qp_engine: str = "proxsuite"
+
+
+#: what solves a level's QP (``CascadeQPSolver``'s ``qp_engine``; ``controller.qp.engine``)
+QP_ENGINES = ("proxsuite", "active_set")
 
 
 class CascadeQPSolver:
@@ -131,8 +137,9 @@ class CascadeQPSolver:
             it scales the primal test by ‖δ‖, no help at δ ≈ 0, the hard case. A fixed
             absolute tolerance hits the floor of double precision where ‖M⁻¹ g_i‖∞ is large.
         task_weight: μ of the ``task`` objective (``hqp.solvers.levels``), or None for ``torque``.
-        active_set: solve a cold level by the dual active-set method (``hqp.solvers.active_set``)
-            first, ProxSuite only where it cannot decide; False: ProxSuite alone.
+        qp_engine: ``proxsuite`` (ProxSuite's dense QP alone: warm-started, its least violation
+            deciding infeasible rows) or ``active_set`` (a cold level by the dual active-set
+            method, ``hqp.solvers.active_set``, first; ProxSuite only where it cannot decide).
 
     The torque box is the caller's, given at each ``solve`` (without one, the cascade is the
     projector). n, the number of joints, comes from the first tick (its box, or its M). Level
@@ -161,7 +168,7 @@ class CascadeQPSolver:
         max_iter: int = 100,
         eps_abs: float = 1e-10,
         task_weight: float | None = None,
-        active_set: bool = True,
+        qp_engine: str = "proxsuite",
     ) -> None:
         self.dims = [int(m) for m in dims]
         if not self.dims or min(self.dims) < 1:
@@ -173,7 +180,9 @@ class CascadeQPSolver:
         self.rank_tol, self.eps_abs, self.task_weight = rank_tol, float(eps_abs), task_weight
         self.n: int | None = None
         self.recorder: Callable[[int, LevelProblem, np.ndarray], None] | None = None
-        self.engine = LevelEngine(len(self.dims), int(max_iter), active_set)
+        if qp_engine not in QP_ENGINES:
+            raise SolverError(f"unknown QP engine {qp_engine!r}: {' or '.join(QP_ENGINES)}")
+        self.engine = LevelEngine(len(self.dims), int(max_iter), qp_engine == "active_set")
 
     @classmethod
     def from_config(cls, dims: Sequence[int], options: CascadeOptions) -> CascadeQPSolver:
@@ -183,7 +192,7 @@ class CascadeQPSolver:
             max_iter=options.max_iter,
             eps_abs=options.eps_abs,
             task_weight=options.task_weight,
-            active_set=options.active_set,
+            qp_engine=options.qp_engine,
         )
 
     @property
@@ -192,13 +201,20 @@ class CascadeQPSolver:
         return self.engine.max_iter
 
     @property
+    def qp_engine(self) -> str:
+        """What solves a level's QP: ``proxsuite`` or ``active_set`` (the class docstring)."""
+        return "active_set" if self.engine.active_set else "proxsuite"
+
+    @qp_engine.setter
+    def qp_engine(self, value: str) -> None:
+        if value not in QP_ENGINES:
+            raise SolverError(f"unknown QP engine {value!r}: {' or '.join(QP_ENGINES)}")
+        self.engine.active_set = value == "active_set"
+
+    @property
     def active_set(self) -> bool:
         """Whether a cold level is solved by the dual active-set method first."""
         return self.engine.active_set
-
-    @active_set.setter
-    def active_set(self, value: bool) -> None:
-        self.engine.active_set = value
 
     def n_eq(self, i: int) -> int:
         """Level i's (fixed, zero-padded) number of equality rows."""

@@ -25,7 +25,9 @@ struct CascadeSettings {
   int max_iter = 100;
   double eps_abs = 1e-10;
   std::optional<double> task_weight;  // mu of the task objective; nullopt: the torque objective
-  bool active_set = true;             // a cold level by the dual active-set method first (hqp.solvers.active_set)
+  // the QP engine (controller.qp.engine): false, ProxSuite alone (proxsuite, the default); true, a
+  // cold level by the dual active-set method first (active_set; hqp.solvers.active_set)
+  bool active_set = false;
 };
 
 //! The constant part of a cascade: its levels' sizes and kinds, the torque box, the settings.

@@ -115,7 +115,7 @@ void def_settings(TickClass& c) {
       [](Tick& tick, double rank_tol, int max_iter, double eps_abs, std::optional<double> task_weight,
          bool active_set) { tick.set_cascade(CascadeSettings{rank_tol, max_iter, eps_abs, task_weight, active_set}); },
       nb::arg("rank_tol"), nb::arg("max_iter"), nb::arg("eps_abs"), nb::arg("task_weight").none(),
-      nb::arg("active_set") = true);
+      nb::arg("active_set") = false);
   c.def("set_joint_limits", [](Tick& tick, const DynVec& q_lower, const DynVec& q_upper, const DynVec& velocity,
                                const DynVec& deceleration, double period) {
     tick.set_joint_limits(JointLimits(vec(q_lower, "q_lower"), vec(q_upper, "q_upper"), vec(velocity, "velocity"),

@@ -16,7 +16,8 @@
 //   trocar X Y Z                  torque_scale S             [torque_per_joint T1 ... Tn]
 //   gravity 0|1  coriolis 0|1     [friction B1 ... Bn]       rank_tol R
 //   ranges Q_TOLERANCE VELOCITY_FACTOR
-//   [cascade RANK_TOL MAX_ITER EPS_ABS [TASK_WEIGHT]]  the cascade of QPs, not the projector
+//   [cascade RANK_TOL MAX_ITER EPS_ABS ACTIVE_SET [TASK_WEIGHT]]  the cascade of QPs, not the
+//       projector; ACTIVE_SET 1: the dual active-set engine, 0: ProxSuite's (the default)
 //   [joint_limits Q_LOWER(n) Q_UPPER(n) VELOCITY(n) DECELERATION(n) PERIOD]  kept by the cascade
 //   task cartesian_impedance NAME: frame F, K (9), D (9), feedforward 0|1, then its reference:
 //     "part START" opens a part; "line SX SY SZ GX GY GZ T0 T1" and
@@ -388,14 +389,14 @@ Controller build(const std::vector<Block>& blocks) {
   c.tick->set_ranges(robot.q_lower.array() - ranges(0), robot.q_upper.array() + ranges(0),
                      ranges(1) * robot.velocity_limits);
   for (size_t i = 1; i < blocks.size(); ++i) c.tick->add(make_task(blocks[i], n));
-  // the cascade in place of the projector: "cascade RANK_TOL MAX_ITER EPS_ABS [TASK_WEIGHT]",
+  // the cascade in place of the projector: "cascade RANK_TOL MAX_ITER EPS_ABS ACTIVE_SET [TASK_WEIGHT]",
   // and the joint limits it keeps: "joint_limits Q_LOWER Q_UPPER VELOCITY DECELERATION PERIOD"
   if (const Line* line = top.find("cascade")) {
     const Vec v = numbers(*line);
-    if (v.size() != 3 && v.size() != 4)
-      throw std::invalid_argument("parameters: 'cascade RANK_TOL MAX_ITER EPS_ABS [TASK_WEIGHT]'");
-    CascadeSettings settings{v(0), static_cast<int>(v(1)), v(2), std::nullopt};
-    if (v.size() == 4) settings.task_weight = v(3);
+    if (v.size() != 4 && v.size() != 5)
+      throw std::invalid_argument("parameters: 'cascade RANK_TOL MAX_ITER EPS_ABS ACTIVE_SET [TASK_WEIGHT]'");
+    CascadeSettings settings{v(0), static_cast<int>(v(1)), v(2), std::nullopt, v(3) != 0.0};
+    if (v.size() == 5) settings.task_weight = v(4);
     c.tick->set_cascade(settings);
   }
   if (const Line* line = top.find("joint_limits")) {

@@ -25,6 +25,7 @@ from __future__ import annotations
 from datetime import datetime, timezone
 from pathlib import Path
 
+from hqp.apps.bench.engines import engine_runs
 from hqp.apps.bench.levelqp import capture_level_qps
 from hqp.apps.bench.report import format_report, git_commit, machine, versions, write_outputs
 from hqp.apps.bench.scaling import scaling
@@ -67,6 +68,10 @@ def run_benchmark(options: BenchOptions) -> dict:
     options.check()
     config = _resolve_config(options.config)
     scenario = load_scenario(config)
+    if options.qp_engine is not None:
+        qp = scenario.controller.qp.model_copy(update={"engine": options.qp_engine})
+        cc = scenario.controller.model_copy(update={"qp": qp})
+        scenario = scenario.model_copy(update={"controller": cc})
     n_ticks = options.warmup + options.ticks
     recording = scenario.simulation.model_copy(
         update={"duration": n_ticks * scenario.simulation.control_period}
@@ -114,6 +119,7 @@ def run_benchmark(options: BenchOptions) -> dict:
     shootout["backends_not_installed"] = absent
     record["qp"] = shootout
     record["fastest_correct_backend"] = shootout["fastest_correct"]
+    record["engines"] = engine_runs(scenario, options)
     record["scaling"] = scaling(scenario, rec, options)
     return record
 

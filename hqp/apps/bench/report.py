@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from hqp.apps.bench.engines import engine_lines
 from hqp.apps.bench.figures import plot
 from hqp.apps.bench.settings import PACKAGES, TIMED_SOLVERS
 from hqp.sim.run import cpu_model, machine_description
@@ -204,10 +205,11 @@ def format_report(record: dict) -> str:
         + " (medians)"
     )
     qp = record["qp"]
+    engines = engine_lines(record["engines"]) if "engines" in record else []
     if "skipped" in qp:
         lines += ["", f"QP shootout skipped: {qp['skipped']}"]
-        return _scaling_lines(lines, record)
-    return _scaling_lines(lines + _qp_lines(qp), record)
+        return _scaling_lines(lines + engines, record)
+    return _scaling_lines(lines + _qp_lines(qp) + engines, record)
 
 
 def _qp_lines(qp: dict) -> list[str]:

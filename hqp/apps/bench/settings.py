@@ -78,6 +78,8 @@ class BenchOptions:
     seed: int = 0
     #: "compiled": also time the compiled tick (hqp.runtime.compiled) where it covers the stack
     backend: str = "compiled"
+    #: what solves the cascade's level QPs (None: the scenario's ``controller.qp.engine``)
+    qp_engine: str | None = None
 
     def check(self) -> None:
         problems = []

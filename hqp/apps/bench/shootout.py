@@ -1,10 +1,12 @@
 """QP shootout: the cascade's level QPs (``hqp.apps.bench.levelqp``) on each QP solver.
 
-Each captured QP is solved by ProxSuite through its own API (one dense QP per level, allocated
-once: ``update`` + warm start, and cold ``init``) and by every installed qpsolvers backend of
-``BACKEND_SETTINGS``. A backend is *correct* when it solved every QP with a max abs error below
-``QP_TOLERANCE`` against the reference. The solvers run interleaved (``interleave``), ``CHUNK``
-QPs at a time.
+Each captured QP is solved by the cascade's own engines (``hqp.solvers.engine.LevelEngine``,
+``ENGINE_NAMES``: ProxSuite as the cascade runs it, warm-started and polished, and the dual
+active-set method), by ProxSuite through its own API with the bench's settings (one dense QP
+per level, allocated once: ``update`` + warm start, and cold ``init``) and by every installed
+qpsolvers backend of ``BACKEND_SETTINGS``. A solver is *correct* when it solved every QP with a
+max abs error below ``QP_TOLERANCE`` against the reference. The solvers run interleaved
+(``interleave``), ``CHUNK`` QPs at a time.
 """
 
 from __future__ import annotations
@@ -33,6 +35,10 @@ from hqp.apps.bench.ticks import interleave, time_stats
 Solve: TypeAlias = Callable[[CapturedQP], np.ndarray | None]
 """A solver of one level QP: its solution, or None when it failed."""
 _CASCADE = "cascade (in the loop)"  # the cascade's own δ_i, in the results as a solver
+#: the cascade's engines in the shoot-out, by ``controller.qp.engine``
+ENGINE_NAMES = {"proxsuite": "engine: proxsuite", "active_set": "engine: active_set"}
+#: the cascade's tolerance of a level QP, relative to its torque scale (``controller.qp.eps_abs``)
+ENGINE_EPS = 1e-10
 
 
 def _qpsolvers_solve(name: str, qp: CapturedQP, settings: dict) -> np.ndarray | None:
@@ -154,7 +160,11 @@ def qp_shootout(qps: list[CapturedQP], backends: Sequence[str]) -> dict:
     """Solve every captured QP with ProxSuite's own API (warm and cold) and each backend;
     per solver: times [us], failures, max abs error [N m] against the reference."""
     iterations: dict[str, list[int]] = {}
-    solvers = {**_proxsuite_solvers(iterations), **_backend_solvers(backends)}
+    solvers = {
+        **_engine_solvers(iterations, qps),
+        **_proxsuite_solvers(iterations),
+        **_backend_solvers(backends),
+    }
     times = _time_solvers(solvers, qps)
     for qp in qps:
         qp.solutions[_CASCADE] = qp.cascade
@@ -177,6 +187,30 @@ def qp_shootout(qps: list[CapturedQP], backends: Sequence[str]) -> dict:
         "fastest_correct": fastest,
         "backends": results,
     }
+
+
+def _engine_solvers(iterations: dict[str, list[int]], qps: list[CapturedQP]) -> dict[str, Solve]:
+    """The cascade's level engines, each its own ``LevelEngine`` (its warm starts across the
+    QPs in order, as in the loop), on the level as the cascade built it; each solve appends
+    its iterations (Newton steps, or the active-set method's steps) to ``iterations[name]``."""
+    from hqp.solvers.engine import LevelEngine
+
+    levels = 1 + max((qp.level for qp in qps), default=0)
+
+    def engine(name: str, active_set: bool) -> Solve:
+        levels_engine = LevelEngine(levels, int(PROXSUITE_SETTINGS["max_iter"]), active_set)
+        iterations[name] = []
+
+        def solve(qp: CapturedQP) -> np.ndarray | None:
+            p = qp.source
+            assert p is not None  # (captured from the cascade)
+            result = levels_engine.solve(qp.level, p, ENGINE_EPS * p.scale)
+            iterations[name].append(result.iterations)
+            return result.delta
+
+        return solve
+
+    return {name: engine(name, key == "active_set") for key, name in ENGINE_NAMES.items()}
 
 
 def _proxsuite_solvers(iterations: dict[str, list[int]]) -> dict[str, Solve]:
@@ -243,16 +277,22 @@ def _solver_entry(
     }
     if times is not None:
         entry.update({f"qp_solve_us_{k}": v for k, v in time_stats(times).items()})
-        entry["settings"] = (
-            dict(PROXSUITE_SETTINGS) if name.startswith("proxsuite") else BACKEND_SETTINGS[name]
-        )
-        entry["interface"] = (
-            "proxsuite.proxqp.dense.QP" if name.startswith("proxsuite") else "qpsolvers"
-        )
+        entry["settings"], entry["interface"] = _settings(name)
     if iterations:
         entry["iterations_median"] = float(np.median(iterations))
         entry["iterations_max"] = int(np.max(iterations))
     return entry
+
+
+def _settings(name: str) -> tuple[dict, str]:
+    """A solver's settings and the interface it is called through."""
+    if name in ENGINE_NAMES.values():
+        return {"eps_abs": ENGINE_EPS, "relative_to": "the level's torque scale"}, (
+            "hqp.solvers.engine.LevelEngine"
+        )
+    if name.startswith("proxsuite"):
+        return dict(PROXSUITE_SETTINGS), "proxsuite.proxqp.dense.QP"
+    return BACKEND_SETTINGS[name], "qpsolvers"
 
 
 def _active_bound_count(referenced: list[tuple[CapturedQP, np.ndarray]]) -> int:

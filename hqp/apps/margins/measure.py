@@ -191,6 +191,7 @@ def _record(scenario, options, searches, rows, nominal, rounds, backend, duratio
         "source": source,
         "solver": solver or scenario.controller.solver,
         "backend": scenario.controller.backend,
+        "qp_engine": scenario.controller.qp.engine,
         "duration_s": duration if duration is not None else scenario.simulation.duration,
         "control_period_s": period,
         "criteria": {

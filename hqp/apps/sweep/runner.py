@@ -141,6 +141,7 @@ def run_sweep(
     summary.update(
         scenario=scenario.name,
         solver=solver or scenario.controller.solver,
+        qp_engine=scenario.controller.qp.engine,
         seed=seed,
         duration_s=duration if duration is not None else scenario.simulation.duration,
         backend=backend,
