@@ -127,7 +127,8 @@ def main() -> int:
     parser.add_argument("--states", type=int, default=6000, help="per kind of sequence")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--engines", default=",".join(QP_ENGINES), help="QP engines, in order")
-    parser.add_argument("--configs", default="*", help="a glob of configs/ (default: all)")
+    parser.add_argument("--configs", default="*",
+                        help="names (globs) of configs/, comma-separated")  # fmt: skip
     args = parser.parse_args()
     engines = [e for e in args.engines.split(",") if e]
     m = machine()
@@ -138,7 +139,8 @@ def main() -> int:
         f"{'retimed':>9}{'call':>8}  unsolved   (tick inside C++ [us]; call: from Python)"
     )
     rows = []
-    for path in sorted((ROOT / "configs").glob(f"{args.configs}.yaml")):
+    paths = {p for name in args.configs.split(",") for p in (ROOT / "configs").glob(f"{name}.yaml")}
+    for path in sorted(paths):
         for row in (r for e in engines for r in measure(path, args.states, args.seed, e)):
             rows.append(row)
             print(

@@ -31,6 +31,9 @@ scene:
 
 controller:
   solver: cascade_qp
+  qp:
+    engine: active_set        # a real arm's 1 kHz budget at any state: the bounded engine
+                              # (README, "Cascaded QP"; bench/README.md, "The QP engines")
   joint_limits:
     position_margin_deg: 2.0
     velocity_margin: 0.1

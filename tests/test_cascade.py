@@ -468,7 +468,8 @@ def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within
     monkeypatch.setattr("hqp.solvers.engine.polish", lambda qp, rank, x: None)
     failures = 0
     for dims, terms, dyn, limits in binding_problems(405, 60):
-        sol = CascadeQPSolver(dims, max_iter=1, qp_engine="proxsuite").solve(terms, dyn, limits=limits)
+        solver = CascadeQPSolver(dims, max_iter=1, qp_engine="proxsuite")
+        sol = solver.solve(terms, dyn, limits=limits)
         assert np.all(np.isfinite(sol.tau))
         tau_c = sol.tau + dyn.h
         assert np.all(tau_c <= limits.upper + 1e-9) and np.all(tau_c >= limits.lower - 1e-9)

@@ -135,8 +135,7 @@ def run_sweep(
         bar.close()
         runner.close()
     backend, workers = runner.name, runner.workers
-    rows = [r for r in rows if not _was_interrupted(r)]
-    rows.sort(key=lambda r: r["run"])
+    rows = sorted((r for r in rows if not _was_interrupted(r)), key=lambda r: r["run"])
     summary = summarize_sweep(rows, runs, threshold_m)
     summary.update(
         scenario=scenario.name,
