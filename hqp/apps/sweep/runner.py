@@ -135,12 +135,12 @@ def run_sweep(
         bar.close()
         runner.close()
     backend, workers = runner.name, runner.workers
-    rows = [r for r in rows if not _was_interrupted(r)]
-    rows.sort(key=lambda r: r["run"])
+    rows = sorted((r for r in rows if not _was_interrupted(r)), key=lambda r: r["run"])
     summary = summarize_sweep(rows, runs, threshold_m)
     summary.update(
         scenario=scenario.name,
         solver=solver or scenario.controller.solver,
+        qp_engine=scenario.controller.qp.engine,
         seed=seed,
         duration_s=duration if duration is not None else scenario.simulation.duration,
         backend=backend,
