@@ -14,12 +14,11 @@ output it is given. Run:
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import hqp
 from hqp.apps.bench.engines import engine_lines, engine_runs
-from hqp.apps.bench.report import machine, versions
+from hqp.apps.bench.report import machine, versions, write_rows
 from hqp.apps.bench.settings import BenchOptions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,13 +44,7 @@ def main() -> int:
         print(f"\n{name} ({scenario.simulation.duration:g} s, {ticks} ticks)", end="")
         print("\n".join(engine_lines(result)))
         rows += [{"scenario": name, "engine": engine, **entry} for engine, entry in result.items()]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    with (out / "engines.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"\nwrote {out / 'engines.csv'}")
+    print(f"\nwrote {write_rows(rows, Path(args.out) / 'engines.csv')}")
     return 0
 
 

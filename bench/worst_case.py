@@ -27,14 +27,13 @@ unsolved) and writes ``worst_case.csv`` next to the output it is given. Run:
 from __future__ import annotations
 
 import argparse
-import csv
 import time
 from pathlib import Path
 
 import numpy as np
 
 import hqp
-from hqp.apps.bench.report import machine, versions
+from hqp.apps.bench.report import machine, versions, write_rows
 from hqp.apps.cli_commands import with_overrides
 from hqp.config.build import build_controller, build_robot, initial_state
 from hqp.solvers.cascade import QP_ENGINES
@@ -149,13 +148,7 @@ def main() -> int:
                 f"{row['retimed_worst_us']:>9.1f}{row['call_median_us']:>8.1f}"
                 f"  {row['unsolved_ticks']}"
             )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    with (out / "worst_case.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {out / 'worst_case.csv'}")
+    print(f"wrote {write_rows(rows, Path(args.out) / 'worst_case.csv')}")
     return 0
 
 

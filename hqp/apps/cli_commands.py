@@ -54,11 +54,19 @@ def run_command(args: argparse.Namespace) -> int:
     print(f"wrote {out}/" + ", ".join(written))
     if recorder is not None:
         print(recorder.report(result.summary))
+    return run_status("run", result)
+
+
+def run_status(command: str, result) -> int:
+    """The exit status of ``hqp <command>``'s finished run (``RunResult``), and the line on
+    stderr that says why where it is not 0: interrupted (the log holds the ticks before), or
+    stopped early (its stop reason)."""
     if result.interrupted:
-        print(f"hqp run: {result.stop_reason}; the log holds the ticks before", file=sys.stderr)
+        print(f"hqp {command}: {result.stop_reason}; the log holds the ticks before",
+              file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
     if not result.stable:
-        print(f"hqp run: {result.stop_reason}", file=sys.stderr)
+        print(f"hqp {command}: {result.stop_reason}", file=sys.stderr)
         return EXIT_FAILED
     return 0
 

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 
-from hqp.apps.cli_commands import EXIT_FAILED, EXIT_INTERRUPTED, _checked, _out
+from hqp.apps.cli_commands import _checked, _out, run_status
 from hqp.apps.cli_options import positive_float
 
 __all__ = ["add_drive", "drive_command"]
@@ -64,10 +63,4 @@ def drive_command(args: argparse.Namespace) -> int:
     written = write_outputs(result, out, figures=not args.no_figures)
     print(format_summary(result.summary))
     print(f"wrote {out}/" + ", ".join(written))
-    if result.interrupted:
-        print(f"hqp drive: {result.stop_reason}; the log holds the ticks before", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    if not result.stable:
-        print(f"hqp drive: {result.stop_reason}", file=sys.stderr)
-        return EXIT_FAILED
-    return 0
+    return run_status("drive", result)

@@ -93,6 +93,16 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def write_rows(rows: list[dict], path: Path) -> Path:
+    """``rows`` (dicts of the same keys) as a CSV table at ``path``, its folder made; the path."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
 def write_outputs(record: dict, out: Path, plots: bool = True) -> list[Path]:
     """bench.json, bench.csv and the plots in ``out``; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
