@@ -183,6 +183,17 @@ def test_a_reflex_or_a_non_finite_state_stops_the_run_with_one_line(setup, fault
         np.testing.assert_array_equal(control.sent[-1].tau_J, control.sent[-2].tau_J)
 
 
+def test_a_reflex_at_the_first_reading_stops_with_one_line_and_no_compute_times(setup):
+    """No command was sent: the run's log is empty and its summary says so (no statistics)."""
+    scenario, robot = setup
+    q0, _ = initial_state(scenario)
+    controller, plant = _plant(setup, FakeControl(q0, fail_at=1))
+    result = run_plant(plant, controller, scenario, robot, duration=0.05)
+    assert result.stop_reason.startswith("stopped at t = 0.000 s: libfranka: Move command")
+    assert len(result.log["t"]) == 0 and result.summary["franka_cycles"] == 0
+    assert result.summary["franka_compute_us"] is None
+
+
 def test_the_checks_before_motion_refuse_in_one_line(setup):
     scenario, robot = setup
     with pytest.raises(ArmError, match=r"^the scenario's robot is 'iiwa7', but the arm at h "):

@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from hqp.arms.approach import Approach, HandOver, approach
 from hqp.arms.franka_plant import FrankaPlant, StopSettings
@@ -181,8 +182,6 @@ def _rcm_distance(scenario: Scenario, plant: FrankaPlant):
     trocar = scenario.scene.trocar
     if trocar is None:
         return lambda q: None
-    import pinocchio as pin
-
     point = np.array(trocar, dtype=float)
     data = plant.model.createData()
 

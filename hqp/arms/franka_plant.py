@@ -141,13 +141,15 @@ class FrankaPlant:
 
     def facts(self) -> dict:
         done = self.compute[: min(self.cycles, self.compute.size)] * 1e6
-        stats = [*np.percentile(done, [50, 99]).tolist(), float(done.max())] if done.size else []
+        stats = [*np.percentile(done, [50, 99]).tolist(), float(done.max())] if done.size else None
         return {
             "plant": "franka",
             "franka_cycles": self.cycles,
             "franka_rate_limited_cycles": self.limited,
             "franka_control_command_success_rate_min": self.success_rate_min,
-            "franka_compute_us": dict(zip(("p50", "p99", "max"), stats, strict=True)),
+            "franka_compute_us": None  # (no command was sent)
+            if stats is None
+            else dict(zip(("p50", "p99", "max"), stats, strict=True)),
             "franka_error": self.error,
         }
 

@@ -136,17 +136,15 @@ def check_model(
     q = np.array(state.q, dtype=float)
     M = pin.crba(model, data, q)
     M = np.triu(M) + np.triu(M, 1).T - np.diag(armature)
-    M_lib = np.array(lib_model.mass(state), dtype=float).reshape(7, 7, order="F")
+    M_lib = np.array(lib_model.mass(state), dtype=float).reshape(model.nv, model.nv, order="F")
+    g = pin.computeGeneralizedGravity(model, data, q).copy()
     v = np.full(model.nv, speed)
-    c = pin.rnea(model, data, q, v, np.zeros(model.nv)) - pin.computeGeneralizedGravity(
-        model, data, q
-    )
+    c = pin.rnea(model, data, q, v, np.zeros(model.nv)) - g  # C(q, v) v
     saved = list(state.dq)
     state.dq = v.tolist()
     c_lib = np.array(lib_model.coriolis(state), dtype=float)
     state.dq = saved
     g_lib = np.array(lib_model.gravity(state), dtype=float)
-    g = pin.computeGeneralizedGravity(model, data, q)
     check = ModelCheck(
         _relative(M, M_lib), _relative(c, c_lib),
         None if not g_lib.any() else _relative(g, g_lib), tolerance,
