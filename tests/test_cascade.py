@@ -465,7 +465,7 @@ def test_a_level_that_does_not_converge_names_itself_and_keeps_the_output_within
 ):
     # ProxSuite alone (no active-set solve first), one iteration, and no polish to certify its
     # answer or rescue it
-    monkeypatch.setattr("hqp.solvers.engine.polish", lambda qp, rank, x: None)
+    monkeypatch.setattr("hqp.solvers.proxsuite_levels.polish", lambda qp, rank, x: None)
     failures = 0
     for dims, terms, dyn, limits in binding_problems(405, 60):
         solver = CascadeQPSolver(dims, max_iter=1, qp_engine="proxsuite")

@@ -412,6 +412,8 @@ def test_bad_limits_and_sizes_are_solver_errors():
 
 def test_controller_reset_forgets_the_warm_starts(paper_scenario):
     controller = hqp.build_controller(paper_scenario, "cascade_qp", backend="python")
-    controller.solver.engine._warm = [True] * 3
+    proxsuite = controller.solver.engine.solver.proxsuite
+    proxsuite._warm.update({0, 1, 2})
+    assert proxsuite.warm_levels == {0, 1, 2}
     controller.reset()
-    assert controller.solver.engine._warm == [False] * 3
+    assert not proxsuite.warm_levels

@@ -264,10 +264,10 @@ def no_polish(monkeypatch):
     without the dual active-set method, which would solve them first."""
     from hqp.solvers.active_set import FAILED, Result
 
-    monkeypatch.setattr("hqp.solvers.engine.polish", lambda qp, rank, x: None)
+    monkeypatch.setattr("hqp.solvers.proxsuite_levels.polish", lambda qp, rank, x: None)
     none = np.zeros(0, dtype=int)
     monkeypatch.setattr(
-        "hqp.solvers.engine.dual_active_set",
+        "hqp.solvers.active_set.dual_active_set",
         lambda *args, **kwargs: Result(FAILED, None, 0, none, none),
     )
 

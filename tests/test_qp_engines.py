@@ -12,7 +12,7 @@ import pytest
 from test_cascade import STACKS, binding_limits, random_problem
 
 import hqp
-import hqp.solvers.engine as engine_module
+import hqp.solvers.active_set as active_set_module
 from hqp.apps.cli_commands import with_overrides
 from hqp.core.errors import SolverError
 from hqp.sim.run import simulate
@@ -51,7 +51,7 @@ def test_proxsuite_solves_every_level_without_the_active_set_method(monkeypatch)
     def refuse(*args, **kwargs):
         raise AssertionError("the active-set method was called")
 
-    monkeypatch.setattr(engine_module, "dual_active_set", refuse)
+    monkeypatch.setattr(active_set_module, "dual_active_set", refuse)
     solved = [sol.solved for sol in _binding_solves("proxsuite", 310, 100)]
     assert sum(solved) >= 95, sum(solved)
 

@@ -170,6 +170,61 @@ class LevelQP:
         return self.box_lower is not None and self.box_upper is not None
 
 
+@dataclass
+class LevelAnswer:
+    """What a ``LevelSolver`` gave for one level's QP.
+
+    Attributes:
+        x: (N,) the solution, or None (not solved).
+        iterations: the solver's own count (ProxSuite's Newton steps, active-set steps, ...).
+        status: the solver's word for how it ended (``solved``, ``infeasible``, ProxSuite's
+            status name, ...).
+        converged: solved to the solver's own tolerance (a warm start from it may follow).
+        infeasible: the solver proved the rows l ≤ C x ≤ u cannot all hold.
+        residuals: (primal, dual) where the solver reports them.
+    """
+
+    x: np.ndarray | None
+    iterations: int = 0
+    status: str = ""
+    converged: bool = False
+    infeasible: bool = False
+    residuals: tuple[float, float] = (0.0, 0.0)
+
+
+class LevelSolver(Protocol):
+    """What solves one cascade level's ``LevelQP`` (``hqp.solvers.proxsuite_levels``,
+    ``hqp.solvers.active_set.ActiveSetLevels``, ``hqp.solvers.qpsolvers_levels``): the cascade's
+    engines (``hqp.solvers.engine``) and ``hqp bench``'s QP shoot-out call the same method. A
+    solver may keep state per level across ticks (its QP objects, a warm start).
+
+    ``solve(level, qp, rank, eps, budget, resume, feasible)``: the first ``rank`` rows of
+    ``qp.A`` are independent (the rest zero rows); ``eps`` the absolute tolerance the cascade
+    asks for; ``budget``: at most that many chunks of an iterative solve; ``resume``: go on
+    from where the last budgeted call on that level stopped (a solver that ends in one go
+    ignores ``budget`` and has nothing to resume); ``feasible``: the rows are known to have a
+    point (a lower level's, widened to contain δ = 0), so that a row missed by rounding is not
+    taken as a proof of infeasibility.
+    """
+
+    name: str
+
+    def solve(
+        self,
+        level: int,
+        qp: LevelQP,
+        rank: int,
+        eps: float,
+        budget: int | None = None,
+        resume: bool = False,
+        feasible: bool = False,
+    ) -> LevelAnswer: ...
+
+    def forget(self, level: int) -> None:
+        """The level was solved without this solver: its state of that level is stale."""
+        ...
+
+
 @dataclass(slots=True)  # (not frozen: built per level every tick, a frozen one costs 3-4x)
 class LevelRecord:
     """What one level of the hierarchy did this tick.

@@ -161,10 +161,16 @@ class CompiledTick:
 
     def _set_solver(self, controller: Controller) -> None:
         """The cascade's settings and joint limits, where the solver is the cascade."""
-        from hqp.solvers.cascade import CascadeQPSolver
+        from hqp.solvers.cascade import QP_ENGINES, CascadeQPSolver
 
         solver = controller.solver
         if isinstance(solver, CascadeQPSolver):
+            if solver.qp_engine not in QP_ENGINES:
+                raise ControllerError(
+                    f"the compiled tick's QP engines are {' and '.join(QP_ENGINES)}; a cascade "
+                    f"with the level solver {solver.qp_engine!r} runs in the Python tick "
+                    "(controller.backend: python)"
+                )
             self.tick.set_cascade(
                 solver.rank_tol,
                 solver.max_iter,

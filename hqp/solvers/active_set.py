@@ -26,8 +26,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hqp.core.contract import LevelQP
+from hqp.core.contract import LevelAnswer, LevelQP
 from hqp.solvers.levels import INFINITY
+from hqp.solvers.polish import refine
 
 SOLVED, INFEASIBLE, FAILED = "solved", "infeasible", "failed"
 
@@ -104,6 +105,41 @@ def dual_active_set(qp: LevelQP, rank: int, feasible: bool = False) -> Result:
             rows = np.array(active, dtype=int)
             return Result(status, x, total, origin[rows], origin_side[rows])
     return Result(FAILED, None, total, none, none)
+
+
+class ActiveSetLevels:
+    """The dual active-set method as a ``LevelSolver`` (``hqp.core.contract``): cold every time,
+    no state across ticks; ``budget`` and ``resume`` do not apply (it ends in one go)."""
+
+    name = "active_set"
+
+    def forget(self, level: int) -> None:
+        pass
+
+    def solve(
+        self,
+        level: int,
+        qp: LevelQP,
+        rank: int,
+        eps: float,
+        budget: int | None = None,
+        resume: bool = False,
+        feasible: bool = False,
+    ) -> LevelAnswer:
+        """``qp`` by ``dual_active_set`` (``eps`` is not used: the method ends at the exact
+        optimum, its KKT point to rounding), refined by one KKT solve on its active set: its
+        active box rows exact, its other active rows to rounding, as the polish leaves them (the
+        method's own iterate carries the rounding of its updates, up to 1e-9 relative where a
+        level's P or rows are ill-conditioned: the slack form's μ M⁻¹ beside the rows' inertia,
+        near-dependent rows below binding limits), so that both backends agree to rounding.
+        ``feasible``: as ``dual_active_set``'s."""
+        if resume:
+            return LevelAnswer(None, 0, FAILED)
+        status, x, steps, active, sides = dual_active_set(qp, rank, feasible=feasible)
+        if status != SOLVED or x is None:
+            return LevelAnswer(None, steps, status, infeasible=status == INFEASIBLE)
+        exact = refine(qp, rank, active, sides)
+        return LevelAnswer(x if exact is None else exact, steps, status, converged=True)
 
 
 def _solve(Linv_t, c, A, b, rank, normals, bounds, held, feasible):

@@ -70,6 +70,7 @@ import numpy as np
 from hqp.core.contract import (
     Dynamics,
     LevelRecord,
+    LevelSolver,
     LevelStatus,
     Solution,
     Term,
@@ -78,7 +79,7 @@ from hqp.core.contract import (
 )
 from hqp.core.errors import SolverError
 from hqp.core.linalg import DEFAULT_RANK_TOL, AugmentedJacobians
-from hqp.solvers.engine import LevelEngine, LevelResult
+from hqp.solvers.engine import LevelEngine, LevelResult, first_solver
 from hqp.solvers.infeasibility import solve_maybe_infeasible, widened
 from hqp.solvers.levels import (
     LevelProblem,
@@ -140,6 +141,9 @@ class CascadeQPSolver:
         qp_engine: ``proxsuite`` (ProxSuite's dense QP alone: warm-started, its least violation
             deciding infeasible rows) or ``active_set`` (a cold level by the dual active-set
             method, ``hqp.solvers.active_set``, first; ProxSuite only where it cannot decide).
+        level_solver: any ``LevelSolver`` (``hqp.core.contract``; e.g. a qpsolvers backend,
+            ``hqp.solvers.qpsolvers_levels.QpsolversLevels``) to solve a cold level first in
+            place of ``qp_engine``'s, ProxSuite only where it fails; the Python tick only.
 
     The torque box is the caller's, given at each ``solve`` (without one, the cascade is the
     projector). n, the number of joints, comes from the first tick (its box, or its M). Level
@@ -169,6 +173,7 @@ class CascadeQPSolver:
         eps_abs: float = 1e-10,
         task_weight: float | None = None,
         qp_engine: str = "proxsuite",
+        level_solver: LevelSolver | None = None,
     ) -> None:
         self.dims = [int(m) for m in dims]
         if not self.dims or min(self.dims) < 1:
@@ -182,7 +187,8 @@ class CascadeQPSolver:
         self.recorder: Callable[[int, LevelProblem, np.ndarray], None] | None = None
         if qp_engine not in QP_ENGINES:
             raise SolverError(f"unknown QP engine {qp_engine!r}: {' or '.join(QP_ENGINES)}")
-        self.engine = LevelEngine(len(self.dims), int(max_iter), qp_engine == "active_set")
+        first = level_solver if level_solver is not None else first_solver(qp_engine)
+        self.engine = LevelEngine(len(self.dims), int(max_iter), first)
 
     @classmethod
     def from_config(cls, dims: Sequence[int], options: CascadeOptions) -> CascadeQPSolver:
@@ -202,19 +208,21 @@ class CascadeQPSolver:
 
     @property
     def qp_engine(self) -> str:
-        """What solves a level's QP: ``proxsuite`` or ``active_set`` (the class docstring)."""
-        return "active_set" if self.engine.active_set else "proxsuite"
+        """What solves a level's QP: ``proxsuite``, ``active_set`` (the class docstring) or a
+        ``level_solver``'s name."""
+        return self.engine.name
 
     @qp_engine.setter
     def qp_engine(self, value: str) -> None:
         if value not in QP_ENGINES:
             raise SolverError(f"unknown QP engine {value!r}: {' or '.join(QP_ENGINES)}")
-        self.engine.active_set = value == "active_set"
+        self.engine.first = first_solver(value)
+        self.engine.reset()
 
     @property
     def active_set(self) -> bool:
         """Whether a cold level is solved by the dual active-set method first."""
-        return self.engine.active_set
+        return self.engine.name == "active_set"
 
     def n_eq(self, i: int) -> int:
         """Level i's (fixed, zero-padded) number of equality rows."""

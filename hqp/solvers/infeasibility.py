@@ -29,9 +29,9 @@ def solve_maybe_infeasible(
     """Level i's QP where its rows C may be infeasible: FIRST_CHUNKS of the cold solve, then,
     if that failed, the rest of it only where the rows' least violation says they can hold (the
     failed result, with the Newton steps of all attempts, otherwise)."""
-    first = engine.solve(i, problem, eps, budget=FIRST_CHUNKS)
+    first = engine.solve(i, problem, eps, budget=FIRST_CHUNKS, feasible=False)
     if first.infeasible:
-        return first  # (proved by the active-set method)
+        return first  # (proved by the first solver: the active-set method)
     if first.delta is not None or engine.chunks <= FIRST_CHUNKS:
         return first  # (solved, or nothing left to resume)
     infeasible, steps = engine.rows_infeasible(i, problem, eps)
@@ -39,7 +39,7 @@ def solve_maybe_infeasible(
     if infeasible:
         first.note = not_converged_note(i, first.proxsuite_status, first.iterations)
         return first
-    rest = engine.solve(i, problem, eps, skip=FIRST_CHUNKS)
+    rest = engine.solve(i, problem, eps, resume=True)
     rest.iterations += first.iterations
     if rest.delta is None:
         rest.note = not_converged_note(i, rest.proxsuite_status, rest.iterations)

@@ -39,8 +39,12 @@ class CapturedQP:
     n_eq: int  # the cascade's (zero-padded) equality count for this level
     free: np.ndarray  # (n,) the closed form N_i g_i [N m]
     cascade: np.ndarray  # (n,) the cascade's δ_i in the loop [N m]
-    #: the level as the cascade built it (what its own engines, ``LevelEngine``, solve)
+    #: the level as the cascade built it
     source: LevelProblem | None = None
+    #: its QP as every solver of the shoot-out gets it (``LevelSolver.solve``): the cascade's,
+    #: with its zero-padded equality rows, the first ``rank`` independent
+    level_qp: LevelQP | None = None
+    rank: int = 0
     solutions: dict[str, np.ndarray | None] = field(default_factory=dict)
     reference: np.ndarray | None = None
     reference_kind: str = ""
@@ -88,7 +92,9 @@ def _level_qp(tick: int, level: int, p: LevelProblem, delta: np.ndarray) -> Capt
     lb = None if p.lb is None else p.lb.copy()
     ub = None if p.ub is None else p.ub.copy()
     problem = LevelQP(H, -H @ p.g, A, np.zeros(p.rank), box_lower=lb, box_upper=ub)
-    return CapturedQP(tick, level, problem, p.A.shape[0], p.free.copy(), delta, p)
+    return CapturedQP(
+        tick, level, problem, p.A.shape[0], p.free.copy(), delta, p, level_qp=p.qp(), rank=p.rank
+    )
 
 
 def _kkt_point(qp: CapturedQP, lower: np.ndarray, upper: np.ndarray):

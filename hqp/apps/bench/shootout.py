@@ -1,12 +1,13 @@
 """QP shootout: the cascade's level QPs (``hqp.apps.bench.levelqp``) on each QP solver.
 
-Each captured QP is solved by the cascade's own engines (``hqp.solvers.engine.LevelEngine``,
-``ENGINE_NAMES``: ProxSuite as the cascade runs it, warm-started and polished, and the dual
-active-set method), by ProxSuite through its own API with the bench's settings (one dense QP
-per level, allocated once: ``update`` + warm start, and cold ``init``) and by every installed
-qpsolvers backend of ``BACKEND_SETTINGS``. A solver is *correct* when it solved every QP with a
-max abs error below ``QP_TOLERANCE`` against the reference. The solvers run interleaved
-(``interleave``), ``CHUNK`` QPs at a time.
+Every solver gets each captured QP through one interface, ``LevelSolver.solve``
+(``hqp.core.contract``), on the same ``LevelQP`` the cascade built (``level_solvers``): the
+cascade's own engines as it runs them (``ENGINE_NAMES``: ProxSuite warm-started and polished,
+and the dual active-set method), ProxSuite's plain API with the bench's settings (one dense QP
+per level, allocated once: ``update`` + warm start, and cold ``init``; no polish) and every
+installed qpsolvers backend of ``BACKEND_SETTINGS``. A solver is *correct* when it solved every
+QP with a max abs error below ``QP_TOLERANCE`` against the reference. The solvers run
+interleaved (``interleave``), ``CHUNK`` QPs at a time.
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ from hqp.apps.bench.settings import (
     QP_TOLERANCE,
 )
 from hqp.apps.bench.ticks import interleave, time_stats
+from hqp.core.contract import LevelSolver
+from hqp.solvers.engine import LevelEngine, first_solver
+from hqp.solvers.proxsuite_levels import ProxSuiteLevels, ProxSuiteSettings
+from hqp.solvers.qpsolvers_levels import QpsolversLevels
 
 Solve: TypeAlias = Callable[[CapturedQP], np.ndarray | None]
 """A solver of one level QP: its solution, or None when it failed."""
@@ -39,82 +44,8 @@ _CASCADE = "cascade (in the loop)"  # the cascade's own δ_i, in the results as 
 ENGINE_NAMES = {"proxsuite": "engine: proxsuite", "active_set": "engine: active_set"}
 #: the cascade's tolerance of a level QP, relative to its torque scale (``controller.qp.eps_abs``)
 ENGINE_EPS = 1e-10
-
-
-def _qpsolvers_solve(name: str, qp: CapturedQP, settings: dict) -> np.ndarray | None:
-    import qpsolvers
-
-    p = qp.problem
-    A, b = (p.A, p.b) if p.A.shape[0] else (None, None)
-    try:
-        x = qpsolvers.solve_qp(
-            p.P, p.c, A=A, b=b, lb=p.box_lower, ub=p.box_upper, solver=name, **settings
-        )
-    except Exception:  # a backend that fails raises its own exception types
-        return None
-    return None if x is None or not np.all(np.isfinite(x)) else np.asarray(x, dtype=float)
-
-
-class ProxSuiteLevels:
-    """ProxSuite dense QPs through its own API, one per level, allocated once (as the cascade).
-
-    ``warm``: ``update`` + ``WARM_START_WITH_PREVIOUS_RESULT`` (``warm_max_iter`` outer
-    iterations), then a cold retry; not warm: ``init`` with the equality-constrained initial
-    guess every time. ``keep_scaling``: ``update`` keeps the preconditioner of the last ``init``.
-    ``solve`` returns the solution or None and the iterations."""
-
-    def __init__(self, warm: bool, keep_scaling: bool = False) -> None:
-        from proxsuite import proxqp
-
-        self.proxqp, self.warm, self.keep_scaling = proxqp, warm, keep_scaling
-        self.qps: dict[int, Any] = {}  # proxqp.dense.QP (proxsuite ships no type information)
-        self.ready: dict[int, bool] = {}
-
-    def _qp(self, qp: CapturedQP) -> Any:
-        level = self.qps.get(qp.level)
-        if level is None:
-            n = qp.problem.P.shape[0]
-            level = self.proxqp.dense.QP(n, qp.n_eq, 0, qp.problem.box_lower is not None)
-            s = level.settings
-            s.eps_abs, s.eps_rel = PROXSUITE_SETTINGS["eps_abs"], PROXSUITE_SETTINGS["eps_rel"]
-            s.verbose, s.max_iter_in = False, 50
-            s.eps_primal_inf = s.eps_dual_inf = -1.0  # as the cascade: feasible by construction
-            self.qps[qp.level], self.ready[qp.level] = level, False
-        return level
-
-    def solve(self, qp: CapturedQP) -> tuple[np.ndarray | None, int]:
-        IG = self.proxqp.InitialGuess
-        level = self._qp(qp)
-        p = qp.problem
-        A = np.zeros((qp.n_eq, p.n_var))
-        A[: p.A.shape[0]] = p.A
-        args: tuple[np.ndarray | None, ...] = (p.P, p.c, A, np.zeros(qp.n_eq), None, None, None)
-        args += (p.box_lower, p.box_upper) if p.box_lower is not None else ()
-        iterations = 0
-        attempts = (True, False) if self.warm and self.ready[qp.level] else (False,)
-        for warm in attempts:
-            if warm:
-                level.update(*args, update_preconditioner=not self.keep_scaling)
-            else:
-                level.cleanup()
-                level.init(*args)
-            s = level.settings
-            s.initial_guess = (
-                IG.WARM_START_WITH_PREVIOUS_RESULT
-                if warm
-                else IG.EQUALITY_CONSTRAINED_INITIAL_GUESS
-            )
-            s.max_iter = (
-                PROXSUITE_SETTINGS["warm_max_iter"] if warm else PROXSUITE_SETTINGS["max_iter"]
-            )
-            level.solve()
-            info, x = level.results.info, level.results.x
-            iterations += int(info.iter)
-            solved = info.status == self.proxqp.QPSolverOutput.PROXQP_SOLVED
-            self.ready[qp.level] = bool(solved and np.all(np.isfinite(x)))
-            if self.ready[qp.level]:
-                return np.array(x), iterations
-        return None, iterations
+#: inner (Newton) iterations per outer one of ProxSuite's plain API in the shoot-out
+PROXSUITE_ITER_IN = 50
 
 
 @contextlib.contextmanager
@@ -159,11 +90,13 @@ class _QPJob:
 def qp_shootout(qps: list[CapturedQP], backends: Sequence[str]) -> dict:
     """Solve every captured QP with ProxSuite's own API (warm and cold) and each backend;
     per solver: times [us], failures, max abs error [N m] against the reference."""
-    iterations: dict[str, list[int]] = {}
+    levels = level_solvers(backends)
+    iterations: dict[str, list[int]] = {
+        name: [] for name, (solver, _) in levels.items() if not isinstance(solver, QpsolversLevels)
+    }
     solvers = {
-        **_engine_solvers(iterations, qps),
-        **_proxsuite_solvers(iterations),
-        **_backend_solvers(backends),
+        name: _solve(solver, relative, iterations.get(name))
+        for name, (solver, relative) in levels.items()
     }
     times = _time_solvers(solvers, qps)
     for qp in qps:
@@ -189,58 +122,49 @@ def qp_shootout(qps: list[CapturedQP], backends: Sequence[str]) -> dict:
     }
 
 
-def _engine_solvers(iterations: dict[str, list[int]], qps: list[CapturedQP]) -> dict[str, Solve]:
-    """The cascade's level engines, each its own ``LevelEngine`` (its warm starts across the
-    QPs in order, as in the loop), on the level as the cascade built it; each solve appends
-    its iterations (Newton steps, or the active-set method's steps) to ``iterations[name]``."""
-    from hqp.solvers.engine import LevelEngine
-
-    levels = 1 + max((qp.level for qp in qps), default=0)
-
-    def engine(name: str, active_set: bool) -> Solve:
-        levels_engine = LevelEngine(levels, int(PROXSUITE_SETTINGS["max_iter"]), active_set)
-        iterations[name] = []
-
-        def solve(qp: CapturedQP) -> np.ndarray | None:
-            p = qp.source
-            assert p is not None  # (captured from the cascade)
-            result = levels_engine.solve(qp.level, p, ENGINE_EPS * p.scale)
-            iterations[name].append(result.iterations)
-            return result.delta
-
-        return solve
-
-    return {name: engine(name, key == "active_set") for key, name in ENGINE_NAMES.items()}
-
-
-def _proxsuite_solvers(iterations: dict[str, list[int]]) -> dict[str, Solve]:
-    """ProxSuite's own API, warm, warm keeping the scaling and cold; each solve appends its
-    iteration count to ``iterations[name]``."""
-    variants = {
-        PROXSUITE_WARM: ProxSuiteLevels(warm=True),
-        PROXSUITE_WARM_KEEP: ProxSuiteLevels(warm=True, keep_scaling=True),
-        PROXSUITE_COLD: ProxSuiteLevels(warm=False),
+def level_solvers(backends: Sequence[str]) -> dict[str, tuple[LevelSolver, bool]]:
+    """Every solver of the shoot-out as a ``LevelSolver`` (``hqp.core.contract``), by name, with
+    whether its tolerance is relative to the level's torque scale: the cascade's engines as the
+    cascade runs them (``LevelEngine.solver``), ProxSuite's plain API (no polish, one chunk of
+    its whole budget) warm, warm keeping the scaling and cold, and the qpsolvers ``backends``,
+    each with its ``BACKEND_SETTINGS``."""
+    max_iter = int(PROXSUITE_SETTINGS["max_iter"])
+    solvers: dict[str, tuple[LevelSolver, bool]] = {
+        name: (LevelEngine(0, max_iter, first_solver(key)).solver, True)
+        for key, name in ENGINE_NAMES.items()
     }
-    iterations.update({name: [] for name in variants})
 
-    def proxsuite(levels: ProxSuiteLevels, name: str) -> Solve:
-        def solve(qp: CapturedQP) -> np.ndarray | None:
-            x, its = levels.solve(qp)
-            iterations[name].append(its)
-            return x
+    def api(warm: bool, keep_scaling: bool) -> ProxSuiteLevels:
+        settings = ProxSuiteSettings(
+            max_iter=max_iter, chunk=None, warm=warm, keep_scaling=keep_scaling, certify=False,
+            warm_max_iter=int(PROXSUITE_SETTINGS["warm_max_iter"]), max_iter_in=PROXSUITE_ITER_IN,
+        )  # fmt: skip
+        return ProxSuiteLevels(settings)
 
-        return solve
+    solvers[PROXSUITE_WARM] = (api(True, False), False)
+    solvers[PROXSUITE_WARM_KEEP] = (api(True, True), False)
+    solvers[PROXSUITE_COLD] = (api(False, False), False)
+    for name in backends:
+        solvers[name] = (QpsolversLevels(name, BACKEND_SETTINGS[name]), False)
+    return solvers
 
-    return {name: proxsuite(levels, name) for name, levels in variants.items()}
 
+def _solve(solver: LevelSolver, relative: bool, iterations: list[int] | None) -> Solve:
+    """``solver`` on a captured QP, at the cascade's tolerance (relative to the level's torque
+    scale where ``relative``, else ProxSuite's absolute ``eps_abs``); appends the solver's
+    iteration count to ``iterations`` (where not None)."""
 
-def _backend_solvers(backends: Sequence[str]) -> dict[str, Solve]:
-    """The qpsolvers ``backends``, each with its ``BACKEND_SETTINGS``."""
+    def solve(qp: CapturedQP) -> np.ndarray | None:
+        assert qp.level_qp is not None and qp.source is not None  # (captured from the cascade)
+        eps = ENGINE_EPS * qp.source.scale if relative else PROXSUITE_SETTINGS["eps_abs"]
+        # (feasible: a captured level has a box and equalities only, and δ = 0 or the box's
+        # point nearest it meets them, as the cascade knows)
+        answer = solver.solve(qp.level, qp.level_qp, qp.rank, eps, feasible=True)
+        if iterations is not None:
+            iterations.append(answer.iterations)
+        return answer.x
 
-    def backend(name: str, settings: dict) -> Solve:
-        return lambda qp: _qpsolvers_solve(name, qp, settings)
-
-    return {name: backend(name, BACKEND_SETTINGS[name]) for name in backends}
+    return solve
 
 
 def _time_solvers(solvers: dict[str, Solve], qps: list[CapturedQP]) -> dict[str, np.ndarray]:
@@ -288,11 +212,12 @@ def _settings(name: str) -> tuple[dict, str]:
     """A solver's settings and the interface it is called through."""
     if name in ENGINE_NAMES.values():
         return {"eps_abs": ENGINE_EPS, "relative_to": "the level's torque scale"}, (
-            "hqp.solvers.engine.LevelEngine"
+            "hqp.solvers.engine.EngineSolver"
         )
     if name.startswith("proxsuite"):
-        return dict(PROXSUITE_SETTINGS), "proxsuite.proxqp.dense.QP"
-    return BACKEND_SETTINGS[name], "qpsolvers"
+        settings = {**PROXSUITE_SETTINGS, "max_iter_in": PROXSUITE_ITER_IN}
+        return settings, "hqp.solvers.proxsuite_levels.ProxSuiteLevels (proxqp.dense.QP)"
+    return BACKEND_SETTINGS[name], "hqp.solvers.qpsolvers_levels.QpsolversLevels (qpsolvers)"
 
 
 def _active_bound_count(referenced: list[tuple[CapturedQP, np.ndarray]]) -> int:
