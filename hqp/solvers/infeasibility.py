@@ -1,12 +1,14 @@
 """Cascade levels whose rows may be infeasible (``hqp.solvers.cascade``): level 1's joint rows
 against the torque box, an inequality level's rows taken as hard rows.
 
-Such a level's cold solve gets FIRST_CHUNKS chunks; if it fails, the rows' least violation over
-the box decides (``LevelEngine.rows_infeasible``): infeasible rows are widened (level 1: the box
-holds, the joint rows widen to the box point nearest 0) or get their slack (an inequality level)
-at once; feasible ones resume the cold solve. ProxSuite does not converge on an infeasible QP:
-it spent its whole budget first (1,000-2,200 Newton steps, up to 18 ms a tick at random states
-of lateral.yaml; bench/README.md).
+Such a level gets its warm attempt (where its last answer converged) or the engine's first
+solver (the active-set method, which proves infeasibility itself); if that does not decide it,
+the rows' least violation over the box does (``LevelEngine.rows_infeasible``), before any cold
+solve: infeasible rows are widened (level 1: the box holds, the joint rows widen to the box
+point nearest 0) or get their slack (an inequality level) at once; feasible ones get the cold
+solve. ProxSuite does not converge on an infeasible QP: it spends its budget first (1,000-2,200
+Newton steps at random states of lateral.yaml, a first chunk of 10 outer iterations 160 of them),
+where the least violation takes 15-20 (bench/README.md).
 """
 
 from __future__ import annotations
@@ -19,16 +21,17 @@ from hqp.solvers.levels import LevelProblem
 from hqp.solvers.notes import not_converged_note, widened_note
 
 #: Chunks of the cold solve a level whose rows may be infeasible gets before its least violation
-#: decides (module docstring).
-FIRST_CHUNKS = 1
+#: decides (module docstring): none, only the warm attempt or the first solver.
+FIRST_CHUNKS = 0
 
 
 def solve_maybe_infeasible(
     engine: LevelEngine, i: int, problem: LevelProblem, eps: float
 ) -> LevelResult:
-    """Level i's QP where its rows C may be infeasible: FIRST_CHUNKS of the cold solve, then,
-    if that failed, the rest of it only where the rows' least violation says they can hold (the
-    failed result, with the Newton steps of all attempts, otherwise)."""
+    """Level i's QP where its rows C may be infeasible: the warm attempt or the first solver
+    and FIRST_CHUNKS of the cold solve, then, if that failed, the rest of it only where the
+    rows' least violation says they can hold (the failed result, with the Newton steps of all
+    attempts, otherwise)."""
     first = engine.solve(i, problem, eps, budget=FIRST_CHUNKS, feasible=False)
     if first.infeasible:
         return first  # (proved by the first solver: the active-set method)
@@ -56,6 +59,10 @@ def widened(
     if problem.lb is not None and problem.ub is not None:
         near = np.clip(near, problem.lb, problem.ub)
     retry = engine.solve(0, problem.widened_to(near), eps)
+    # (the next tick's warm start would start from the widened rows' answer, another QP's: on
+    # rows still infeasible it fails after its whole budget, 125 Newton steps a tick at random
+    # states of lateral.yaml, before the least violation decides again)
+    engine.forget(0)
     if retry.delta is None or problem.C is None or problem.l is None or problem.u is None:
         return failed
     a = problem.C @ near

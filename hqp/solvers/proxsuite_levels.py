@@ -131,14 +131,16 @@ class ProxSuiteLevels:
 
     def _attempts(self, level: int, budget: int | None, resume: bool) -> list[str]:
         """warm (where the last answer converged), then cold in chunks up to max_iter, each
-        chunk resuming from the last, at most ``budget`` chunks; ``resume``: the chunks the
-        last cold solve of the level left."""
+        chunk resuming from the last, at most ``budget`` chunks (0: the warm attempt alone);
+        ``resume``: the chunks the last budgeted call of the level left."""
         chunks = self.settings.chunks
-        if resume:
-            left = max(chunks - self._run.get(level, chunks), 0)
-            return ["resume"] * (left if budget is None else min(left, budget))
+        cold = ["cold"] + ["resume"] * (chunks - 1)
+        if resume:  # (from the cold solve's start where the budgeted call ran none of it)
+            left = cold[self._run.get(level, 0) :]
+            return left if budget is None else left[:budget]
+        self._run[level] = 0
         warm = self.settings.warm and level in self._warm
-        attempts = (["warm"] if warm else []) + ["cold"] + ["resume"] * (chunks - 1)
+        attempts = (["warm"] if warm else []) + cold
         return attempts if budget is None else attempts[: int(warm) + budget]
 
     def _start(self, qp: proxqp.dense.QP, attempt: str, args: tuple) -> None:
@@ -185,13 +187,13 @@ class ProxSuiteLevels:
         obj = self.qp_object(level, qp)
         args = proxsuite_args(qp)
         obj.settings.eps_abs = eps
-        its, status, residuals = 0, "", (0.0, 0.0)
+        its, status, residuals = 0, "PROXQP_NOT_RUN", (0.0, 0.0)
         if zero_is_feasible is None:
             zero_is_feasible = _zero_is_feasible(qp)
         tried_zero = resume or not zero_is_feasible
         for attempt in self._attempts(level, budget, resume):
             if attempt != "warm":
-                self._run[level] = 1 if attempt == "cold" else self._run[level] + 1
+                self._run[level] = 1 if attempt == "cold" else self._run.get(level, 0) + 1
             self._start(obj, attempt, args)
             obj.solve()
             info, x = obj.results.info, obj.results.x

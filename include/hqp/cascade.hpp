@@ -244,6 +244,9 @@ class Cascade {
     const Vec near = Vec::Zero(p.n()).cwiseMax(p.lb).cwiseMin(p.ub);
     p.widened_to(near, scratch_);
     LevelResult retry = solver_.solve(model_, 0, scratch_, eps);
+    // (the next tick's warm start would start from the widened rows' answer, another QP's:
+    // hqp.solvers.infeasibility.widened)
+    solver_.make_cold(0);
     if (!retry.delta) return failed;
     const Vec a = p.C * near;
     const double excess = std::max({(p.l - a).maxCoeff(), (a - p.u).maxCoeff(), 0.0});

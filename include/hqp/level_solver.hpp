@@ -68,7 +68,7 @@ class LevelSolver {
  public:
   static constexpr int kWarmMaxIter = 20;            // hqp.solvers.cascade.WARM_MAX_ITER
   static constexpr int kMaxIterIn = 20;              // hqp.solvers.cascade.MAX_ITER_IN
-  static constexpr int kFirstChunks = 1;             // hqp.solvers.cascade.FIRST_CHUNKS
+  static constexpr int kFirstChunks = 0;             // hqp.solvers.infeasibility.FIRST_CHUNKS
   static constexpr double kInfeasibilityTol = 1e-9;  // hqp.solvers.cascade.INFEASIBILITY_TOL
   using QP = proxsuite::proxqp::dense::QP<double>;
   using Shape = std::tuple<Eigen::Index, Eigen::Index, Eigen::Index>;  // (variables, equalities, rows)
@@ -105,9 +105,9 @@ class LevelSolver {
     prepared_ = std::make_pair(n, bounds);
   }
 
-  //! Level i's QP where its rows may be infeasible: kFirstChunks of the cold solve, then, if
-  //! that failed, the rest only where the rows' least violation says they can hold
-  //! (hqp.solvers.cascade._solve_maybe_infeasible).
+  //! Level i's QP where its rows may be infeasible: the warm attempt or the active-set method
+  //! and kFirstChunks of the cold solve, then, if that failed, the rest only where the rows'
+  //! least violation says they can hold (hqp.solvers.infeasibility.solve_maybe_infeasible).
   LevelResult solve_maybe_infeasible(const CascadeModel& model, size_t i, const LevelProblem& p, double eps) {
     LevelResult first = solve(model, i, p, eps, kFirstChunks);
     if (first.infeasible) return first;                               // (proved by the active-set method)
@@ -123,8 +123,9 @@ class LevelSolver {
   //! Level i's QP: the active-set method where it is cold (with CascadeSettings::active_set),
   //! else ProxSuite warm-started from the previous result for kWarmMaxIter outer iterations
   //! where that converged, then cold after cleanup, in chunks (hqp.solvers.cascade._solve_level).
-  //! ``budget``: at most that many chunks of the cold solve; ``resume``: the chunks after
-  //! kFirstChunks only, from where the budgeted call stopped (solve_maybe_infeasible).
+  //! ``budget``: at most that many chunks of the cold solve (0: the warm attempt or the
+  //! active-set method alone); ``resume``: the chunks after kFirstChunks only, from where the
+  //! budgeted call stopped, without the active-set method (solve_maybe_infeasible).
   LevelResult solve(const CascadeModel& model, size_t i, const LevelProblem& p, double eps,
                     std::optional<int> budget = std::nullopt, bool resume = false) {
     Slot& slot = slots_[i];
@@ -143,14 +144,11 @@ class LevelSolver {
     else if (budget) end = std::min(end, 1 + *budget);
     Attempts run;
     run.tried_zero = resume;
+    if (model.settings.active_set && !resume) {
+      std::optional<LevelResult> found = by_active_set(slot, p, budget.has_value());
+      if (found) return *found;
+    }
     for (int attempt = first; attempt < end; ++attempt) {
-      if (attempt == 1 && model.settings.active_set) {
-        std::optional<LevelResult> found = by_active_set(slot, p, budget.has_value());
-        if (found) {
-          found->iterations += run.iterations;
-          return *found;
-        }
-      }
       start(qp, slot.arrays, attempt, model.settings.max_iter);
       qp.solve();
       if (finish(qp, slot, p, i, run)) return run.result;

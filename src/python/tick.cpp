@@ -32,6 +32,22 @@ using TorqueArg = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::devic
 using OutArg = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Ref = Eigen::Ref<const DynVec>;
 
+// A heap-allocation counter preloaded into the process (bench/allocations.py's) defines this;
+// otherwise the weak reference is null and nothing is called. It counts the C++ tick's own.
+extern "C" void hqp_allocations_count(int on) __attribute__((weak));
+
+//! Counting on for its lifetime, where a counter is loaded.
+struct CountedAllocations {
+  CountedAllocations() {
+    if (hqp_allocations_count) hqp_allocations_count(1);
+  }
+  ~CountedAllocations() {
+    if (hqp_allocations_count) hqp_allocations_count(0);
+  }
+  CountedAllocations(const CountedAllocations&) = delete;
+  CountedAllocations& operator=(const CountedAllocations&) = delete;
+};
+
 Eigen::Map<const DynVec> view(const TorqueArg& x) { return {x.data(), static_cast<Eigen::Index>(x.shape(0))}; }
 
 //! The tick of the robot serialised in ``model`` (Pinocchio's string archive).
@@ -138,6 +154,7 @@ int step(Tick& tick, double t, const Ref& q, const Ref& v, OutArg out, std::opti
   if (tick.needs_measurement() && !tau_ext) return -1;
   if (tick.needs_reported_torque() && !tau_applied) return -1;
   try {
+    const CountedAllocations counted;
     tick.compute(t, q, v, tau_ext ? tau_ext->data() : nullptr, tau_applied ? tau_applied->data() : nullptr);
   } catch (const NonFiniteTerm& error) {
     return static_cast<int>(error.index) + 1;
