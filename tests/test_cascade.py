@@ -607,11 +607,12 @@ def test_warm_start_recovers_from_a_jump():
 
 def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
     """Where level 1's joint rows and the torque box cannot both hold (random states of
-    lateral.yaml: joints near their limits at speed), the rows' least violation says so after
-    the first chunk of the cold solve and the level widens at once: the same torques, statuses
-    and messages as when every chunk is spent first (FIRST_CHUNKS beyond the budget is the
-    behaviour without the check), in a fraction of the Newton steps. (ProxSuite alone: the
-    active-set method, which comes first otherwise, proves such rows infeasible itself.)"""
+    lateral.yaml: joints near their limits at speed), the rows' least violation says so before
+    any chunk of the cold solve and the level widens at once: the same torques, statuses and
+    messages as when every chunk is spent first (FIRST_CHUNKS beyond the budget is the
+    behaviour without the check) or one chunk is (the check's earlier place), in fewer Newton
+    steps than either. (ProxSuite alone: the active-set method, which comes first otherwise,
+    proves such rows infeasible itself.)"""
     from pathlib import Path
 
     import hqp.solvers.infeasibility as infeasibility
@@ -634,14 +635,20 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
         ]
 
     checked = run()
+    monkeypatch.setattr(infeasibility, "FIRST_CHUNKS", 1)
+    one_chunk = run()
     monkeypatch.setattr(infeasibility, "FIRST_CHUNKS", 10**6)
     exhaustive = run()
-    widened = 0
-    for a, b in zip(checked, exhaustive, strict=True):
-        assert np.abs(a.tau_c - b.tau_c).max() <= 1e-12 * np.abs(b.tau_c).max()
-        assert a.solution.statuses == b.solution.statuses
-        assert a.solution.solved and a.solution.message == b.solution.message
+    widened, steps, steps_one = 0, 0, 0
+    for a, c, b in zip(checked, one_chunk, exhaustive, strict=True):
+        for x in (a, c):
+            assert np.abs(x.tau_c - b.tau_c).max() <= 1e-12 * np.abs(b.tau_c).max()
+            assert x.solution.statuses == b.solution.statuses
+            assert x.solution.solved and x.solution.message == b.solution.message
         if "widened" in b.solution.message:
             widened += 1
             assert a.solution.iterations[0] < b.solution.iterations[0] / 3
+            steps += a.solution.iterations[0]
+            steps_one += c.solution.iterations[0]
     assert widened >= 3  # (the states exercise the check)
+    assert steps < 0.7 * steps_one, (steps, steps_one)  # (measured: 409 against 854)
