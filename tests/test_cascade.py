@@ -607,11 +607,11 @@ def test_warm_start_recovers_from_a_jump():
 
 def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
     """Where level 1's joint rows and the torque box cannot both hold (random states of
-    lateral.yaml: joints near their limits at speed), the rows' least violation says so before
-    any chunk of the cold solve and the level widens at once: the same torques, statuses and
-    messages as when every chunk is spent first (FIRST_CHUNKS beyond the budget is the
-    behaviour without the check) or one chunk is (the check's earlier place), in fewer Newton
-    steps than either. (ProxSuite alone: the active-set method, which comes first otherwise,
+    lateral.yaml: joints near their limits at speed), the rows' least violation says so after
+    one chunk of the cold solve, and before any where the rows did not hold at the last solve,
+    and the level widens at once: the same torques, statuses and messages as when every chunk
+    is spent first (FIRST_CHUNKS beyond the budget is the behaviour without the check) or one
+    chunk always is, in fewer Newton steps than either. (ProxSuite alone: the active-set method, which comes first otherwise,
     proves such rows infeasible itself.)"""
     from pathlib import Path
 
@@ -635,9 +635,10 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
         ]
 
     checked = run()
-    monkeypatch.setattr(infeasibility, "FIRST_CHUNKS", 1)
+    monkeypatch.setattr(infeasibility, "FIRST_CHUNKS_AFTER_INFEASIBLE", 1)
     one_chunk = run()
     monkeypatch.setattr(infeasibility, "FIRST_CHUNKS", 10**6)
+    monkeypatch.setattr(infeasibility, "FIRST_CHUNKS_AFTER_INFEASIBLE", 10**6)
     exhaustive = run()
     widened, steps, steps_one = 0, 0, 0
     for a, c, b in zip(checked, one_chunk, exhaustive, strict=True):

@@ -111,6 +111,7 @@ class LevelEngine:
 
     def __init__(self, levels: int, max_iter: int, first: LevelSolver | None = None) -> None:
         self.levels, self.max_iter = levels, max_iter
+        self._rows_failed: set[int] = set()  # levels whose rows did not hold at their last solve
         self.solver = EngineSolver(first, ProxSuiteLevels(ProxSuiteSettings(max_iter=max_iter)))
         # the least-violation QPs: cold, one chunk of the whole budget, polished
         self._least_violation = ProxSuiteLevels(
@@ -135,8 +136,22 @@ class LevelEngine:
         return self.solver.proxsuite.settings.chunks
 
     def reset(self) -> None:
-        """Forget the warm starts: the next tick solves every level cold."""
+        """Forget the warm starts and the rows' last outcomes: the next tick solves every level
+        cold."""
         self.solver.proxsuite.reset()
+        self._rows_failed.clear()
+
+    def rows_held(self, i: int) -> bool:
+        """Whether level i's rows that may be infeasible held at its last solve (True before
+        its first: ``hqp.solvers.infeasibility``)."""
+        return i not in self._rows_failed
+
+    def note_rows(self, i: int, held: bool) -> None:
+        """Level i's rows held (or not) this tick."""
+        if held:
+            self._rows_failed.discard(i)
+        else:
+            self._rows_failed.add(i)
 
     def forget(self, i: int) -> None:
         """Level i was solved without a QP: the solvers' previous results are stale."""

@@ -66,10 +66,11 @@ struct CascadeModel {
 //! The QPs of every level and their solvers' storage, kept from tick to tick.
 class LevelSolver {
  public:
-  static constexpr int kWarmMaxIter = 20;            // hqp.solvers.cascade.WARM_MAX_ITER
-  static constexpr int kMaxIterIn = 20;              // hqp.solvers.cascade.MAX_ITER_IN
-  static constexpr int kFirstChunks = 0;             // hqp.solvers.infeasibility.FIRST_CHUNKS
-  static constexpr double kInfeasibilityTol = 1e-9;  // hqp.solvers.cascade.INFEASIBILITY_TOL
+  static constexpr int kWarmMaxIter = 20;                // hqp.solvers.cascade.WARM_MAX_ITER
+  static constexpr int kMaxIterIn = 20;                  // hqp.solvers.cascade.MAX_ITER_IN
+  static constexpr int kFirstChunks = 1;                 // hqp.solvers.infeasibility.FIRST_CHUNKS
+  static constexpr int kFirstChunksAfterInfeasible = 0;  // ... FIRST_CHUNKS_AFTER_INFEASIBLE
+  static constexpr double kInfeasibilityTol = 1e-9;      // hqp.solvers.cascade.INFEASIBILITY_TOL
   using QP = proxsuite::proxqp::dense::QP<double>;
   using Shape = std::tuple<Eigen::Index, Eigen::Index, Eigen::Index>;  // (variables, equalities, rows)
 
@@ -77,7 +78,7 @@ class LevelSolver {
 
   //! Forget the warm starts: the next tick solves every level cold.
   void reset() {
-    for (auto& slot : slots_) slot.warm = false;
+    for (auto& slot : slots_) slot.warm = false, slot.rows_held = true;
   }
   //! Level i's next solve starts cold (its QP's previous result is stale).
   void make_cold(size_t i) { slots_[i].warm = false; }
@@ -106,16 +107,23 @@ class LevelSolver {
   }
 
   //! Level i's QP where its rows may be infeasible: the warm attempt or the active-set method
-  //! and kFirstChunks of the cold solve, then, if that failed, the rest only where the rows'
-  //! least violation says they can hold (hqp.solvers.infeasibility.solve_maybe_infeasible).
+  //! and kFirstChunks of the cold solve (kFirstChunksAfterInfeasible where its rows did not hold
+  //! at its last solve), then, if that failed, the rest only where the rows' least violation
+  //! says they can hold (hqp.solvers.infeasibility.solve_maybe_infeasible).
   LevelResult solve_maybe_infeasible(const CascadeModel& model, size_t i, const LevelProblem& p, double eps) {
-    LevelResult first = solve(model, i, p, eps, kFirstChunks);
-    if (first.infeasible) return first;                               // (proved by the active-set method)
-    if (first.delta || model.chunks() <= kFirstChunks) return first;  // (solved, or nothing to resume)
+    Slot& slot = slots_[i];
+    const int budget = slot.rows_held ? kFirstChunks : kFirstChunksAfterInfeasible;
+    LevelResult first = solve(model, i, p, eps, budget);
+    if (first.infeasible || first.delta) {  // (solved, or proved infeasible by the active-set method)
+      slot.rows_held = first.delta.has_value();
+      return first;
+    }
+    if (model.chunks() <= budget) return first;  // (nothing to resume)
     const auto [infeasible, steps] = rows_infeasible(model, i, p, eps);
+    slot.rows_held = !infeasible;
     first.iterations += steps;
     if (infeasible) return first;
-    LevelResult rest = solve(model, i, p, eps, std::nullopt, true);
+    LevelResult rest = solve(model, i, p, eps, budget, true);
     rest.iterations += first.iterations;
     return rest;
   }
@@ -124,8 +132,8 @@ class LevelSolver {
   //! else ProxSuite warm-started from the previous result for kWarmMaxIter outer iterations
   //! where that converged, then cold after cleanup, in chunks (hqp.solvers.cascade._solve_level).
   //! ``budget``: at most that many chunks of the cold solve (0: the warm attempt or the
-  //! active-set method alone); ``resume``: the chunks after kFirstChunks only, from where the
-  //! budgeted call stopped, without the active-set method (solve_maybe_infeasible).
+  //! active-set method alone); ``resume``: the chunks after the first ``budget`` only, from where
+  //! the budgeted call stopped, without the active-set method (solve_maybe_infeasible).
   LevelResult solve(const CascadeModel& model, size_t i, const LevelProblem& p, double eps,
                     std::optional<int> budget = std::nullopt, bool resume = false) {
     Slot& slot = slots_[i];
@@ -140,7 +148,7 @@ class LevelSolver {
     // attempt 0 warm, 1 cold, 2... the chunks of the cold solve resumed, each from the last
     // (with the active-set method the cold solve comes first: cheaper than ProxSuite's warm start)
     int first = slot.warm && !model.settings.active_set ? 0 : 1, end = 1 + model.chunks();
-    if (resume) first = 1 + kFirstChunks;
+    if (resume) first = 1 + budget.value_or(kFirstChunks);
     else if (budget) end = std::min(end, 1 + *budget);
     Attempts run;
     run.tried_zero = resume;
@@ -165,7 +173,8 @@ class LevelSolver {
   struct Slot {
     std::map<Shape, std::unique_ptr<QP>> qps, phase_qps;  // one QP per shape (prepare), and rows_infeasible's
     Shape shape{-1, -1, -1};
-    bool warm = false;  // the last result converged: warm-start
+    bool warm = false;      // the last result converged: warm-start
+    bool rows_held = true;  // its rows that may be infeasible held at its last solve
     QpArrays arrays, phase;
   };
 
