@@ -611,8 +611,8 @@ def test_infeasible_joint_rows_are_found_and_widened_at_once(monkeypatch):
     one chunk of the cold solve, and before any where the rows did not hold at the last solve,
     and the level widens at once: the same torques, statuses and messages as when every chunk
     is spent first (FIRST_CHUNKS beyond the budget is the behaviour without the check) or one
-    chunk always is, in fewer Newton steps than either. (ProxSuite alone: the active-set method, which comes first otherwise,
-    proves such rows infeasible itself.)"""
+    chunk always is, in fewer Newton steps than either. (ProxSuite alone: the active-set
+    method, which comes first otherwise, proves such rows infeasible itself.)"""
     from pathlib import Path
 
     import hqp.solvers.infeasibility as infeasibility

@@ -87,5 +87,5 @@ def test_the_cascade_takes_a_qpsolvers_backend_as_its_first_solver():
 
 
 def test_an_absent_qpsolvers_backend_is_named_with_those_installed():
-    with pytest.raises(ValueError, match="'nosuchsolver' is not installed; installed: .*daqp"):
+    with pytest.raises(ValueError, match=r"'nosuchsolver' is not installed; installed: .*daqp"):
         QpsolversLevels("nosuchsolver")
