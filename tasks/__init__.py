@@ -6,6 +6,7 @@ from .fixtures import InequalityTask, PlaneFixture, RcmTolerance, SphereFixture
 from .joint_compliance import JointCompliance
 from .joint_limit_avoidance import JointLimitAvoidance
 from .rcm import Rcm
+from .redundancy import Redundancy
 from .tool_roll import ToolRoll
 
 #: YAML ``type:`` name → task class (its ``Config`` is the schema of that entry).
@@ -18,6 +19,7 @@ TASK_TYPES: dict[str, type[Task]] = {
     "sphere_fixture": SphereFixture,
     "rcm_tolerance": RcmTolerance,
     "tool_roll": ToolRoll,
+    "redundancy": Redundancy,
 }
 
 __all__ = [
@@ -29,6 +31,7 @@ __all__ = [
     "PlaneFixture",
     "Rcm",
     "RcmTolerance",
+    "Redundancy",
     "SphereFixture",
     "Task",
     "TaskConfig",

@@ -121,7 +121,13 @@ VARIANTS = {
              "damping_ratio": 30.0, "reference": {"type": "latch", "t_latch": 2.7}},
         ],
     },
-    "binding_torque_limits": {"robot.torque_limits": {"scale": 0.1}},  # τ_c clipped often
+    "redundancy": {  # (strong gains: the clip and the joint-limit torque act at random states)
+        "controller.stack.2": {"name": "redundancy", "type": "redundancy",
+                               "manipulability_gain": 3.0, "limit_gain": 20.0, "zone_deg": 40.0,
+                               "max_torque": 5.0, "damping_ratio": 20.0},
+    },
+    # τ_c clipped often
+    "binding_torque_limits": {"robot.torque_limits": {"scale": 0.1, "below_gravity_ok": True}},
     "matrix_gains": {
         "controller.stack.0.stiffness": [[700.0, 50.0, 0.0], [50.0, 600.0, 0.0], [0, 0, 800.0]],
         "controller.stack.2.stiffness": [100, 90, 80, 70, 60, 50, 40],
@@ -154,9 +160,14 @@ def _panda(**changes) -> hqp.Scenario:
 #: projector, the paper's scalar RCM and torque limits at 10 % (τ_c clipped on most states)
 PANDA_VARIANTS = {
     "panda_projector": {"controller.solver": "projector"},
+    "panda_redundancy": {
+        "controller.solver": "projector",
+        "controller.stack.2": {"name": "redundancy", "type": "redundancy",
+                               "manipulability_gain": 3.0, "limit_gain": 20.0, "zone_deg": 40.0},
+    },
     "panda_distance_rcm_clipped": {
         "controller.solver": "projector", "controller.stack.0.formulation": "distance",
-        "robot.torque_limits": {"scale": 0.1},
+        "robot.torque_limits": {"scale": 0.1, "below_gravity_ok": True},
     },
 }  # fmt: skip
 #: the Panda's cascade as shipped (joint limits, observer; the limits bind on most random states)
@@ -221,7 +232,8 @@ CASCADE_VARIANTS = {
     },
     "joint_limits_binding_torque_observer": {
         **VARIANTS["observer"], "controller.solver": "cascade_qp",
-        "controller.joint_limits": JOINT_LIMITS, "robot.torque_limits": {"scale": 0.3},
+        "controller.joint_limits": JOINT_LIMITS,
+        "robot.torque_limits": {"scale": 0.3, "below_gravity_ok": True},
     },
 }  # fmt: skip
 

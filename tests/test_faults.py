@@ -281,7 +281,7 @@ def starved_cascade():
         controller__solver="cascade_qp",
         controller__qp={"max_iter": 1, "eps_abs": 1e-9},
         controller__backend="python",  # (the polish is switched off in Python: ``no_polish``)
-        robot__torque_limits={"scale": 0.1},
+        robot__torque_limits={"scale": 0.1, "below_gravity_ok": True},
     )
 
 
@@ -314,7 +314,8 @@ def test_a_run_counts_solver_failures_and_names_the_first(starved_cascade, no_po
 
 
 def test_limits_below_gravity_are_reported_as_a_saturated_top_level():
-    s = scenario(PAPER, controller__solver="cascade_qp", robot__torque_limits={"scale": 0.05})
+    limits = {"scale": 0.05, "below_gravity_ok": True}
+    s = scenario(PAPER, controller__solver="cascade_qp", robot__torque_limits=limits)
     result = simulate(s, duration=0.01)
     assert result.summary["solver_failures"] == result.summary["ticks"] == 10
     assert "level 1 saturated" in result.summary["solver_first_failure"]

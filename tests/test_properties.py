@@ -106,7 +106,7 @@ def stack_scenario(
     data["controller"]["solver"] = solver
     for key in ("joint_limits", "external_torque"):  # (as in paper.yaml: the solvers alone)
         data["controller"].pop(key, None)
-    data["robot"]["torque_limits"] = {"scale": scale}
+    data["robot"]["torque_limits"] = {"scale": scale, "below_gravity_ok": True}  # (binding at will)
     return hqp.parse_scenario(data, "random stack", CONFIGS)
 
 

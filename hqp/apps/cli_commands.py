@@ -16,6 +16,8 @@ EXIT_INTERRUPTED = 130
 
 
 def check_command(args: argparse.Namespace) -> int:
+    from hqp.config.build import build_robot
+    from hqp.config.feasibility import scenario_warnings
     from hqp.config.scenario import load_scenario, real_arm_settings
 
     status = 0
@@ -33,6 +35,8 @@ def check_command(args: argparse.Namespace) -> int:
             f"{path}: ok: {scenario.name}, solver {scenario.controller.solver}, stack {levels}"
             + conditions
         )
+        for warning in scenario_warnings(scenario, build_robot(scenario.robot)):
+            print(f"{path}: warning: {warning}", file=sys.stderr)
     return status
 
 

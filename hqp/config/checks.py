@@ -1,6 +1,7 @@
 """The checks of a scenario that need its robot (``hqp.config.scenario`` runs them after the
 schema): sizes of per-joint lists, q0 within the joint limits, each task's own checks
-(``Task.check``: frames, gain sizes), the trocar within reach, the events' links and times.
+(``Task.check``: frames, gain sizes), the trocar within reach, the events' links and times, the
+gravity torque at q0 within the torque limits (``hqp.config.feasibility``).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hqp.config.feasibility import gravity_problems
 from hqp.config.ik import arm_reach, shaft_offset, solve_tool_pose
 from hqp.core.errors import ConfigError
 from hqp.robots import RobotDescription, RobotError, is_robot_name, load_robot
@@ -127,7 +129,7 @@ def check_against_robot(scenario: Scenario, source: str) -> None:
         *_scene_problems(scenario, robot),
     ]
     if not problems:  # (only where q0 and the trocar are fine: one message per cause)
-        problems = _initial_offset_problems(scenario, robot)
+        problems = _initial_offset_problems(scenario, robot) + gravity_problems(scenario, robot)
     if problems:
         raise ConfigError(source, problems)
 

@@ -29,6 +29,9 @@ class TorqueLimitsConfig(Strict):
 
     scale: Positive = 1.0
     per_joint: list[Positive] | None = None
+    # a limit below the gravity torque at q0 is intended (a study of saturation): the scenario
+    # loads, and ``hqp check`` warns of it instead of refusing it
+    below_gravity_ok: bool = False
 
 
 class InitialTool(Strict):

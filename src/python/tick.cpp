@@ -18,6 +18,7 @@
 #include <utility>
 #include <vector>
 
+#include <hqp/redundancy.hpp>
 #include <hqp/tick.hpp>
 
 #include "common.hpp"
@@ -102,6 +103,11 @@ void def_tasks(TickClass& c) {
                                         const DynVec& zone_upper, double hysteresis, double K, double d) {
     tick.add(std::make_unique<JointLimitAvoidance>(std::move(name), vec(zone_lower, "zone_lower"),
                                                    vec(zone_upper, "zone_upper"), hysteresis, K, d));
+  });
+  c.def("add_redundancy", [](Tick& tick, std::string name, const DynVec& zone_lower, const DynVec& zone_upper,
+                             double zone, double k_w, double k_l, double max_torque, double d) {
+    tick.add(std::make_unique<Redundancy>(std::move(name), vec(zone_lower, "zone_lower"), vec(zone_upper, "zone_upper"),
+                                          zone, k_w, k_l, max_torque, d));
   });
   c.def("add_tool_roll", [](Tick& tick, std::string name, Vec3 axis, double theta_d, double K, double D) {
     tick.add(std::make_unique<ToolRoll>(std::move(name), std::move(axis), theta_d, K, D));
