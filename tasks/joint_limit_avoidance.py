@@ -14,7 +14,9 @@ inactive again once it is ``hysteresis`` back out of it: the rows of J (which de
 lower levels may still do) then do not switch at every tick near the zone's edge. Inside the
 zone's edge the spring is at rest, so an active joint's force starts from 0 (plus its damping).
 An inactive joint's row is zero: the solvers drop it as a dependent row, so the task takes no
-freedom from lower levels until a joint needs it.
+freedom from lower levels until a joint needs it. So is an active joint's row that the levels
+above fix (less than ``min_independence`` of it outside their rows: ``hqp.runtime.fixed_rows``),
+which it could not move and which would push other joints instead.
 """
 
 from __future__ import annotations
@@ -36,6 +38,11 @@ class JointLimitAvoidanceConfig(TaskConfig):
     hysteresis_deg: NonNegative = 1.0  # [deg] back out of the zone before it lets go
     stiffness: NonNegative = 200.0  # K [N m/rad]
     damping_ratio: NonNegative = 20.0  # d_j [1/s]: D_jj = d_j M_jj
+    # a joint's row less than this fraction independent of the levels above (M⁻¹ metric) is
+    # dropped: the levels above (all but) fix the joint (hqp.runtime.fixed_rows); 0: never.
+    # lateral_paper.yaml's A4 starts 18 % independent inside its zone: at 0.05 its row pushed
+    # during the insertion (tip error 4.3 mm), at 0.2 2.2 mm, at 0.3 1.46 mm, as without it
+    min_independence: NonNegative = 0.3
 
 
 class JointLimitAvoidance(Task):
@@ -51,6 +58,7 @@ class JointLimitAvoidance(Task):
         self.zone_upper = np.asarray(model.upperPositionLimit) - margin - zone
         self.hysteresis = np.deg2rad(config.hysteresis_deg)
         self.K, self.d = config.stiffness, config.damping_ratio
+        self.min_independence = config.min_independence
         self._n = initial.n
         self.active = np.zeros(self._n, dtype=bool)
 
@@ -60,7 +68,9 @@ class JointLimitAvoidance(Task):
 
     def compiled_twin(self) -> CompiledTwin:
         arguments = (self.zone_lower, self.zone_upper, self.hysteresis, self.K, self.d)
-        return CompiledTwin("add_joint_limit_avoidance", (self.name, *arguments))
+        return CompiledTwin(
+            "add_joint_limit_avoidance", (self.name, *arguments, self.min_independence)
+        )
 
     def reset(self) -> None:
         self.active[:] = False

@@ -451,7 +451,9 @@ def _allowed_tip_error(run, scenario: hqp.Scenario) -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("heavier", [True, False], ids=["heavier", "lighter"])
-@pytest.mark.parametrize("config", ["paper_improved", "lateral", "virtual_fixture"])
+@pytest.mark.parametrize(
+    "config", ["paper_improved", "lateral", "lateral_paper", "virtual_fixture"]
+)
 def test_the_improved_stacks_keep_the_rcm_and_the_tip_under_the_real_arm_condition(
     config, heavier, seed
 ):

@@ -1,6 +1,8 @@
 """What a scenario asks of the arm at its start that its limits may not give (``hqp check``):
 the gravity torque at q0, with the payload, against the torque limits (a problem above the
-limit, a warning above GRAVITY_WARNING of it); ``scenario_warnings`` collects the warnings.
+limit, a warning above GRAVITY_WARNING of it), and the joints a ``joint_limit_avoidance`` level
+cannot move because the levels above it fix them (``hqp.runtime.fixed_rows``: its rows for them
+are dropped); ``scenario_warnings`` collects the warnings.
 """
 
 from __future__ import annotations
@@ -55,12 +57,54 @@ def gravity_problems(scenario: Scenario, robot: RobotDescription) -> list[tuple[
     return [("robot.torque_limits", lines + hint)]
 
 
+def fixed_joint_warnings(scenario: Scenario, robot: RobotDescription) -> list[str]:
+    """Each joint that the tool's pose (the tip's position and the shaft's direction: what the
+    RCM and the tool tip hold once inserted) fixes at q0 and that starts inside the zone of a
+    ``min_independence`` task (``joint_limit_avoidance``): that task's row for it is dropped
+    (``hqp.runtime.fixed_rows``) and cannot move it. Where the tool has no trocar, none."""
+    from hqp.config.build import build_controller
+    from hqp.core.linalg import AugmentedJacobians
+    from hqp.model.state import TOOL_TIP
+    from hqp.runtime.fixed_rows import row_independence
+
+    if scenario.scene.trocar is None:
+        return []
+    # (the projector: a solver that keeps the joint limits itself runs without the avoidance)
+    controller = build_controller(scenario, "projector", robot=robot, backend="python")
+    tasks = [t for t in controller.tasks if getattr(t, "min_independence", 0.0)]
+    if not tasks:
+        return []
+    q0 = np.deg2rad(np.asarray(scenario.robot.q0_deg, dtype=float))
+    state = controller.state.update(q0, np.zeros(robot.nq))
+    J, R = state.frame_jacobian(TOOL_TIP), state.frame_rotation(TOOL_TIP)
+    pose = np.vstack([J[:3], R[:, :2].T @ J[3:]])  # the tip's position, the shaft's direction
+    rows = AugmentedJacobians([pose, np.eye(robot.nq)], state.M_chol)
+    independence = row_independence(np.eye(robot.nq), rows, 1, state.M_chol)
+    margin = np.rad2deg(np.minimum(q0 - robot.q_lower, robot.q_upper - q0))
+    lines = []
+    for task in tasks:
+        inside = (q0 <= task.zone_lower) | (q0 >= task.zone_upper)
+        lines += [
+            f"{robot.joint_names[j]} starts {margin[j]:.1f} deg from its limit, inside the zone "
+            f"of {task.name!r}, and the tool's pose fixes it (its row "
+            f"{100 * independence[j]:.2g} % independent of the pose's): {task.name!r} drops "
+            "its row and cannot move it"
+            for j in range(robot.nq)
+            if inside[j] and independence[j] < task.min_independence
+        ]
+    return lines
+
+
 def scenario_warnings(scenario: Scenario, robot: RobotDescription) -> list[str]:
     """What ``hqp check`` warns of: each joint whose gravity torque at q0 is above
-    GRAVITY_WARNING of its limit (above it, where ``below_gravity_ok``)."""
+    GRAVITY_WARNING of its limit (above it, where ``below_gravity_ok``); each joint a
+    ``joint_limit_avoidance`` level cannot move (``fixed_joint_warnings``)."""
     if scenario.robot.q0_deg is None:
         return []
     g, limit = gravity_load(scenario, robot)
-    return [
-        _line(robot, j, g, limit) for j in range(g.size) if abs(g[j]) > GRAVITY_WARNING * limit[j]
+    gravity = [
+        _line(robot, j, g, limit)
+        for j in range(g.size)
+        if abs(g[j]) > GRAVITY_WARNING * limit[j]
     ]
+    return gravity + fixed_joint_warnings(scenario, robot)

@@ -31,6 +31,7 @@ from hqp.core.linalg import AugmentedJacobians
 from hqp.model.inputs import applied_input, brief, seconds, tick_inputs
 from hqp.model.state import RobotState
 from hqp.runtime.disturbance import ExternalTorqueCompensation
+from hqp.runtime.fixed_rows import drop_fixed_rows
 from hqp.runtime.ranges import (
     Q_RANGE_TOLERANCE,
     TORQUE_RANGE_FACTOR,
@@ -111,6 +112,8 @@ class Controller:
     ) -> None:
         self.state = state
         self.tasks = list(tasks)
+        #: some task drops the rows the levels above fix (``hqp.runtime.fixed_rows``)
+        self._drops_fixed_rows = any(getattr(t, "min_independence", 0.0) for t in self.tasks)
         self.solver = solver
         self.limits = limits
         self.gravity = gravity
@@ -228,6 +231,11 @@ class Controller:
                 f"{type(error).__name__}: {error}"
             ) from error
 
+    def augmented_rows(self, terms: list[TaskTerm]) -> AugmentedJacobians:
+        """The augmented Jacobians of ``terms`` as this controller's solver wants them (at the
+        state last updated)."""
+        return augmented_jacobians(self.solver, terms, self.state.M_chol)
+
     def _tick(self, t: float, q, qdot, tau_ext, tau_applied=None) -> ControlOutput:
         st = self.state.update(q, qdot, validate=self.ranges is None)
         terms = [task.compute(st, t) for task in self.tasks]
@@ -236,6 +244,11 @@ class Controller:
             raise non_finite_term_error(self.tasks[bad].name, t)
         h = self.compensation()
         rows = augmented_jacobians(self.solver, terms, st.M_chol)  # (once: shared)
+        if self._drops_fixed_rows:
+            terms, rows = drop_fixed_rows(
+                self.tasks, terms, rows, st.M_chol,
+                lambda t: augmented_jacobians(self.solver, t, st.M_chol),
+            )  # fmt: skip
         if self.external is not None:
             h = h + self._external_compensation(rows, h, tau_ext, tau_applied)
         bounds = self._acceleration_bounds(h) if self.solver.holds_inequalities else None

@@ -26,6 +26,9 @@ class Task {
   virtual void reset() {}
   //! an inequality task (a virtual fixture): its term carries the exact rows (Term::bound_J)
   virtual bool inequality() const { return false; }
+  //! a row less than this fraction independent of the levels above is dropped
+  //! (hqp.runtime.fixed_rows; Tick::drop_fixed_rows); 0: never
+  virtual double min_independence() const { return 0.0; }
   virtual void set_reference(const Vec&, const Vec&, const Vec&) {
     throw std::invalid_argument("task '" + name + "' has no settable reference");
   }

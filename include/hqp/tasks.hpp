@@ -130,16 +130,19 @@ class JointCompliance : public Task {
 //! on each joint inside its zone, J = diag(active), with hysteresis on when a joint lets go.
 class JointLimitAvoidance : public Task {
  public:
-  JointLimitAvoidance(std::string name_, Vec zone_lower, Vec zone_upper, double hysteresis, double K_, double d)
+  JointLimitAvoidance(std::string name_, Vec zone_lower, Vec zone_upper, double hysteresis, double K_, double d,
+                      double min_independence = 0.0)
       : zone_lower_(std::move(zone_lower)),
         zone_upper_(std::move(zone_upper)),
         hysteresis_(hysteresis),
         k_(K_),
         d_(d),
+        min_independence_(min_independence),
         active_(Eigen::Array<bool, Eigen::Dynamic, 1>::Constant(zone_lower_.size(), false)) {
     name = std::move(name_);
   }
   int dim() const override { return static_cast<int>(zone_lower_.size()); }
+  double min_independence() const override { return min_independence_; }
   void reset() override { active_.setConstant(false); }
 
  protected:
@@ -160,7 +163,7 @@ class JointLimitAvoidance : public Task {
 
  private:
   Vec zone_lower_, zone_upper_;
-  double hysteresis_, k_, d_;
+  double hysteresis_, k_, d_, min_independence_;
   Eigen::Array<bool, Eigen::Dynamic, 1> active_;
 };
 

@@ -18,6 +18,7 @@
 
 #include <hqp/cascade.hpp>
 #include <hqp/external_torque.hpp>
+#include <hqp/fixed_rows.hpp>
 #include <hqp/joint_limits.hpp>
 #include <hqp/projector.hpp>
 #include <hqp/tasks.hpp>
@@ -82,6 +83,7 @@ class Tick {
         work_(rank_tol) {}
 
   void add(std::unique_ptr<Task> task) {
+    drops_fixed_rows_ = drops_fixed_rows_ || task->min_independence() > 0.0;
     tasks_.push_back(std::move(task));
     check_sizes();
   }
@@ -255,6 +257,7 @@ class Tick {
     const auto t2 = Clock::now();
     compensation(w.h);
     w.rows.reset(w.terms, data_.L, cascade_.has_value());
+    if (drops_fixed_rows_) drop_fixed_rows(tasks_, w.terms, w.rows, data_.L, cascade_.has_value());
     if (external_) compensate_external(tau_ext, tau_applied);
     const auto t3 = Clock::now();
     solve();
@@ -383,6 +386,7 @@ class Tick {
   TickModel config_;
   TickData work_;
   std::vector<std::unique_ptr<Task>> tasks_;
+  bool drops_fixed_rows_ = false;  // some task has a min_independence
   std::optional<Cascade> cascade_;
   std::optional<JointLimits> joint_limits_;
   std::optional<ExternalTorque> external_;

@@ -100,9 +100,10 @@ void def_tasks(TickClass& c) {
       },
       nb::arg("name"), nb::arg("K"), nb::arg("d"), nb::arg("q_fixed").none(), nb::arg("t_latch").none());
   c.def("add_joint_limit_avoidance", [](Tick& tick, std::string name, const DynVec& zone_lower,
-                                        const DynVec& zone_upper, double hysteresis, double K, double d) {
+                                        const DynVec& zone_upper, double hysteresis, double K, double d,
+                                        double min_independence) {
     tick.add(std::make_unique<JointLimitAvoidance>(std::move(name), vec(zone_lower, "zone_lower"),
-                                                   vec(zone_upper, "zone_upper"), hysteresis, K, d));
+                                                   vec(zone_upper, "zone_upper"), hysteresis, K, d, min_independence));
   });
   c.def("add_redundancy", [](Tick& tick, std::string name, const DynVec& zone_lower, const DynVec& zone_upper,
                              double zone, double k_w, double k_l, double max_torque, double d) {
