@@ -103,8 +103,6 @@ def scenario_warnings(scenario: Scenario, robot: RobotDescription) -> list[str]:
         return []
     g, limit = gravity_load(scenario, robot)
     gravity = [
-        _line(robot, j, g, limit)
-        for j in range(g.size)
-        if abs(g[j]) > GRAVITY_WARNING * limit[j]
+        _line(robot, j, g, limit) for j in range(g.size) if abs(g[j]) > GRAVITY_WARNING * limit[j]
     ]
     return gravity + fixed_joint_warnings(scenario, robot)
