@@ -139,6 +139,11 @@ def _add_sweep(sub) -> None:
     sweep.add_argument("--solver", type=solver_name, help="override controller.solver")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     add_backend(sweep, "override controller.backend (where the tick runs)")
+    sweep.add_argument(
+        "--elbow", action="store_true",
+        help="start each run from a posture along the self-motion at the tool's (moved) pose, "
+        "its elbow angle uniform over the range the joint limits leave",
+    )  # fmt: skip
     real = sweep.add_argument_group(
         "real-arm conditions (each drawn per run; none by default: the sweep is the one before "
         "they existed)"

@@ -167,7 +167,8 @@ def margins_command(args: argparse.Namespace) -> int:
 def _perturbations(args: argparse.Namespace, scenario):
     """The sweep's ``Perturbations``: the defaults, with the real-arm conditions of
     ``--real-arm`` (a real link's and drives' set) and of their own options (which take
-    precedence); a latency range that is not whole control periods is refused (``SweepError``)."""
+    precedence), and ``--elbow``; a latency range that is not whole control periods is refused
+    (``SweepError``)."""
     from hqp.apps.sweep import REAL_ARM, Perturbations, latency_periods
 
     real: dict[str, Any] = dict(REAL_ARM) if args.real_arm else {}
@@ -177,7 +178,7 @@ def _perturbations(args: argparse.Namespace, scenario):
         "payload_error": args.payload_error,
     }  # fmt: skip
     real.update({key: value for key, value in given.items() if value is not None})
-    perturbations = Perturbations(**real)
+    perturbations = Perturbations(**real, elbow=args.elbow)
     latency_periods(perturbations.latency_ms, scenario.simulation.control_period)
     if perturbations.payload_error > 0.0 and scenario.robot.payload is None:
         print(f"hqp sweep: {args.config}: robot.payload is none: the payload error varies "

@@ -44,6 +44,10 @@ class Perturbations:
         coulomb_friction: [N m] each joint's dry friction is U(0, coulomb_friction).
         payload_error: the plant's payload mass differs from ``robot.payload.mass`` by that mass
             times U(−payload_error, +payload_error) (nothing without a robot.payload).
+        elbow: the starting posture moves along the self-motion at the (moved) tool pose, its
+            elbow angle uniform over the range the joint limits leave
+            (``hqp.apps.sweep.self_motion``; drawn last, so a sweep without it draws what it
+            drew before).
 
     The last five are the real-arm conditions (``REAL_ARM`` is a real link's and drives' set:
     0–3 ms, 0–1 %, 0–1 N m, ±20 %); at zero, the default, nothing of them is drawn.
@@ -65,6 +69,7 @@ class Perturbations:
     max_burst: int = 3
     coulomb_friction: float = 0.0
     payload_error: float = 0.0
+    elbow: bool = False
 
     def __post_init__(self) -> None:
         for name in ("length_scale", "stiffness_scale", "depth_scale", "circle_radius_scale"):

@@ -5,7 +5,8 @@ Every draw comes from the run's own generator, in a fixed order: the events in f
 its window length, start, stiffness, depth and link), the model error (mass, then inertia
 scale), the noise seed, then trocar offsets until one is reachable, the circles; then the
 real-arm conditions, each only where its range is not zero: the command latency, the packet loss
-(its fraction, then its seed), each joint's Coulomb friction, the payload's mass error. Run i of
+(its fraction, then its seed), each joint's Coulomb friction, the payload's mass error; last,
+with ``elbow``, the starting posture's elbow angle along the self-motion. Run i of
 a seed is the same variant whatever else changes; reordering the draws changes every sweep's
 table. (So a sweep without the real-arm ranges, the default, draws what it drew before they
 existed: the same variants, the same table.)
@@ -20,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from hqp.apps.sweep.perturbations import Perturbations, SweepError, latency_periods
+from hqp.apps.sweep.self_motion import elbow_angle, posture_at, self_motion
 from hqp.config.build import build_robot, initial_state
 from hqp.config.scenario import (
     CollisionEvent,
@@ -276,6 +278,23 @@ def _draw_real_arm(
     return link, plant, params
 
 
+def _draw_elbow(
+    robot_config: RobotConfig, rng: np.random.Generator, p: Perturbations, robot
+) -> tuple[RobotConfig, dict]:
+    """q0 moved along its self-motion to an elbow angle drawn uniformly over the curve's range
+    (unchanged, nothing drawn, without ``elbow``); its parameters [deg]."""
+    if not p.elbow or robot_config.q0_deg is None:
+        return robot_config, {}
+    curve = self_motion(robot, np.deg2rad(robot_config.q0_deg))
+    lo, hi = curve[0][0], curve[-1][0]
+    psi = float(rng.uniform(lo, hi))
+    q = posture_at(curve, psi)
+    config = robot_config.model_copy(update={"q0_deg": [float(x) for x in np.rad2deg(q)]})
+    params = {"elbow_deg": math.degrees(elbow_angle(robot, q)),
+              "elbow_min_deg": math.degrees(lo), "elbow_max_deg": math.degrees(hi)}  # fmt: skip
+    return config, params
+
+
 # -- the variants ---------------------------------------------------------------------------
 def make_variant(
     scenario: Scenario,
@@ -295,8 +314,9 @@ def make_variant(
     robot_config, scene, stack, trocar_params = _draw_trocar(scenario, index, rng, p, robot)
     stack, circle_params = _draw_circles(stack, rng, p)
     link, plant, real_params = _draw_real_arm(scenario, rng, p, robot)
+    robot_config, elbow_params = _draw_elbow(robot_config, rng, p, robot)
     params.update({**error_params, **noise_params, **trocar_params, **circle_params,
-                   **real_params})  # fmt: skip
+                   **real_params, **elbow_params})  # fmt: skip
     controller = scenario.controller.model_copy(update={"model_error": error, "stack": stack})
     simulation = scenario.simulation.model_copy(
         update={"noise": noise, "link": link, "plant": plant}
