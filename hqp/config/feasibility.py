@@ -66,12 +66,14 @@ def fixed_joint_warnings(scenario: Scenario, robot: RobotDescription) -> list[st
     from hqp.core.linalg import AugmentedJacobians
     from hqp.model.state import TOOL_TIP
     from hqp.runtime.fixed_rows import row_independence
+    from hqp.tasks import JointLimitAvoidance
 
     if scenario.scene.trocar is None:
         return []
     # (the projector: a solver that keeps the joint limits itself runs without the avoidance)
     controller = build_controller(scenario, "projector", robot=robot, backend="python")
-    tasks = [t for t in controller.tasks if getattr(t, "min_independence", 0.0)]
+    tasks = [t for t in controller.tasks if isinstance(t, JointLimitAvoidance)]
+    tasks = [t for t in tasks if t.min_independence > 0.0]
     if not tasks:
         return []
     q0 = np.deg2rad(np.asarray(scenario.robot.q0_deg, dtype=float))

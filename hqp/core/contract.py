@@ -207,7 +207,10 @@ class LevelSolver(Protocol):
     taken as a proof of infeasibility.
     """
 
-    name: str
+    @property
+    def name(self) -> str:
+        """What the solver is called in a table (``proxsuite``, ``active_set``, a backend)."""
+        ...
 
     def solve(
         self,

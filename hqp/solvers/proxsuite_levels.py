@@ -221,6 +221,7 @@ class ProxSuiteLevels:
 
 def _zero_is_feasible(qp: LevelQP) -> bool:
     """x = 0 meets ``qp``'s equalities, rows and box."""
-    rows = qp.C is None or bool(np.all(qp.l <= 0.0) and np.all(qp.u >= 0.0))
-    box = qp.box_lower is None or bool(np.all(qp.box_lower <= 0.0) and np.all(qp.box_upper >= 0.0))
+    rows = qp.l is None or qp.u is None or bool(np.all(qp.l <= 0.0) and np.all(qp.u >= 0.0))
+    lb, ub = qp.box_lower, qp.box_upper
+    box = lb is None or ub is None or bool(np.all(lb <= 0.0) and np.all(ub >= 0.0))
     return bool(np.all(qp.b == 0.0)) and rows and box
