@@ -49,7 +49,7 @@ def test_the_avoidance_row_of_a_joint_the_tool_pose_fixes_is_dropped():
     torque, in both backends; without the drop the row is kept and pushes through that sliver."""
     from hqp.sim.run import simulate
 
-    log = simulate(_lateral_at_the_paper_base(), duration=1.0).log
+    log = simulate(_lateral_at_the_paper_base(0.05), duration=1.0).log  # (A4 kept to 0.8 %)
     q, v = log["q"][-1], log["qdot"][-1]
     seen = {}
     for tolerance in (0.05, 0.0):
