@@ -26,6 +26,10 @@ singularities and joint limits while those levels hold.
   every joint's, always (J = I), unlike ``joint_limit_avoidance``'s, which switch on and off.
 - sat clips each joint's torque to ±``max_torque``; the damping d_j M q̇ (Khatib's null-space
   damping, as ``joint_compliance``'s) makes the self-motion settle where the gradients balance.
+- The gradient torque is scaled by clip((t − t_start)/ramp, 0, 1): off until ``t_start`` [s],
+  on over ``ramp`` [s] (0: at once). While the tool tip is at the trocar the RCM's rows lie in
+  the span of the tip's and protect nothing of its own; a task that starts after the insertion,
+  as ``joint_compliance``'s latch does, leaves the insertion as it was (lateral_redundancy.yaml).
 
 The task has no reference: its error and reference in the log are zero and q.
 """
@@ -53,6 +57,8 @@ class RedundancyConfig(TaskConfig):
     zone_deg: Positive = 20.0  # [deg] the joint-limit torque grows over this before the margin
     max_torque: Positive = 10.0  # [N m] each joint's gradient torque is clipped to this
     damping_ratio: NonNegative = 30.0  # d_j [1/s]: D = d_j M(q)
+    t_start: NonNegative = 0.0  # [s] the gradient torque is off before
+    ramp: NonNegative = 0.0  # [s] and grows to its full value over this (0: at once)
 
 
 def log_manipulability_gradient(S: np.ndarray, eps: float = EPSILON) -> np.ndarray:
@@ -91,6 +97,7 @@ class Redundancy(Task):
         self.zone_upper = np.asarray(model.upperPositionLimit) - margin - self.zone
         self.k_w, self.k_l = config.manipulability_gain, config.limit_gain
         self.max_torque, self.d = config.max_torque, config.damping_ratio
+        self.t_start, self.ramp = config.t_start, config.ramp
         self._n = initial.n
         self._J = np.eye(self._n)
         self._J.flags.writeable = False
@@ -103,7 +110,8 @@ class Redundancy(Task):
 
     def compiled_twin(self) -> CompiledTwin:
         arguments = (self.name, self.zone_lower, self.zone_upper, self.zone, self.k_w, self.k_l)
-        return CompiledTwin("add_redundancy", (*arguments, self.max_torque, self.d))
+        timing = (self.max_torque, self.d, self.t_start, self.ramp)
+        return CompiledTwin("add_redundancy", (*arguments, *timing))
 
     def kinematics(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         return state.q, self._J
@@ -118,6 +126,15 @@ class Redundancy(Task):
             torque = torque + self.k_w * log_manipulability_gradient(state.data.J)
         return np.clip(torque, -self.max_torque, self.max_torque)
 
+    def scale(self, t: float) -> float:
+        """The gradient torque's share at time t [s]: 0 before t_start, 1 after the ramp."""
+        if t < self.t_start:
+            return 0.0
+        return 1.0 if t >= self.t_start + self.ramp else (t - self.t_start) / self.ramp
+
     def compute(self, state: RobotState, t: float) -> TaskTerm:
-        F = self.gradient_torque(state) - self.d * (state.M @ state.v)
+        share = self.scale(t)
+        F = -self.d * (state.M @ state.v)
+        if share > 0.0:
+            F = share * self.gradient_torque(state) + F
         return TaskTerm(self._J, F, self._zeros, state.q, state.q)

@@ -124,7 +124,8 @@ VARIANTS = {
     "redundancy": {  # (strong gains: the clip and the joint-limit torque act at random states)
         "controller.stack.2": {"name": "redundancy", "type": "redundancy",
                                "manipulability_gain": 3.0, "limit_gain": 20.0, "zone_deg": 40.0,
-                               "max_torque": 5.0, "damping_ratio": 20.0},
+                               "max_torque": 5.0, "damping_ratio": 20.0, "t_start": 2.0,
+                               "ramp": 1.0},
     },
     # τ_c clipped often
     "binding_torque_limits": {"robot.torque_limits": {"scale": 0.1, "below_gravity_ok": True}},

@@ -96,3 +96,25 @@ def test_the_term_is_the_clipped_gradient_torque_less_the_damping(paper_scenario
         clipped += int(np.isclose(np.abs(torque), 3.0).any())
         np.testing.assert_allclose(torque, task.gradient_torque(state), atol=1e-12)
     assert clipped > 5
+
+
+def test_the_gradient_torque_starts_at_t_start_and_ramps_up(paper_scenario):
+    data = paper_scenario.model_dump()
+    data["controller"]["stack"][2] = {
+        "name": "redundancy", "type": "redundancy", "manipulability_gain": 5.0,
+        "limit_gain": 20.0, "zone_deg": 40.0, "damping_ratio": 10.0, "t_start": 2.0, "ramp": 0.5,
+    }  # fmt: skip
+    scenario = hqp.parse_scenario(data, "paper with a late redundancy task")
+    controller = build_controller(scenario, backend="python")
+    robot = hqp.build_robot(scenario.robot)
+    q = np.random.default_rng(3).uniform(robot.q_lower, robot.q_upper)
+    v = np.full(robot.nq, 0.2)
+    forces = {}
+    for t in (1.9, 2.25, 2.6):
+        out = controller.compute(t, q, v)
+        forces[t] = out.terms[2].F + 10.0 * (controller.state.M @ v)  # (the gradient part)
+    gradient = controller.tasks[2].gradient_torque(controller.state)
+    assert np.abs(gradient).max() > 0.1
+    np.testing.assert_array_equal(forces[1.9], 0.0)
+    np.testing.assert_allclose(forces[2.25], 0.5 * gradient, atol=1e-12)
+    np.testing.assert_allclose(forces[2.6], gradient, atol=1e-12)

@@ -35,39 +35,50 @@ class Redundancy : public Task {
   static constexpr double kEpsilon = 1e-6;  // tasks.redundancy.EPSILON
 
   Redundancy(std::string name_, Vec zone_lower, Vec zone_upper, double zone, double k_w, double k_l, double max_torque,
-             double d)
+             double d, double t_start = 0.0, double ramp = 0.0)
       : zone_lower_(std::move(zone_lower)),
         zone_upper_(std::move(zone_upper)),
         zone_(zone),
         k_w_(k_w),
         k_l_(k_l),
         max_torque_(max_torque),
-        d_(d) {
+        d_(d),
+        t_start_(t_start),
+        ramp_(ramp) {
     name = std::move(name_);
   }
   int dim() const override { return static_cast<int>(zone_lower_.size()); }
 
  protected:
-  void compute_term(const Model&, Data& data, double, Term& term) override {
+  //! The gradient torque's share at time t (tasks.redundancy.Redundancy.scale).
+  double scale(double t) const {
+    if (t < t_start_) return 0.0;
+    return t >= t_start_ + ramp_ ? 1.0 : (t - t_start_) / ramp_;
+  }
+
+  void compute_term(const Model&, Data& data, double t, Term& term) override {
     const Vec& q = data.q;
     const Eigen::Index n = q.size();
+    const double share = scale(t);
     // F_lim = -k_l s, s = (q - upper)/zone above the zone's edge, (q - lower)/zone below it
-    torque_ = -k_l_ * ((q - zone_upper_).cwiseMax(0.0) / zone_ - (zone_lower_ - q).cwiseMax(0.0) / zone_);
-    if (k_w_ != 0.0) {
-      log_manipulability_gradient(data.robot.J, kEpsilon, G_, grad_);
-      torque_ += k_w_ * grad_;
+    term.F = -d_ * (data.M * data.v);
+    if (share > 0.0) {
+      torque_ = -k_l_ * ((q - zone_upper_).cwiseMax(0.0) / zone_ - (zone_lower_ - q).cwiseMax(0.0) / zone_);
+      if (k_w_ != 0.0) {
+        log_manipulability_gradient(data.robot.J, kEpsilon, G_, grad_);
+        torque_ += k_w_ * grad_;
+      }
+      term.F += share * torque_.cwiseMax(-max_torque_).cwiseMin(max_torque_);
     }
-    torque_ = torque_.cwiseMax(-max_torque_).cwiseMin(max_torque_);
     term.value = q;
     term.reference = q;
     term.error.setZero(n);
     term.J.setIdentity(n, n);
-    term.F = torque_ - d_ * (data.M * data.v);
   }
 
  private:
   Vec zone_lower_, zone_upper_;
-  double zone_, k_w_, k_l_, max_torque_, d_;
+  double zone_, k_w_, k_l_, max_torque_, d_, t_start_, ramp_;
   Matrix6x G_;
   Vec grad_, torque_;
 };

@@ -106,9 +106,10 @@ void def_tasks(TickClass& c) {
                                                    vec(zone_upper, "zone_upper"), hysteresis, K, d, min_independence));
   });
   c.def("add_redundancy", [](Tick& tick, std::string name, const DynVec& zone_lower, const DynVec& zone_upper,
-                             double zone, double k_w, double k_l, double max_torque, double d) {
+                             double zone, double k_w, double k_l, double max_torque, double d, double t_start,
+                             double ramp) {
     tick.add(std::make_unique<Redundancy>(std::move(name), vec(zone_lower, "zone_lower"), vec(zone_upper, "zone_upper"),
-                                          zone, k_w, k_l, max_torque, d));
+                                          zone, k_w, k_l, max_torque, d, t_start, ramp));
   });
   c.def("add_tool_roll", [](Tick& tick, std::string name, Vec3 axis, double theta_d, double K, double D) {
     tick.add(std::make_unique<ToolRoll>(std::move(name), std::move(axis), theta_d, K, D));
