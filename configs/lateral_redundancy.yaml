@@ -6,8 +6,9 @@
 # uniform along the self-motion, the trocar within 3 cm, the sweep's other variations) the
 # cascade kept D <= 1 mm and every joint in range in 99.0 % of the runs, against 95.5 % with the
 # posture spring, whose failures all start near the wrist's singular end of the self-motion
-# (README, "Robustness sweep"). The cost: the tool tip's largest error, median over the runs,
-# 2.2 mm against 1.4 mm.
+# (README, "Robustness sweep"). Its gradient acts from 2.5 s, after the insertion: from 0 it
+# made the insertion's tip error 2.4 mm (0.83 mm as here); at the trocar the RCM's rows
+# protect nothing of their own.
 name: lateral_redundancy
 description: >
   lateral.yaml with the redundancy task as its lowest level in place of the posture spring:
