@@ -9,13 +9,16 @@
 # avoidance zone: the levels above fix it, so its avoidance row is dropped (hqp check says so;
 # min_independence) instead of pushing the tool's roll (A7 reached 1.5 times its velocity limit).
 #
-# The lowest level is lateral.yaml's posture spring: with the redundancy task there instead
-# (tasks/redundancy.py) the cascade's tip error grew to 1.9-2.9 mm and A5 came within 3-10 deg
-# of its limit (the task's measures push the self-motion towards A5's end here).
+# The lowest level is the redundancy task (tasks/redundancy.py) in place of lateral.yaml's
+# posture spring, from 2.5 s (after the insertion). With lateral.yaml's gains (k_w = 1) the
+# self-motion drifted until A5 was 8 deg from its limit, and the collision on link 3 then took D
+# to 0.75 mm under the real-arm condition (0.46 mm with the spring); k_w = 5 keeps A5 13 deg
+# away and D at 0.45 mm (the worst of 6 runs under the condition, k_w = 3, 5, 6, 8: 0.57,
+# 0.45, 0.46, 0.50 mm).
 name: lateral_paper
 description: >
-  lateral.yaml's stack from paper.yaml's placement and posture; insertion, then 4 cm sideways
-  at depth and back, with a collision on link 3 during the motion.
+  lateral.yaml's stack from paper.yaml's placement and posture, the redundancy task as its
+  lowest level; insertion, then 4 cm sideways at depth and back, with a collision on link 3.
 
 robot:
   model: iiwa7
@@ -93,15 +96,16 @@ controller:
       zone_deg: 5.0
       stiffness: 200.0        # [N m/rad]
       damping_ratio: 20.0     # [1/s]: D_jj = 20 M_jj
-    - name: posture
-      type: joint_compliance
-      # as paper_improved: the roll (A7, Lambda 0.0104 kg m^2) critically damped by d_j = 30:
-      # K_A7 <= 30^2 x 0.0104 / 4 = 2.35 (100 leaves it no phase margin at 3.5 ms)
-      stiffness: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0, 2.3]   # [N m/rad] (A7 was 100)
-      damping_ratio: 30.0
-      reference:
-        type: latch
-        t_latch: 2.7
+    - name: redundancy
+      type: redundancy        # tasks/redundancy.py: the gradients of log w and of the limits
+      manipulability_gain: 5.0    # k_w [N m] per unit of grad log w [1/rad] (see above)
+      limit_gain: 10.0            # k_l [N m] at the margin
+      margin_deg: 2.0
+      zone_deg: 20.0
+      max_torque: 10.0            # [N m] per joint
+      damping_ratio: 30.0         # d_j [1/s]: D = 30 M, as lateral.yaml's posture
+      t_start: 2.5                # [s] after the insertion, as lateral_redundancy.yaml
+      ramp: 0.5
 
 simulation:
   duration: 9.5
