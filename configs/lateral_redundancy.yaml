@@ -4,11 +4,17 @@
 # manipulability and of a joint-limit potential, and damped. It is what lets the lateral motion
 # start from any elbow posture: over 200 runs of `hqp sweep ... --elbow` (the starting elbow
 # uniform along the self-motion, the trocar within 3 cm, the sweep's other variations) the
-# cascade kept D <= 1 mm and every joint in range in 99.0 % of the runs, against 95.5 % with the
-# posture spring, whose failures all start near the wrist's singular end of the self-motion
-# (README, "Robustness sweep"). Its gradient acts from 2.5 s, after the insertion: from 0 it
-# made the insertion's tip error 2.4 mm (0.83 mm as here); at the trocar the RCM's rows
-# protect nothing of their own.
+# cascade kept D <= 1 mm and every joint in range and within its speed in all 200 runs, against
+# 95.5 % with the posture spring, whose failures all start near the wrist's singular end of the
+# self-motion (README, "Robustness sweep"). Its gradient acts from 2.5 s, after the insertion:
+# from 0 it made the insertion's tip error 2.4 mm (0.83 mm as here); at the trocar the RCM's
+# rows protect nothing of their own.
+#
+# k_w = 10 N m, clipped at 30 N m a joint: with k_w = 1 (clipped at 10 N m) the gradient was
+# too weak to keep A6 from the wrist's singularity (A6 = 0, where A5 and A7 align); the circle
+# then spun A5 past its velocity limit in 14 of 200 projector runs (19 lost in all), and the
+# cascade lost 2 (D beyond 1 mm). With 10 and 30 the projector loses 10 (7 of them speed), the
+# cascade none.
 name: lateral_redundancy
 description: >
   lateral.yaml with the redundancy task as its lowest level in place of the posture spring:
@@ -93,11 +99,11 @@ controller:
       damping_ratio: 20.0     # [1/s]: D_jj = 20 M_jj
     - name: redundancy
       type: redundancy        # tasks/redundancy.py: the gradients of log w and of the limits
-      manipulability_gain: 1.0    # k_w [N m] per unit of grad log w [1/rad]
+      manipulability_gain: 10.0   # k_w [N m] per unit of grad log w [1/rad] (see above)
       limit_gain: 10.0            # k_l [N m] at the margin
       margin_deg: 2.0
       zone_deg: 20.0
-      max_torque: 10.0            # [N m] per joint
+      max_torque: 30.0            # [N m] per joint (see above)
       damping_ratio: 30.0         # d_j [1/s]: D = 30 M, as lateral.yaml's posture
       t_start: 2.5                # [s] after the insertion (tasks/redundancy.py), as the
       ramp: 0.5                   # posture's latch at 2.7 s; on over 0.5 s
