@@ -86,7 +86,7 @@ class CompiledTwin:
 class TaskConfig(Strict):
     """Base of every task's YAML schema: unknown keys are errors, values are not coerced."""
 
-    name: str
+    name: str  # the level's name: in the log, the summary and the messages (unique in a stack)
 
 
 Gain = float | np.ndarray  # a scalar gain (times the identity) or an (m, m) matrix

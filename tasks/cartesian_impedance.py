@@ -29,10 +29,10 @@ if TYPE_CHECKING:
 
 class CartesianImpedanceConfig(TaskConfig):
     type: Literal["cartesian_impedance"]
-    frame: str = TOOL_TIP
-    stiffness: GainSpec
-    damping: GainSpec
-    reference: ReferenceConfig
+    frame: str = TOOL_TIP  # the frame whose origin the task moves (a frame of the robot's model)
+    stiffness: GainSpec  # K [N/m]: a number, three (a diagonal) or a 3 × 3 matrix
+    damping: GainSpec  # D [N s/m]: a number, three (a diagonal) or a 3 × 3 matrix
+    reference: ReferenceConfig  # the point the frame follows (its ``type`` chooses: below)
     feedforward: bool = False  # add Λ_{i|N} (ẍ_d − J̇q̇): track the reference's acceleration
 
 

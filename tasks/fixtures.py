@@ -111,7 +111,7 @@ class _FrameFixture(InequalityTask):
 
 class PlaneFixtureConfig(FixtureConfig):
     type: Literal["plane_fixture"]
-    frame: str = TOOL_TIP
+    frame: str = TOOL_TIP  # the frame kept on the plane's side (a frame of the robot's model)
     point: Vec3  # [m] a point of the plane, in W
     normal: Vec3  # the side the frame must stay on (need not be unit length)
 
@@ -142,7 +142,7 @@ class PlaneFixture(_FrameFixture):
 
 class SphereFixtureConfig(FixtureConfig):
     type: Literal["sphere_fixture"]
-    frame: str = TOOL_TIP
+    frame: str = TOOL_TIP  # the frame kept on the plane's side (a frame of the robot's model)
     centre: Vec3  # [m] in W
     radius: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]  # [m]
 

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 
 class FixedPosture(Strict):
     type: Literal["fixed"]
-    q_deg: list[Finite]
+    q_deg: list[Finite]  # [deg] the posture, one angle per joint
 
 
 class InitialPosture(Strict):
@@ -39,13 +39,14 @@ class InitialPosture(Strict):
 
 class LatchedPosture(Strict):
     type: Literal["latch"]
-    t_latch: NonNegative
+    t_latch: NonNegative  # [s] the posture is the joints' at this time (before it: at q0)
 
 
 class JointComplianceConfig(TaskConfig):
     type: Literal["joint_compliance"]
-    stiffness: GainSpec
-    damping_ratio: NonNegative
+    stiffness: GainSpec  # K_j [N m/rad]: a number or one per joint
+    damping_ratio: NonNegative  # d_j [1/s]: the damping D_j = d_j M
+    # the posture the joints are pulled to
     reference: Annotated[
         FixedPosture | InitialPosture | LatchedPosture, Field(discriminator="type")
     ]

@@ -43,6 +43,7 @@ _NEXT, _PREV = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 class RcmConfig(TaskConfig):
     type: Literal["rcm"]
+    # ``distance``: D (the paper's eq. 7); ``vector``: the 2-D error
     formulation: Literal["distance", "vector"] = "distance"
     stiffness: NonNegative  # K_R [N/m]
     damping: NonNegative  # D_R [N s/m]

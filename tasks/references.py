@@ -47,7 +47,7 @@ class ConstantPoint(Strict):
     """Hold a point [m] in W. ``point: initial`` holds where the frame is at q0."""
 
     type: Literal["constant"]
-    point: PointOrInitial
+    point: PointOrInitial  # [m] in W, or ``initial``: where the frame is at q0
 
 
 class MinimumJerkLine(Strict):
@@ -57,10 +57,11 @@ class MinimumJerkLine(Strict):
     """
 
     type: Literal["min_jerk_line"]
-    start: PointOrInitial
-    goal: Point
+    start: PointOrInitial  # [m] in W, or ``initial``
+    goal: Point  # [m] in W
+    # [s] when the motion starts
     t_start: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 0.0
-    t_end: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    t_end: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]  # [s] when it ends
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -80,7 +81,9 @@ class MinimumJerkWaypoints(Strict):
     at the last after the last. The first point may be ``initial``."""
 
     type: Literal["min_jerk_waypoints"]
+    # [m] in W; the first may be ``initial``
     points: Annotated[list[PointOrInitial], Field(min_length=2)]
+    # [s] when each point is reached, increasing
     times: Annotated[
         list[Annotated[float, Field(ge=0.0, allow_inf_nan=False)]], Field(min_length=2)
     ]
@@ -104,13 +107,16 @@ class Circle(Strict):
     at rest; it holds its start and end points outside the window."""
 
     type: Literal["circle"]
-    centre: Point
-    radius: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-    normal: Point
-    period: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    centre: Point  # [m] in W
+    radius: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]  # [m]
+    normal: Point  # the circle's plane's normal (need not be unit length)
+    period: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]  # [s] one turn
+    # [s] when the motion starts
     t_start: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 0.0
-    t_end: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    t_end: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]  # [s] when it ends
+    # [deg] the starting angle from e₁
     phase_deg: Annotated[float, Field(allow_inf_nan=False)] = 0.0
+    # [s] the angular speed rises from 0 over this, and falls back to 0 before t_end
     ramp: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 0.5
 
     @model_validator(mode="after")
@@ -133,7 +139,7 @@ class Sequence(Strict):
     any the first one's. Each segment should start where the one before ends."""
 
     type: Literal["sequence"]
-    segments: Annotated[list[Segment], Field(min_length=1)]
+    segments: Annotated[list[Segment], Field(min_length=1)]  # the references one after the other
 
 
 ReferenceConfig = Annotated[

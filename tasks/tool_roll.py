@@ -30,6 +30,7 @@ from .base import CompiledTwin, Target, Task, TaskConfig, TaskTerm
 class ToolRollConfig(TaskConfig):
     type: Literal["tool_roll"]
     reference_axis: Vec3 = Field(default_factory=lambda: [1.0, 0.0, 0.0])  # a, in W
+    # [deg] the roll to hold; ``initial``: the roll at q0
     roll_deg: Annotated[float, Field(allow_inf_nan=False)] | Literal["initial"] = "initial"
     stiffness: NonNegative  # K [N m/rad]
     damping: NonNegative  # D [N m s/rad]

@@ -15,6 +15,12 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 
 
+def documentation() -> str:
+    """The README and every page of the documentation site (docs/), one text."""
+    pages = sorted((ROOT / "docs").rglob("*.md"))
+    return "\n".join(p.read_text() for p in [ROOT / "README.md", *pages])
+
+
 def compiled_core():
     """hqp._core, or a skip where it is not built; with CI=true a failure (the install builds
     it there, so its absence would leave the compiled tick untested)."""

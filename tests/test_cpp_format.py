@@ -46,7 +46,7 @@ def test_there_are_sources_to_check():
 def test_cpp_sources_are_formatted():
     clang_format = _clang_format()
     if clang_format is None:
-        message = "clang-format is not installed (pip install -e '.[test]' brings it)"
+        message = "clang-format is not installed (pip install --group test brings it)"
         if os.environ.get("CI", "").lower() in {"1", "true", "yes"}:
             pytest.fail(f"{message}: CI must check the C++ formatting")
         pytest.skip(message)

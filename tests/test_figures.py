@@ -187,14 +187,14 @@ def test_hqp_run_writes_the_tip_error_and_torque_figures(tmp_path, capsys):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_the_readme_shows_small_stills_of_the_three_scenarios():
-    from conftest import ROOT
+def test_the_documentation_shows_small_stills_of_the_three_scenarios():
+    from conftest import ROOT, documentation
 
-    readme = (ROOT / "README.md").read_text()
+    readme = documentation()
     stills = sorted((ROOT / "docs" / "figures").glob("still_*.png"))
     for scenario in ("paper", "lateral", "virtual_fixture"):
         assert any(p.name.startswith(f"still_{scenario}_") for p in stills), scenario
     for path in stills:
-        assert f"docs/figures/{path.name}" in readme, path.name
+        assert f"figures/{path.name})" in readme, path.name
         assert path.stat().st_size < 300_000, path.name
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -28,7 +28,9 @@ from hqp.arms.preflight import FRANKA_PORT
 from hqp.config.build import build_robot
 from hqp.config.scenario import load_scenario
 
-pytestmark = pytest.mark.slow
+# slow, and real time: franka-sim runs the arm at 1 kHz against the wall clock, on port 1337,
+# so these tests run alone, after the parallel ones (the README's test command)
+pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "panda_franka.yaml"

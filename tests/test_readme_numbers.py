@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import json
 
-from conftest import ROOT
+from conftest import ROOT, documentation
 
 STUDY = json.loads((ROOT / "studies" / "paper.json").read_text())
-README = " ".join((ROOT / "README.md").read_text().split())  # (line breaks as spaces)
+README = " ".join(documentation().split())  # (line breaks as spaces)
 
 
 def _variation(key: str) -> dict:

@@ -11,7 +11,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, documentation
 
 STUDIES = ROOT / "studies"
 SCRIPTS = ["paper.py", "lateral.py", "panda.py", "latency.py", "stills.py"]
@@ -46,7 +46,7 @@ def test_the_library_imports_nothing_of_the_studies():
 
 
 def test_every_study_result_the_readme_names_exists():
-    readme = (ROOT / "README.md").read_text()
+    readme = documentation()
     named = set(re.findall(r"`(studies/[\w/.]+\.(?:json|py))`", readme))
     named |= set(re.findall(r"python (studies/\w+\.py)", readme))
     assert len(named) >= 10, named

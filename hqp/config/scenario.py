@@ -90,12 +90,16 @@ __all__ = [
 class Scenario(Strict):
     """A whole scenario: robot, scene, controller, simulation, events."""
 
+    # the scenario's name: the output folder's default (runs/<name>/) and the plots' titles
     name: str = "scenario"
+    # one or two sentences on what the scenario shows (hqp check prints the name)
     description: str = ""
-    robot: RobotConfig
-    scene: SceneConfig = SceneConfig()
-    controller: ControllerConfig
+    robot: RobotConfig  # the arm, its base, tool, payload and starting posture
+    scene: SceneConfig = SceneConfig()  # the trocar
+    controller: ControllerConfig  # the solver and the task stack
+    # the run: duration, physics step, control period, the link and the plant
     simulation: SimulationConfig = SimulationConfig()
+    # collisions with the arm's links during the run
     events: list[CollisionEvent] = Field(default_factory=list)
 
 

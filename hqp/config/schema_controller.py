@@ -24,8 +24,8 @@ def _stack_entry() -> Any:
 class CompensationConfig(Strict):
     """Which model terms τ_c = τ + Ĉq̇ + ĝ adds (eq. 2)."""
 
-    gravity: bool = True
-    coriolis: bool = True
+    gravity: bool = True  # add the model's gravity torque ĝ
+    coriolis: bool = True  # add the model's Coriolis and centrifugal torque Ĉq̇
     # [N m s/rad] viscous joint friction the controller knows and compensates (ĥ += b q̇)
     joint_damping: NonNegative | list[NonNegative] = 0.0
 
@@ -34,16 +34,18 @@ class ModelErrorConfig(Strict):
     """Perturbation of the controller's model (not the plant): scales of link masses and
     inertias, to study model error."""
 
+    # the controller's link masses times this (the plant keeps the model's)
     mass_scale: Positive = 1.0
-    inertia_scale: Positive = 1.0
+    inertia_scale: Positive = 1.0  # the controller's link inertias times this
 
 
 class ExternalTorqueConfig(Strict):
     """Keep the measured external torque out of the top ``compensate_levels`` levels
     (``hqp.runtime.disturbance``); ``observer_gain`` K_O [1/s] is the estimate's bandwidth."""
 
+    # how many levels from the top the external torque is kept out of
     compensate_levels: Annotated[int, Field(ge=1)]
-    observer_gain: Positive = 200.0
+    observer_gain: Positive = 200.0  # K_O [1/s], the estimate's bandwidth
     # observer: the momentum observer on q̇, the model and the commanded torque (what a robot
     # has); sensor: the simulator's contact torque, low-passed (an ideal sensor)
     estimator: Literal["observer", "sensor"] = "observer"
@@ -71,7 +73,7 @@ class QPConfig(Strict):
     # rows); ``active_set``, the dual active-set method first (a bounded number of exact steps),
     # ProxSuite only where that cannot decide
     engine: Literal["proxsuite", "active_set"] = "proxsuite"
-    max_iter: Annotated[int, Field(gt=0)] = 200
+    max_iter: Annotated[int, Field(gt=0)] = 200  # ProxSuite's iteration budget per level and tick
     eps_abs: Positive = 1e-10  # relative to each level's torque scale (see hqp.solvers.cascade)
     # what a level gives up when a limit binds (hqp.solvers.cascade.level_problem): ``torque``, the
     # torque nearest its own in the M⁻¹ metric; ``task``, its task's acceleration last
@@ -85,10 +87,14 @@ class ControllerConfig(Strict):
     # hqp/runtime/compiled.py; a controller it does not cover yet runs in Python, with a one-line
     # notice)
     backend: Literal["python", "compiled"] = "compiled"
+    # the model terms the controller adds to the hierarchy's torque
     compensation: CompensationConfig = CompensationConfig()
+    # singular values below this fraction of the largest count as dependent rows
     rank_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-6
+    # a deliberate error of the controller's model (studies of robustness)
     model_error: ModelErrorConfig = ModelErrorConfig()
-    qp: QPConfig = QPConfig()
+    qp: QPConfig = QPConfig()  # the cascade's QP settings
+    # keep the measured external torque out of the top levels; None: not
     external_torque: ExternalTorqueConfig | None = None
     joint_limits: JointLimitsConfig | None = None  # None: the hierarchy knows no joint limits
     stack: Annotated[list[_stack_entry()], Field(min_length=1)]  # type: ignore[valid-type]

@@ -27,8 +27,8 @@ class Tool(Strict):
 class TorqueLimitsConfig(Strict):
     """Override of the limits: ``per_joint`` [N m] replaces them; ``scale`` multiplies."""
 
-    scale: Positive = 1.0
-    per_joint: list[Positive] | None = None
+    scale: Positive = 1.0  # multiplies the model's torque limits (0.3: 30 % of them)
+    per_joint: list[Positive] | None = None  # [N m] one limit per joint, in place of the model's
     # a limit below the gravity torque at q0 is intended (a study of saturation): the scenario
     # loads, and ``hqp check`` warns of it instead of refusing it
     below_gravity_ok: bool = False
@@ -40,8 +40,10 @@ class InitialTool(Strict):
     (default: from the trocar to the tip, so that the shaft passes through it; required when the tip
     is at the trocar), the roll about the shaft and the rest of the posture near ``seed_deg``."""
 
-    tip: Vec3
+    tip: Vec3  # [m] the tool tip's position in W
+    # the shaft's direction (flange to tip) in W; default: from the trocar to the tip
     axis: Vec3 | None = None
+    # [deg] the posture the inverse kinematics starts from (its elbow and roll stay near)
     seed_deg: list[Finite]
 
 
@@ -65,18 +67,21 @@ class RobotConfig(Strict):
     # it), a folder holding one, or a robot.yaml; relative to the scenario file (resolved to an
     # absolute path when the file loads)
     model: str = "iiwa7"
-    base: BasePlacement = BasePlacement()
-    tool: Tool = Tool()
+    base: BasePlacement = BasePlacement()  # where the robot stands in W
+    tool: Tool = Tool()  # the straight tool on the flange
     # [kg m²] reflected rotor inertia, in both models; None: the model's own
     armature: NonNegative | list[NonNegative] | None = None
     # [N m s/rad] viscous friction of the joints, in the plant only (the controller does not
     # know it, as on a real robot); None: the model's own (summary.json says which)
     joint_damping: NonNegative | list[NonNegative] | None = None
+    # the joint-torque limits the controller and the plant's actuators keep
     torque_limits: TorqueLimitsConfig = TorqueLimitsConfig()
     # the tool's mass on the flange, in both models; None: none (the shaft is massless)
     payload: PayloadConfig | None = None
     q0_deg: list[Finite] | None = None  # [deg]; or ``initial_tool``
+    # q0 from a tool pose (inverse kinematics), in place of ``q0_deg``
     initial_tool: InitialTool | None = None
+    # [deg/s] the starting joint velocities; default: at rest
     qdot0_deg_s: list[Finite] | None = None
 
     @model_validator(mode="after")
@@ -105,19 +110,18 @@ class CollisionEvent(Strict):
     """
 
     type: Literal["collision"]
-    name: str = "collision"
-    link: str
-    t_start: NonNegative
-    t_end: Positive
+    name: str = "collision"  # the event's name in the log and the summary
+    link: str  # the link the obstacle presses on (a name of the robot's links, e.g. link_3)
+    t_start: NonNegative  # [s] when it starts to press (reached over ``ramp``)
+    t_end: Positive  # [s] when it stops pressing (and retreats over ``ramp``)
     stiffness: Positive  # k_e [N m/rad]
     depth: Positive = 0.02  # [m]
     direction: Vec3 | None = None  # approach direction in W; default: toward the link's axis
     ramp: NonNegative = 0.1  # [s]
     radius: Positive = 0.04  # [m], obstacle sphere
-    at: Annotated[float, Field(ge=0.0, le=1.0)] = (
-        0.5  # where along the link's capsule (0: proximal end)
-    )
-    damping_ratio: NonNegative = 1.0
+    # where along the link's capsule the obstacle presses (0: its proximal end)
+    at: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+    damping_ratio: NonNegative = 1.0  # the contact's damping ratio (MuJoCo's solref)
 
     @model_validator(mode="after")
     def _window(self):

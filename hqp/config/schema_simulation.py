@@ -31,7 +31,7 @@ class NoiseConfig(Strict):
 
     q_std_deg: NonNegative = 0.0  # [deg], standard deviation per joint
     qdot_std_deg_s: NonNegative = 0.0  # [deg/s]
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[int, Field(ge=0)] = 0  # the generator's seed
 
 
 class LinkConfig(Strict):
@@ -48,7 +48,7 @@ class LinkConfig(Strict):
     measurement_latency: Annotated[int, Field(ge=0)] = 0  # [control periods]
     packet_loss: Finite = 0.0  # the long-run fraction of command packets lost, in [0, 1)
     max_burst: Annotated[int, Field(ge=1)] = 1  # [packets] the longest burst of losses
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[int, Field(ge=0)] = 0  # the generator's seed
 
     @field_validator("packet_loss")
     @classmethod
@@ -96,6 +96,7 @@ class PlantConfig(Strict):
     # [N m] dry (Coulomb) friction of each joint, MuJoCo's frictionloss: one value or one per
     # joint; None: the model's own (0 in both shipped robots)
     coulomb_friction: NonNegative | list[NonNegative] | None = None
+    # the plant's payload beyond what the controller knows
     payload_error: PayloadErrorConfig = PayloadErrorConfig()
 
 
@@ -103,6 +104,7 @@ class SimulationConfig(Strict):
     duration: Positive = 6.0  # [s]
     timestep: Annotated[float, Field(gt=0.0, le=0.001)] = 0.001  # physics step [s]
     control_period: Positive = 0.001  # [s], a multiple of the timestep (zero-order hold)
+    # MuJoCo's integrator
     integrator: Literal["Euler", "implicitfast", "implicit", "RK4"] = "implicitfast"
     noise: NoiseConfig | None = None  # on the controller's measurements
     link: LinkConfig = LinkConfig()  # the fieldbus: latencies, lost packets

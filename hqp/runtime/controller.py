@@ -86,7 +86,8 @@ class Controller:
         solver: a ``hqp.core.contract.Solver`` (``hqp.solvers.registry.build_solver``).
         limits: the joint-torque box on τ_c [N m], which the controller owns: the solver gets it
             every tick, and τ_c is clipped to it.
-        gravity, coriolis: which parts of ĥ to add (eq. 2).
+        gravity: add the model's gravity torque to ĥ (eq. 2).
+        coriolis: add the model's Coriolis and centrifugal torque to ĥ (eq. 2).
         external: optional compensation of the external torque (``hqp.runtime.disturbance``).
         ranges: the joints' ranges; a measurement outside them is refused (``MeasurementError``)
             instead of acted on. None: only a wrong shape or a non-finite value is refused.
