@@ -1,6 +1,6 @@
 """What the loader needs of a robot, read from its compiled MJCF and its metadata (``robot.yaml``).
 
-The contract (the README's "Adding a robot"): a fixed base (the first body under
+The contract (docs/howto/add-a-robot.md): a fixed base (the first body under
 ``worldbody``); the arm's hinge joints, each with a range; a torque limit per joint; velocity
 limits; the flange where the tool mounts; the home posture; and, for collision events, one
 capsule, cylinder or sphere per link. Each item is read from the model where MJCF can say it and

@@ -1,7 +1,7 @@
 """A robot's metadata file, ``robot.yaml`` beside its MJCF: what the model cannot say itself.
 
 Every key is optional; a key given here wins over what the loader would read from the model
-(see the README, "Adding a robot"). Units are SI (m, rad, rad/s, N m) except where the key says
+(docs/howto/add-a-robot.md). Units are SI (m, rad, rad/s, N m) except where the key says
 ``_deg``. The keys::
 
     name: panda                      # default: the folder's name, else the MJCF file's stem

@@ -76,3 +76,20 @@ def test_the_site_builds_strictly(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     assert (site / "index.html").is_file()
     assert (site / "reference" / "yaml" / "index.html").is_file()
+
+
+def test_every_whole_scenario_in_the_documentation_loads():
+    """The YAML blocks of the pages that are whole scenario files (the how-to's first stack)
+    load, are checked against the robot, and run a tenth of a second."""
+    import hqp
+    from hqp.sim.run import simulate
+
+    blocks = re.findall(r"```yaml\n(.*?)```", "\n".join(p.read_text() for p in DOCS.rglob("*.md")),
+                        re.S)  # fmt: skip
+    whole = [
+        b for b in blocks if re.search(r"^robot:", b, re.M) and re.search(r"^controller:", b, re.M)
+    ]
+    assert whole
+    for text in whole:
+        scenario = hqp.parse_scenario(yaml.safe_load(text), "a page's scenario")
+        assert simulate(scenario, duration=0.1).stable

@@ -49,7 +49,7 @@ def _add_bench(sub) -> None:
         "--out",
         default="runs/bench",
         metavar="DIR",
-        help="folder" + default + "; bench/results updates the record the README quotes",
+        help="folder" + default + "; bench/results updates the record bench/README.md quotes",
     )
     bench.add_argument("--ticks", type=int, default=5000, metavar="N", help="timed ticks" + default)
     bench.add_argument("--warmup", type=int, default=500, metavar="N", help="untimed" + default)

@@ -152,14 +152,14 @@ def model_section(cls: type[BaseModel], path: str) -> str:
     doc = inspect.cleandoc(cls.__doc__ or "") if cls.__doc__ != BaseModel.__doc__ else ""
     rows = ["| key | type | default | meaning |", "|---|---|---|---|"]
     for name, field in cls.model_fields.items():
-        meaning = notes.get(name, "")
+        meaning = notes.get(name, "").replace("<", "&lt;")
         if name == "type" and not meaning:
             meaning = "chooses this kind"
         kind = _annotated_name(field.annotation, tuple(field.metadata))
         rows.append(
             f"| `{name}` | {kind} | {_default(field)} | {meaning.replace('|', chr(92) + '|')} |"
         )
-    body = " ".join(doc.split()) + "\n\n" if doc else ""
+    body = " ".join(doc.replace("<", "&lt;").split()) + "\n\n" if doc else ""
     title = f"`{path}`" if path else "The file"
     chosen = _type_literal(cls)
     if chosen is not None:

@@ -184,7 +184,7 @@ def _schema_problems(error: ValidationError) -> list[tuple[str, str]]:
                 "e.g. 7.0e+2, or the plain number)"
             )
         if e["type"] == "extra_forbidden":
-            message = "unknown key (check the spelling; see the README for the keys)"
+            message = "unknown key (check the spelling; every key: docs/reference/yaml.md)"
         elif e["type"] == "missing":
             message = "required key is missing"
         elif e["type"] == "union_tag_invalid":

@@ -134,7 +134,7 @@ def feedforward_force(
     so that the level's own projected torque gives the task the reference's acceleration.
     ``basis``: the row basis of the levels above (``AugmentedJacobians.basis``), None at the
     top level. Cancelling also the acceleration the levels above cause, −Λ_{i|N} J_i M⁻¹ τ_{<i},
-    was tried and destabilised the closed loop (see the README).
+    was tried and destabilised the closed loop (docs/concepts/hierarchy.md).
     """
     Lambda = nullspace_task_inertia(J, None, M_chol, basis=basis)
     return F + Lambda @ acceleration
