@@ -5,6 +5,9 @@ site_description: Strict task hierarchies for torque-controlled surgical robot a
 docs_dir: docs
 site_dir: site
 strict: true
+# a link to a heading that does not exist fails the strict build too
+validation:
+  anchors: warn
 theme:
   name: material
   features:
