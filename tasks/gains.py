@@ -43,7 +43,21 @@ def _parse_gain(value: Any) -> float | list:
     raise ValueError(f"{_EXPECTED}; got {value!r}")
 
 
-GainSpec = Annotated[Any, PlainValidator(_parse_gain), WithJsonSchema({"description": _EXPECTED})]
+#: the shapes a gain may have, for the scenario file's JSON Schema (``hqp schema``); the
+#: symmetry and definiteness of a matrix only the loader checks
+_GAIN_JSON_SCHEMA = {
+    "description": _EXPECTED,
+    "anyOf": [
+        {"type": "number", "minimum": 0},
+        {"type": "array", "items": {"type": "number", "minimum": 0}, "minItems": 1},
+        {
+            "type": "array",
+            "items": {"type": "array", "items": {"type": "number"}, "minItems": 1},
+            "minItems": 1,
+        },
+    ],
+}
+GainSpec = Annotated[Any, PlainValidator(_parse_gain), WithJsonSchema(_GAIN_JSON_SCHEMA)]
 """A gain as written in YAML: ``700`` (times I), ``[700, 700, 700]`` (diagonal), or a matrix."""
 
 

@@ -12,7 +12,7 @@ import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, PlainValidator, model_validator
+from pydantic import Field, PlainValidator, WithJsonSchema, model_validator
 
 from hqp.core.schema import Strict
 
@@ -40,7 +40,17 @@ def _parse_point(value: Any) -> list[float] | str:
     )
 
 
-PointOrInitial = Annotated[Any, PlainValidator(_parse_point)]
+#: a point or ``initial``, for the scenario file's JSON Schema (``hqp schema``)
+_POINT_OR_INITIAL_JSON_SCHEMA = {
+    "description": "a point [x, y, z] in m, or 'initial' (where the frame is at q0)",
+    "anyOf": [
+        {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
+        {"const": "initial"},
+    ],
+}
+PointOrInitial = Annotated[
+    Any, PlainValidator(_parse_point), WithJsonSchema(_POINT_OR_INITIAL_JSON_SCHEMA)
+]
 
 
 class ConstantPoint(Strict):
