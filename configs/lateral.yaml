@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # Beyond insertion: paper_improved's stack, the tool inserted as in the paper (7 cm along the
 # shaft, 0-2 s), then the tool tip sweeps a circle of 2 cm radius at that depth, in the plane
 # normal to the shaft (one turn in 6 s, from 2.5 s), while a collision pushes link 3 (5-6 s).

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # lateral.yaml's stack from the paper's placement and posture (paper.yaml's base and q0): the
 # tool inserted as in the paper (7 cm along the shaft, 0-2 s), then the tool tip moves 4 cm
 # sideways at that depth and back (2.5-5.5 s, 6-9 s), while a collision pushes link 3 (5-6 s).

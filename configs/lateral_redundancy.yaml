@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # lateral.yaml (see there for the motion, the placement and the tuning) with the redundancy
 # task (tasks/redundancy.py) as the lowest level in place of its posture spring: the self-motion
 # that the RCM and the tool tip leave free is pushed along the gradient of the arm's log

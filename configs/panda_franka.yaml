@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # panda_rcm's stack on a Franka arm through libfranka (`hqp drive`), and on hqp's own plant
 # (`hqp run`) for comparison: the same set-up, gains and insertion, then a lateral motion of
 # the tip at depth (2 cm across the shaft and back) with the RCM held at the trocar.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # paper_improved's stack on a Franka Emika Panda (robots/panda/): the RCM (2-D) above the tool
 # tip above the joint compliance, the external torque kept out of the top two levels by the
 # momentum observer, the joints' limits kept by the cascade, the joints' friction compensated.

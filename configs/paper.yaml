@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # The simulation study of Sandoval, Vieyres and Poisson (RA-MIS, KUKA LBR iiwa 7 R800), with the
 # paper's parameters exactly. Where the paper is silent (its frames, the trajectory's timing,
 # the collision's geometry) the choice is marked "not in the paper".

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # Beyond the paper: the same robot, trajectory (minimum jerk, 0-2 s) and collision window as
 # paper.yaml, with three changes, each measured in the README ("Going beyond the paper"):
 #  1. the surgical priority order: the RCM (the patient) above the tool tip;

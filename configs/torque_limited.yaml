@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # Torque limits that bind: a derated arm and a heavier collision, with the surgical priority
 # order (the RCM, i.e. the patient, above the tool tip). Compare the solvers with
 #   hqp compare configs/torque_limited.yaml

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # A virtual fixture: a tissue plane 3 mm beyond the paper's insertion target, normal to the
 # shaft, and a tool-tip reference that overshoots it by 5 mm (as a surgeon's hand would) before
 # it comes back to the target. The fixture sits above the tool tip in the hierarchy: the tip

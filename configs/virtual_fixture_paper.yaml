@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # virtual_fixture.yaml (see there for the fixture, the motion and the tuning) from the paper's
 # placement and posture: paper.yaml's base and q0 in place of lateral.yaml's base and elbow, and
 # the redundancy task (tasks/redundancy.py) as the lowest level in place of the posture spring,

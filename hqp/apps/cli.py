@@ -1,4 +1,4 @@
-"""The ``hqp`` command line: check, run, compare, view, bench, sweep, margins, drive.
+"""The ``hqp`` command line: check, run, compare, view, bench, sweep, margins, drive, schema.
 
 Exit status: 0 success, 1 a run that failed (diverged, solver failure, outputs that could not
 be written), 2 bad input (a config that does not validate, a missing file, a --duration or --out
@@ -34,6 +34,7 @@ from hqp.apps.cli_options import (
     positive_float,
     solver_name,
 )
+from hqp.apps.cli_schema import add_schema
 from hqp.core.errors import HqpError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "build_parser", "main"]
@@ -80,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_margins(sub)
     _add_bench(sub)
     add_drive(sub)
+    add_schema(sub)
     return parser
 
 
