@@ -1,16 +1,20 @@
 """The ``hqp`` command line: check, run, compare, view, bench, sweep, margins, drive.
 
 Exit status: 0 success, 1 a run that failed (diverged, solver failure, outputs that could not
-be written), 2 bad input (a config that does not validate, a missing file, a --duration or --out
-that cannot be used; all found before anything runs), 130 interrupted; bad input never prints a
-traceback.
+be written: one line names the file, its folder and why), 2 bad input (a config that does not
+validate, a missing file, a --duration or --out that cannot be used; all found before anything
+runs), 130 interrupted (Ctrl-C or SIGTERM: the commands stop as on Ctrl-C and write what they
+have); bad input never prints a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 from hqp.apps.cli_commands import (
     EXIT_BAD_INPUT,
@@ -34,7 +38,7 @@ from hqp.apps.cli_options import (
     positive_float,
     solver_name,
 )
-from hqp.core.errors import HqpError
+from hqp.core.errors import HqpError, WriteError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "build_parser", "main"]
 
@@ -230,10 +234,34 @@ def _version() -> str:
         return __version__
 
 
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM (a job scheduler's, ``docker stop``'s, a Dask worker's
+    shutdown) raises KeyboardInterrupt in the main thread, as Ctrl-C does: a run stops and
+    writes what it has, and the command exits 130. The previous handler is restored after it
+    (off the main thread, where no handler can be set, nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:  # (None: a handler not set from Python, which cannot be restored as such)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with _sigterm_as_interrupt():
+            return args.func(args)
+    except WriteError as error:  # (a run's output: the run happened, the file is not there)
+        print(f"hqp {args.command}: {error}", file=sys.stderr)
+        return EXIT_FAILED
     except HqpError as error:
         print(f"hqp {args.command}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from hqp.apps.outdir import write_outputs
 from hqp.config.scenario import Scenario
+from hqp.core.files import discard, write_json
 from hqp.sim.run import FrameSink, RunResult, simulate
 from hqp.solvers.registry import SOLVERS
 
@@ -62,16 +62,19 @@ def compare(
 
 
 def write_compare(report: dict, runs: dict[str, RunResult], out: Path) -> list[str]:
-    """compare.json, each solver's outputs in a subfolder, and the overlaid paper figures; the
-    names written in ``out`` itself."""
+    """Each solver's outputs in a subfolder, the overlaid paper figures and compare.json, in
+    that order, each whole or absent (``hqp.apps.outdir``: compare.json is the last, an earlier
+    one removed first); the names written in ``out`` itself."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "compare.json").write_text(json.dumps(report, indent=2) + "\n")
+    discard(out / "compare.json")
     for name, result in runs.items():
         write_outputs(result, out / name, figures=False)
     from hqp.viz.plots import paper_figures
 
     first, second = (runs[name] for name in SOLVER_PAIR)
-    return ["compare.json", *paper_figures(first, out, others=[second])]
+    figures = paper_figures(first, out, others=[second])
+    write_json(out / "compare.json", report)
+    return ["compare.json", *figures]
 
 
 def format_compare(report: dict) -> str:

@@ -1,10 +1,17 @@
 """The folder a command writes into (``--out``), made ready before anything runs: created with
 its parents, checked to be a folder a file can be written in, and whether it holds an earlier
-run's output (which the command then overwrites, and says so); and what a run writes there."""
+run's output (which the command then overwrites, and says so); and what a run writes there.
+
+Every file is whole or absent (``hqp.core.files``: written under a temporary name, renamed into
+place). A run writes ``log.npz`` first, its figures next and ``summary.json`` last, having
+removed an earlier run's ``summary.json`` before it starts: a folder that holds a
+``summary.json`` holds that run's whole ``log.npz`` (and figures) beside it, whatever stopped
+the writing (a full disk, an interrupt). ``hqp compare`` (``compare.json``) and ``hqp sweep``
+(``sweep_summary.json``) follow the same rule: the summary is the last file written.
+"""
 
 from __future__ import annotations
 
-import json
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -12,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hqp.core.errors import OutputError
+from hqp.core.files import discard, write_atomically, write_json
 
 if TYPE_CHECKING:
     from hqp.sim.run import RunResult
@@ -46,12 +54,20 @@ def _reason(error: OSError) -> str:
 
 
 def write_outputs(result: RunResult, out: Path, figures: bool = True) -> list[str]:
-    """summary.json, log.npz and the paper's figures in ``out``; the names written."""
+    """log.npz, the paper's figures and summary.json in ``out``, in that order (the module's
+    docstring), each whole or absent; the names written. ``WriteError`` names a file that
+    could not be written (the files before it are written, those after it are not)."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
-    np.savez_compressed(out / "log.npz", allow_pickle=False, **result.log)
+    discard(out / "summary.json")  # (an earlier run's: it would not match the new log)
+    write_atomically(out / "log.npz", lambda tmp: _save_log(tmp, result.log))
+    written = ["log.npz"]
     if figures:
         from hqp.viz.plots import paper_figures
 
-        return ["summary.json", "log.npz", *paper_figures(result, out)]
-    return ["summary.json", "log.npz"]
+        written += paper_figures(result, out)
+    write_json(out / "summary.json", result.summary)
+    return ["summary.json", *written]
+
+
+def _save_log(path: Path, log: dict[str, np.ndarray]) -> None:
+    np.savez_compressed(path, allow_pickle=False, **log)

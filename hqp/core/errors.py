@@ -5,6 +5,7 @@
     ├── TaskError (ValueError)         a task built or computed from bad inputs
     ├── SolverError (ValueError)       a solver built with bad arguments (sizes, limits, options)
     ├── OutputError (ValueError)       an output folder a command cannot write into
+    ├── WriteError (OSError)           an output file that could not be written (a full disk)
     ├── ControllerError (RuntimeError) the controller refuses to compute a torque this tick
     │   └── StateError                 a measurement it cannot use (wrong shape, not finite)
     │       └── MeasurementError       a measurement out of the joints' ranges
@@ -18,6 +19,8 @@ loading a scenario turns it into a ``ConfigError``.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 
 class HqpError(Exception):
@@ -52,6 +55,26 @@ class SolverError(HqpError, ValueError):
 
 class OutputError(HqpError, ValueError):
     """An output folder (``--out``) that cannot be created or written into."""
+
+
+class WriteError(HqpError, OSError):
+    """An output file that could not be written (``hqp.core.files``): a full disk, a folder
+    that refuses it. Nothing of it is left (its temporary file is removed); the commands exit 1
+    (the run itself happened: this is not bad input).
+
+    Attributes:
+        path: the file that was being written.
+        reason: what went wrong (the system's words, e.g. "No space left on device").
+    """
+
+    def __init__(self, path: str | Path, error: OSError) -> None:
+        self.path = Path(path)
+        self.reason = error.strerror or str(error)
+        super().__init__(error.errno, self.reason)
+
+    def __str__(self) -> str:
+        folder = self.path.parent.as_posix() or "."
+        return f"cannot write {self.path.name} in {folder}/: {self.reason}"
 
 
 class RenderError(HqpError):

@@ -19,6 +19,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
 
+from hqp.core.files import write_atomically
+
 #: the scenario whose figures are the paper's (Figs. 5-7): configs/paper.yaml's name
 PAPER_SCENARIO = "paper"
 #: how a figure names a solver of ``hqp.solvers.registry.SOLVERS``
@@ -56,8 +58,11 @@ def _title(runs, what: str, figure: int | None = None) -> str:
 
 
 def _save(fig, path: Path) -> None:
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    """``fig`` as the PNG ``path``, whole or absent (``hqp.core.files``), and closed."""
+    try:
+        write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=DPI))
+    finally:
+        plt.close(fig)
 
 
 def paper_figures(result, out: Path, others=()) -> list[str]:

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from hqp.core.errors import RenderError
+from hqp.core.files import write_atomically
 from hqp.sim.mujoco_plant import MujocoPlant
 from hqp.viz.encoder import Encoder, first_line, require_video, side_by_side
 from hqp.viz.markers import Markers
@@ -224,7 +225,7 @@ class Recorder:
         folder = self.options.stills_dir or Path(".")
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"still_{t:g}s.png"
-        Image.fromarray(frame).save(path, optimize=True)
+        write_atomically(path, lambda tmp: Image.fromarray(frame).save(tmp, optimize=True))
         self.stills.append(path)
 
     def close(self) -> None:

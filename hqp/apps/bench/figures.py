@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hqp.apps.bench.settings import QP_TOLERANCE, TIMED_SOLVERS
+from hqp.core.files import write_atomically
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -48,10 +49,11 @@ def _save(fig: Figure, path: Path) -> Path:
     """Lay out ``fig``, write it to ``path`` and close it."""
     import matplotlib.pyplot as plt
 
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    try:
+        fig.tight_layout()
+        return write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=120))
+    finally:
+        plt.close(fig)
 
 
 def _tick_histogram(ax: Axes, record: dict) -> None:

@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import platform
@@ -20,6 +19,7 @@ import pinocchio as pin
 from hqp.apps.bench.engines import engine_lines
 from hqp.apps.bench.figures import plot
 from hqp.apps.bench.settings import PACKAGES, TIMED_SOLVERS
+from hqp.core.files import write_atomically, write_json
 from hqp.sim.run import cpu_model, machine_description
 
 if TYPE_CHECKING:
@@ -94,26 +94,34 @@ def _json_safe(value: Any) -> Any:
 
 
 def write_rows(rows: list[dict], path: Path) -> Path:
-    """``rows`` (dicts of the same keys) as a CSV table at ``path``, its folder made; the path."""
+    """``rows`` (dicts of the same keys) as a CSV table at ``path``, its folder made, whole or
+    absent (``hqp.core.files``); the path."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
+
+    def table(tmp: Path) -> None:
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+
+    return write_atomically(path, table)
 
 
 def write_outputs(record: dict, out: Path, plots: bool = True) -> list[Path]:
-    """bench.json, bench.csv and the plots in ``out``; returns the files written."""
+    """bench.json, bench.csv and the plots in ``out``, each whole or absent; the files
+    written."""
     out.mkdir(parents=True, exist_ok=True)
-    files = [out / "bench.json", out / "bench.csv"]
-    files[0].write_text(json.dumps(_json_safe(record), indent=2) + "\n")
-    with files[1].open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(_CSV_COLUMNS)
-        writer.writerows(_tick_rows(record))
-        writer.writerows(_qp_rows(record))
-        writer.writerows(_scaling_rows(record))
+    files = [write_json(out / "bench.json", _json_safe(record))]
+
+    def table(tmp: Path) -> None:
+        with tmp.open("w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(_CSV_COLUMNS)
+            writer.writerows(_tick_rows(record))
+            writer.writerows(_qp_rows(record))
+            writer.writerows(_scaling_rows(record))
+
+    files.append(write_atomically(out / "bench.csv", table))
     if plots:
         files += plot(record, out)
     return files

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING
+
+from hqp.core.files import write_atomically, write_json
 
 if TYPE_CHECKING:
     from hqp.apps.margins.measure import MarginResult
@@ -62,17 +63,19 @@ def format_margins(record: dict) -> str:
 
 
 def write_margins(result: MarginResult, out: Path, plot: bool = True) -> list[Path]:
-    """``margins.json`` and (``plot``) ``margins.png`` in ``out``; the paths written."""
+    """``margins.json`` and (``plot``) ``margins.png`` in ``out``, each whole or absent; the
+    paths written."""
     out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "margins.json"]
-    paths[0].write_text(json.dumps(result.record, indent=2) + "\n")
+    paths = [write_json(out / "margins.json", result.record)]
     if plot:
         import matplotlib.pyplot as plt
 
         fig = margins_figure(result.record)
         paths.append(out / "margins.png")
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        try:
+            write_atomically(paths[-1], lambda tmp: fig.savefig(tmp, dpi=120))
+        finally:
+            plt.close(fig)
     return paths
 
 

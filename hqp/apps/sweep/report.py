@@ -9,13 +9,14 @@ it stopped.
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from hqp.core.files import discard, write_atomically, write_json
 
 if TYPE_CHECKING:  # (the runner imports this module)
     from hqp.apps.sweep.runner import SweepResult
@@ -158,29 +159,38 @@ def format_sweep_summary(summary: dict) -> str:
 
 
 def write_sweep(result: SweepResult, out: Path, plot: bool = True) -> list[Path]:
-    """sweep.csv, sweep_summary.json and (``plot``) sweep.png in ``out``; the paths written."""
+    """sweep.csv, (``plot``) sweep.png and sweep_summary.json in ``out``, in that order, each
+    whole or absent (the summary last, an earlier one removed first: ``hqp.apps.outdir``); the
+    paths written (the table, the summary, the plot)."""
     out.mkdir(parents=True, exist_ok=True)
     columns = ["run", "stable", "stop_reason", *METRICS.values(), "error", *result.parameters]
     paths = [out / "sweep.csv", out / "sweep_summary.json"]
-    with paths[0].open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
-        writer.writeheader()
-        for row in result.rows:
-            writer.writerow({k: "" if row.get(k) is None else row.get(k) for k in columns})
-    paths[1].write_text(json.dumps(result.summary, indent=2) + "\n")
+    discard(paths[1])
+
+    def table(path: Path) -> None:
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+            writer.writeheader()
+            for row in result.rows:
+                writer.writerow({k: "" if row.get(k) is None else row.get(k) for k in columns})
+
+    write_atomically(paths[0], table)
     if plot and result.rows:  # (nothing to plot when no run finished)
         paths.append(out / "sweep.png")
         plot_sweep(result, paths[-1])
+    write_json(paths[1], result.summary)
     return paths
 
 
 def plot_sweep(result: SweepResult, path: Path) -> None:
-    """``sweep_figure`` of the sweep, saved as ``path``."""
+    """``sweep_figure`` of the sweep, saved as ``path`` (whole or absent)."""
     import matplotlib.pyplot as plt
 
     fig = sweep_figure(result)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=120))
+    finally:
+        plt.close(fig)
 
 
 def sweep_figure(result: SweepResult):

@@ -200,7 +200,8 @@ class Backend:
         if self._pool is None:
             # spawn: a fresh interpreter per worker, no state (threads, MuJoCo, locks) forked
             context = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context,
+                                             initializer=_worker_setup)  # fmt: skip
         interrupted = _run_processes(self._pool, variants, duration, solver, collect)
         if interrupted:
             self._pool = None  # (shut down, its queued runs cancelled)
@@ -281,12 +282,45 @@ def _run_processes(
         for future in as_completed(futures):
             take(future)
     except KeyboardInterrupt:
+        stop = _worker_stopper(pool)  # (before the shutdown, which forgets the processes)
         pool.shutdown(wait=False, cancel_futures=True)
         for future in futures:  # keep the runs that finished meanwhile
             if future not in seen and future.done() and not future.cancelled():
                 take(future)
+        stop()
         return True
     return False
+
+
+def _worker_setup() -> None:
+    """Each local worker's start: tqdm's lock a thread lock, not the interprocess one it makes
+    by default (a named semaphore that a worker ended by ``_worker_stopper`` would leave to the
+    resource tracker, which warns of it as leaked); a worker draws no progress bar."""
+    import threading
+
+    tqdm.set_lock(threading.RLock())
+
+
+def _worker_stopper(pool: ProcessPoolExecutor) -> Callable[[], None]:
+    """What ends the worker processes of an interrupted sweep, whose runs under way are not
+    kept: a SIGTERM (unlike Ctrl-C in a terminal) reaches this process only, and its workers
+    would go on with the runs queued to them, keeping the command from exiting until done."""
+    terminate = getattr(pool, "terminate_workers", None)  # (Python 3.14)
+    if terminate is not None:
+        return terminate
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # (before 3.14)
+    manager = getattr(pool, "_executor_manager_thread", None)
+
+    def stop() -> None:
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        for process in processes:
+            process.join(timeout=5.0)
+        if manager is not None:  # (it sees the pool broken and releases its queues)
+            manager.join(timeout=5.0)
+
+    return stop
 
 
 def _run_dask(
