@@ -149,4 +149,6 @@ def test_cli_run_writes_the_outputs(tmp_path):
         assert log[key].shape[0] == 300
     for name in ("rcm_distance.png", "tooltip.png", "joints.png"):
         assert (out / name).stat().st_size > 10_000
-    assert "rcm_distance_max_m" in run.stdout
+    d_max = f"{1e3 * summary['rcm_distance_max_m']:.3g} mm"  # (the table's row, in mm)
+    assert any(line.split() == ["RCM", "distance", "D", "max", *d_max.split()]
+               for line in run.stdout.splitlines()), run.stdout  # fmt: skip

@@ -97,6 +97,9 @@ def _add_run(sub) -> None:
     run.add_argument("--duration", type=float, metavar="S", help="override simulation.duration [s]")
     run.add_argument("--no-figures", action="store_true", help="write summary and log only")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--json", action="store_true", help="print what summary.json holds, not the table"
+    )
     add_backend(run, "override controller.backend (where the tick runs)")
     add_video(run, "video.mp4 in the output folder")
     run.set_defaults(func=run_command)
@@ -108,6 +111,9 @@ def _add_compare(sub) -> None:
     comp.add_argument("--out", metavar="DIR", help="output folder (default: runs/<name>_compare)")
     comp.add_argument("--duration", type=float, metavar="S", help="override simulation.duration")
     comp.add_argument("--quiet", action="store_true", help="no progress bar")
+    comp.add_argument(
+        "--json", action="store_true", help="print what compare.json holds, not the table"
+    )
     add_backend(comp, "override controller.backend (where the tick runs)")
     add_video(comp, "compare.mp4 in the output folder: both solvers side by side")
     comp.set_defaults(func=compare_command)

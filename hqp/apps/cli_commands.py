@@ -44,8 +44,9 @@ def run_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hqp.apps.outdir import write_outputs
+    from hqp.apps.tables import run_table
     from hqp.config.scenario import load_scenario
-    from hqp.sim.run import format_summary, simulate
+    from hqp.sim.run import simulate
 
     scenario = _checked(_with_backend(load_scenario(args.config), args), args)
     out = _out(args, Path("runs") / scenario.name, "summary.json")
@@ -54,11 +55,24 @@ def run_command(args: argparse.Namespace) -> int:
     if recorder is not None:
         result.summary.update(recorder.numbers())
     written = write_outputs(result, out, figures=not args.no_figures)
-    print(format_summary(result.summary))
-    print(f"wrote {out}/" + ", ".join(written))
+    notes = _show(args, run_table, result.summary)
+    print(f"wrote {out}/" + ", ".join(written), file=notes)
     if recorder is not None:
-        print(recorder.report(result.summary))
+        print(recorder.report(result.summary), file=notes)
     return run_status("run", result)
+
+
+def _show(args: argparse.Namespace, table, data: dict):
+    """Print ``data`` (a summary, a comparison) as ``table`` gives it, or with ``--json`` as
+    the JSON its file holds; where the command's other lines go (stderr with ``--json``, so
+    that stdout is the JSON alone)."""
+    if getattr(args, "json", False):
+        from hqp.core.files import json_text
+
+        sys.stdout.write(json_text(data))
+        return sys.stderr
+    print(table(data))
+    return sys.stdout
 
 
 def run_status(command: str, result) -> int:
@@ -189,8 +203,9 @@ def _perturbations(args: argparse.Namespace, scenario):
 def compare_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from hqp.apps.compare import SOLVER_PAIR, compare, format_compare, write_compare
+    from hqp.apps.compare import SOLVER_PAIR, compare, write_compare
     from hqp.apps.outdir import prepare_out
+    from hqp.apps.tables import compare_table
     from hqp.config.scenario import load_scenario
 
     scenario = _checked(_with_backend(load_scenario(args.config), args), args)
@@ -205,16 +220,16 @@ def compare_command(args: argparse.Namespace) -> int:
         }
     report, runs = compare(scenario, progress=not args.quiet, sinks=recorders)
     written = write_compare(report, runs, out)
-    print(format_compare(report))
-    print(f"wrote {out}/" + ", ".join(written))
+    notes = _show(args, compare_table, report)
+    print(f"wrote {out}/" + ", ".join(written), file=notes)
     for name, recorder in recorders.items():
-        print(f"{name}: {recorder.report(runs[name].summary)}")
+        print(f"{name}: {recorder.report(runs[name].summary)}", file=notes)
     if args.video is not None:
         from hqp.viz.render import side_by_side
 
         both = Path(args.video) if args.video else out / "compare.mp4"
         frames = side_by_side([out / name / "video.mp4" for name in recorders], both, args.fps)
-        print(f"video: {both}: {' | '.join(recorders)} side by side, {frames} frames")
+        print(f"video: {both}: {' | '.join(recorders)} side by side, {frames} frames", file=notes)
     unstable = [name for name, run in runs.items() if not run.stable]
     for name in unstable:
         print(f"hqp compare: {name}: {runs[name].stop_reason}", file=sys.stderr)
@@ -222,8 +237,9 @@ def compare_command(args: argparse.Namespace) -> int:
 
 
 def view_command(args: argparse.Namespace) -> int:
+    from hqp.apps.tables import run_table
     from hqp.config.scenario import load_scenario
-    from hqp.sim.run import format_summary, simulate
+    from hqp.sim.run import simulate
     from hqp.viz.render import LiveView, display_problem
 
     problem = display_problem()
@@ -235,7 +251,7 @@ def view_command(args: argparse.Namespace) -> int:
     view = LiveView(args.camera)
     try:
         result = simulate(scenario, solver=args.solver, sink=view)
-        print(format_summary(result.summary))
+        print(run_table(result.summary))
         print(f"hqp view: {result.stop_reason}; close the window to exit")
         view.wait()
     finally:

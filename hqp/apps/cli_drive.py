@@ -46,10 +46,10 @@ def drive_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hqp.apps.outdir import write_outputs
+    from hqp.apps.tables import run_table
     from hqp.arms.drive import DriveOptions, arm_scenario, drive
     from hqp.arms.preflight import franka_module
     from hqp.config.scenario import load_scenario
-    from hqp.sim.run import format_summary
 
     franka_module()  # (refused in one line where pylibfranka is not installed)
     scenario = _checked(arm_scenario(load_scenario(args.config)), args)
@@ -61,6 +61,6 @@ def drive_command(args: argparse.Namespace) -> int:
                                                 speed=math.radians(args.speed_deg_s)))  # fmt: skip
     result = drive(scenario, args.host, options, progress=not args.quiet)
     written = write_outputs(result, out, figures=not args.no_figures)
-    print(format_summary(result.summary))
+    print(run_table(result.summary))
     print(f"wrote {out}/" + ", ".join(written))
     return run_status("drive", result)

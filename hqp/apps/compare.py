@@ -75,20 +75,3 @@ def write_compare(report: dict, runs: dict[str, RunResult], out: Path) -> list[s
     figures = paper_figures(first, out, others=[second])
     write_json(out / "compare.json", report)
     return ["compare.json", *figures]
-
-
-def format_compare(report: dict) -> str:
-    keys = ["rcm_distance_max_m", "tooltip_error_max_m", "torque_saturation_fraction",
-            "solver_failures", "stable", "wall_time_s"]  # fmt: skip
-    a, b = SOLVER_PAIR
-    rows = [("", a, b)] + [(k, _fmt(report[a][k]), _fmt(report[b][k])) for k in keys]
-    rows += [(k, _fmt(report[k]), "") for k in (
-        "tau_max_abs_diff_nm", "q_max_abs_diff_rad", "rcm_distance_max_abs_diff_m",
-        "tooltip_max_abs_diff_m")]  # fmt: skip
-    w0 = max(len(r[0]) for r in rows)
-    w1 = max(len(r[1]) for r in rows)
-    return "\n".join(f"{r[0]:<{w0}}  {r[1]:<{w1}}  {r[2]}" for r in rows)
-
-
-def _fmt(value) -> str:
-    return f"{value:.6g}" if isinstance(value, float) else str(value)

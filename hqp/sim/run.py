@@ -31,7 +31,6 @@ from hqp.sim.runlog import RunLog, segment_distance
 from hqp.sim.summary import (
     cpu_model,
     fixture_penetration,
-    format_summary,
     joint_limit_numbers,
     link_numbers,
     machine_description,
@@ -53,7 +52,6 @@ __all__ = [
     "cpu_model",
     "cut_event_notes",
     "duration_problems",
-    "format_summary",
     "machine_description",
     "run_plant",
     "segment_distance",

@@ -180,16 +180,3 @@ def link_numbers(sim: SimulationConfig, link: Fieldbus, done: int) -> dict:
         "packet_loss": config.packet_loss,
         "packets_lost": link.packets_lost(done),
     }
-
-
-def format_summary(summary: dict) -> str:
-    """The summary as an aligned two-column table."""
-    rows = []
-    for key, value in summary.items():
-        if isinstance(value, float):
-            text = f"{value:.6g}"
-        else:
-            text = str(value)
-        rows.append((key, text))
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
