@@ -93,7 +93,13 @@ def sweep_command(args: argparse.Namespace) -> int:
     import multiprocessing
     from pathlib import Path
 
-    from hqp.apps.sweep import check_arguments, format_sweep_summary, run_sweep, write_sweep
+    from hqp.apps.sweep import (
+        check_arguments,
+        check_room,
+        format_sweep_summary,
+        run_sweep,
+        write_sweep,
+    )
     from hqp.config.scenario import load_scenario
 
     scenario = _with_backend(load_scenario(args.config), args)
@@ -102,6 +108,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     local = min(args.workers or multiprocessing.cpu_count(), max(args.runs, 1))
     scenario = _checked(scenario, args, copies=1 if args.dask else local)
     out = _out(args, Path("runs") / f"{scenario.name}_sweep", "sweep.csv")
+    check_room(args.runs, out)
     result = run_sweep(
         scenario,
         args.runs,

@@ -57,6 +57,7 @@ from hqp.tasks import TASK_TYPES
 from hqp.tasks.references import REFERENCE_TYPES
 
 __all__ = [
+    "MAX_CONFIG_BYTES",
     "BasePlacement",
     "CollisionEvent",
     "CompensationConfig",
@@ -225,14 +226,37 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep)
 
 
+#: the largest scenario file read [bytes], 1 MiB: the shipped ones are 3-7 KB, and the longest
+#: stack with every option written out stays far below; a larger file is not a scenario (a log,
+#: a binary given by mistake) and would only take long to parse. Refused before it is read.
+MAX_CONFIG_BYTES = 2**20
+
+
+def _read_config(path: Path, source: str) -> str:
+    """The text of the scenario file ``path``: at most ``MAX_CONFIG_BYTES`` read (also from a
+    file that does not tell its size, a pipe, a device), UTF-8; ``ConfigError`` otherwise."""
+    limit = f"more than the {MAX_CONFIG_BYTES // 2**20} MiB a scenario file may be (the shipped "
+    limit += "ones are a few KB); not read"
+    try:
+        size = path.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(source, [("", f"the file is {size / 2**20:,.1f} MiB, {limit}")])
+        with path.open("rb") as f:
+            data = f.read(MAX_CONFIG_BYTES + 1)
+    except OSError as error:
+        raise ConfigError(source, [("", f"cannot read the file: {error.strerror}")]) from None
+    if len(data) > MAX_CONFIG_BYTES:  # (a pipe, a device: no size until read)
+        raise ConfigError(source, [("", f"the file holds {limit.replace('; not read', '')}")])
+    return data.decode("utf-8")
+
+
 def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario file; raises ``ConfigError`` naming every problem."""
+    """Load and validate a scenario file (at most ``MAX_CONFIG_BYTES``); raises ``ConfigError``
+    naming every problem."""
     path = Path(path)
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise ConfigError(source, [("", f"cannot read the file: {error.strerror}")]) from None
+        text = _read_config(path, source)
     except UnicodeDecodeError as error:
         message = (
             f"not a YAML text file: byte 0x{error.object[error.start]:02x} at offset "

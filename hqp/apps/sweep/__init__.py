@@ -27,15 +27,16 @@ Outputs: ``sweep.csv`` (one row per run: its parameters and its summary's number
 ``sweep_summary.json`` and ``sweep.png`` (D max, tool-tip error and stability over the runs).
 
 Modules: ``hqp.apps.sweep.perturbations`` (the ranges), ``hqp.apps.sweep.variants`` (the
-draws), ``hqp.apps.sweep.runner`` (the runs and their back ends, ``Backend``, on which
-``hqp.apps.margins`` runs its bisections' rounds too), ``hqp.apps.sweep.report`` (the table, the
-summary and the plot). Set
+draws), ``hqp.apps.sweep.limits`` (the runs and workers a machine takes), ``hqp.apps.sweep.runner``
+(the runs and their back ends, ``Backend``, on which ``hqp.apps.margins`` runs its bisections'
+rounds too), ``hqp.apps.sweep.report`` (the table, the summary and the plot). Set
 ``run_variant`` and ``DASK_CONNECT_TIMEOUT`` on this package, not on ``hqp.apps.sweep.runner``: the
 runner reads them from here when a sweep runs.
 """
 
 from __future__ import annotations
 
+from hqp.apps.sweep.limits import MAX_RUNS, check_arguments, check_room
 from hqp.apps.sweep.perturbations import REAL_ARM, Perturbations, SweepError, latency_periods
 from hqp.apps.sweep.report import (
     RCM_THRESHOLD,
@@ -49,7 +50,6 @@ from hqp.apps.sweep.runner import (
     DASK_CONNECT_TIMEOUT,
     Backend,
     SweepResult,
-    check_arguments,
     run_sweep,
     run_variant,
 )
@@ -66,6 +66,7 @@ __all__ = [
     "DASK_CONNECT_TIMEOUT",
     "IK_ATTEMPTS",
     "IK_MARGIN",
+    "MAX_RUNS",
     "RCM_THRESHOLD",
     "REAL_ARM",
     "Backend",
@@ -74,6 +75,7 @@ __all__ = [
     "SweepResult",
     "Variant",
     "check_arguments",
+    "check_room",
     "format_sweep_summary",
     "latency_periods",
     "make_variant",

@@ -20,6 +20,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from hqp.apps.sweep.limits import check_arguments
 from hqp.apps.sweep.perturbations import Perturbations, SweepError
 from hqp.apps.sweep.report import METRICS, RCM_THRESHOLD, summarize_sweep
 from hqp.apps.sweep.variants import Variant, make_variants
@@ -75,16 +76,6 @@ def _was_interrupted(row: dict) -> bool:
 
 
 # -- the sweep ------------------------------------------------------------------------------
-def check_arguments(runs: int, workers: int | None, seed: int) -> None:
-    """Refuse (``SweepError``) a number of runs or workers below 1, or a negative seed."""
-    if runs < 1:
-        raise SweepError(f"--runs must be at least 1, got {runs}")
-    if workers is not None and workers < 1:
-        raise SweepError(f"--workers must be at least 1, got {workers}")
-    if seed < 0:
-        raise SweepError(f"--seed must be >= 0, got {seed}")
-
-
 def _check_duration(duration: float | None) -> None:
     """Refuse a ``duration`` [s] that is not a finite number > 0 (None: the scenario's)."""
     if duration is not None and not (math.isfinite(duration) and duration > 0.0):
