@@ -139,6 +139,8 @@ def test_an_earlier_runs_summary_goes_before_the_new_log_is_written(tmp_path, ca
     # the earlier log.npz is whole (the new one never took its name), its summary gone: no
     # summary.json that would describe a log it does not belong to
     assert sorted(p.name for p in tmp_path.iterdir()) == ["log.npz"]
+    with np.load(tmp_path / "log.npz") as log:
+        assert log["t"].shape == (200,)
 
 
 def test_compare_and_sweep_say_which_file_failed(tmp_path, capsys, full_disk):

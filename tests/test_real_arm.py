@@ -6,6 +6,7 @@ stacks keep D max within 0.5 mm and the tip within 2 mm under the condition they
 
 from __future__ import annotations
 
+import json
 import math
 
 import mujoco
@@ -425,7 +426,9 @@ def test_check_lists_and_run_uses_the_real_arm_settings(tmp_path, capsys):
     assert cli_main([*run, "--no-figures"]) == 0
     log = np.load(tmp_path / "run" / "log.npz")
     assert not np.array_equal(log["tau_applied"], log["tau_c"])
-    assert "packets_lost" in capsys.readouterr().out
+    lost = json.loads((tmp_path / "run" / "summary.json").read_text())["packets_lost"]
+    row = ["packet", "loss", "5", "%", f"({lost}", "packets", "lost)"]  # (the table's row)
+    assert row in [line.split() for line in capsys.readouterr().out.splitlines()]
 
 
 # -- the improved stacks under the real-arm condition ---------------------------------------

@@ -4,9 +4,9 @@ run's output (which the command then overwrites, and says so); and what a run wr
 
 Every file is whole or absent (``hqp.core.files``: written under a temporary name, renamed into
 place). A run writes ``log.npz`` first, its figures next and ``summary.json`` last, having
-removed an earlier run's ``summary.json`` before it starts: a folder that holds a
-``summary.json`` holds that run's whole ``log.npz`` (and figures) beside it, whatever stopped
-the writing (a full disk, an interrupt). ``hqp compare`` (``compare.json``) and ``hqp sweep``
+removed an earlier run's ``summary.json`` before writing anything: a folder that holds a
+``summary.json`` holds that run's whole ``log.npz`` beside it, whatever stopped the writing (a
+full disk, an interrupt). ``hqp compare`` (``compare.json``) and ``hqp sweep``
 (``sweep_summary.json``) follow the same rule: the summary is the last file written.
 """
 
