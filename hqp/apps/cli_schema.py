@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hqp.core.errors import OutputError
+from hqp.core.errors import OutputError, WriteError
+from hqp.core.files import write_text
 
 __all__ = ["add_schema", "schema_command"]
 
@@ -31,10 +32,11 @@ def schema_command(args: argparse.Namespace) -> int:
         print(text, end="")
         return 0
     out = Path(args.out)
+    if not out.parent.is_dir():
+        raise OutputError(f"--out {out}: no folder {out.parent} to write it in")
     try:
-        out.write_text(text, encoding="utf-8")
-    except OSError as error:
-        reason = error.strerror or str(error)
-        raise OutputError(f"--out {out}: cannot write the file: {reason}") from None
+        write_text(out, text)  # (whole or not at all)
+    except WriteError as error:
+        raise OutputError(f"--out {out}: cannot write the file: {error.reason}") from None
     print(f"wrote {out}")
     return 0

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from hqp.apps.outdir import write_outputs
 from hqp.config.scenario import Scenario
+from hqp.core.files import discard, write_json
 from hqp.sim.run import FrameSink, RunResult, simulate
 from hqp.solvers.registry import SOLVERS
 
@@ -62,30 +62,16 @@ def compare(
 
 
 def write_compare(report: dict, runs: dict[str, RunResult], out: Path) -> list[str]:
-    """compare.json, each solver's outputs in a subfolder, and the overlaid paper figures; the
-    names written in ``out`` itself."""
+    """Each solver's outputs in a subfolder, the overlaid paper figures and compare.json, in
+    that order, each whole or absent (``hqp.apps.outdir``: compare.json is the last, an earlier
+    one removed first); the names written in ``out`` itself."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "compare.json").write_text(json.dumps(report, indent=2) + "\n")
+    discard(out / "compare.json")
     for name, result in runs.items():
         write_outputs(result, out / name, figures=False)
     from hqp.viz.plots import paper_figures
 
     first, second = (runs[name] for name in SOLVER_PAIR)
-    return ["compare.json", *paper_figures(first, out, others=[second])]
-
-
-def format_compare(report: dict) -> str:
-    keys = ["rcm_distance_max_m", "tooltip_error_max_m", "torque_saturation_fraction",
-            "solver_failures", "stable", "wall_time_s"]  # fmt: skip
-    a, b = SOLVER_PAIR
-    rows = [("", a, b)] + [(k, _fmt(report[a][k]), _fmt(report[b][k])) for k in keys]
-    rows += [(k, _fmt(report[k]), "") for k in (
-        "tau_max_abs_diff_nm", "q_max_abs_diff_rad", "rcm_distance_max_abs_diff_m",
-        "tooltip_max_abs_diff_m")]  # fmt: skip
-    w0 = max(len(r[0]) for r in rows)
-    w1 = max(len(r[1]) for r in rows)
-    return "\n".join(f"{r[0]:<{w0}}  {r[1]:<{w1}}  {r[2]}" for r in rows)
-
-
-def _fmt(value) -> str:
-    return f"{value:.6g}" if isinstance(value, float) else str(value)
+    figures = paper_figures(first, out, others=[second])
+    write_json(out / "compare.json", report)
+    return ["compare.json", *figures]
