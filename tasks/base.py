@@ -117,6 +117,9 @@ class Task(ABC):
     #: why a stack with this task runs in Python, for a task type with no C++ twin
     #: (``compiled_twin`` returns None); every registered type has a twin or this notice
     python_only: ClassVar[str | None] = None
+    #: each row of the task whose part outside the levels above (in the M⁻¹ metric) is below
+    #: this fraction is dropped before the solvers see it (``hqp.runtime.fixed_rows``); 0: none
+    min_independence: float = 0.0
     #: operational frames whose placement and Jacobian the task reads
     frames: tuple[str, ...] = ()
     K: Gain

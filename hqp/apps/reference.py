@@ -10,18 +10,18 @@ the same.
 from __future__ import annotations
 
 import inspect
-import io
 import os
 import re
 import sys
 import types
 import typing
-from contextlib import redirect_stdout
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
+
+from hqp.core.files import write_text
 
 #: the pages, relative to the repository's docs/ folder
 PAGES = {"reference/cli.md": "cli", "reference/yaml.md": "yaml"}
@@ -223,13 +223,12 @@ def write_pages(docs: Path) -> list[Path]:
     for page, kind in PAGES.items():
         path = docs / page
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(generate(kind))
+        write_text(path, generate(kind))
         written.append(path)
     return written
 
 
 if __name__ == "__main__":  # python -m hqp.apps.reference [DOCS_DIR]
     target = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("docs")
-    with redirect_stdout(io.StringIO()):
-        paths = write_pages(target)
+    paths = write_pages(target)
     print("wrote " + ", ".join(str(p) for p in paths))

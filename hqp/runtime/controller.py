@@ -114,7 +114,7 @@ class Controller:
         self.state = state
         self.tasks = list(tasks)
         #: some task drops the rows the levels above fix (``hqp.runtime.fixed_rows``)
-        self._drops_fixed_rows = any(getattr(t, "min_independence", 0.0) for t in self.tasks)
+        self._drops_fixed_rows = any(t.min_independence for t in self.tasks)
         self.solver = solver
         self.limits = limits
         self.gravity = gravity

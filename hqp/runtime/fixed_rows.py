@@ -48,7 +48,7 @@ def drop_fixed_rows(
     ``min_independence`` (module docstring), and the augmented Jacobians of the result
     (``rebuild``: the rows anew, where one was dropped)."""
     for i, task in enumerate(tasks):
-        tol = getattr(task, "min_independence", 0.0)
+        tol = task.min_independence
         if i == 0 or not tol:
             continue
         term = terms[i]
