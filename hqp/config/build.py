@@ -60,7 +60,14 @@ def solver_options(name: str, cc: ControllerConfig) -> SolverOptions:
             task_weight=qp.task_weight if qp.objective == "task" else None,
             qp_engine=qp.engine,
         )
-    return ProjectorOptions(rank_tol=cc.rank_tolerance)
+    saturation = cc.joint_limits is not None and cc.joint_limits.projector == "saturation"
+    return ProjectorOptions(rank_tol=cc.rank_tolerance, saturation=saturation)
+
+
+def keeps_joint_limits(name: str, options: SolverOptions) -> bool:
+    """Whether solver ``name`` with ``options`` keeps ``controller.joint_limits`` itself (the
+    tasks that only stand in for them are then left out of its stack)."""
+    return bool(solver_class(name).keeps_joint_limits or getattr(options, "saturation", False))
 
 
 def solver_from_config(name: str, dims: list[int], cc: ControllerConfig) -> Solver:
@@ -138,10 +145,11 @@ def build_controller(
     state = RobotState(model, frames, tool_length=robot.tool_length, trocar=trocar)
     state.update(*initial_state(scenario))
     name = solver or cc.solver
-    hard_limits = cc.joint_limits is not None and solver_class(name).holds_inequalities
+    options = solver_options(name, cc)
+    hard_limits = cc.joint_limits is not None and keeps_joint_limits(name, options)
     tasks = build_tasks(scenario, state, hard_limits)
     limits = torque_limits(scenario.robot, robot)
-    solver_obj = solver_from_config(name, [t.dim for t in tasks], cc)
+    solver_obj = build_solver(name, [t.dim for t in tasks], options)
     external = None
     if cc.external_torque is not None:
         external = ExternalTorqueCompensation(

@@ -57,14 +57,18 @@ class ExternalTorqueConfig(Strict):
 
 
 class JointLimitsConfig(Strict):
-    """The joints' position and velocity limits kept by the cascade as bounds on each step's
-    acceleration (``hqp.solvers.joint_limits``); the projector needs a ``joint_limit_avoidance``
-    task in the stack instead."""
+    """The joints' position and velocity limits as bounds on each step's acceleration
+    (``hqp.solvers.joint_limits``): the cascade keeps them in every level; the projector by
+    saturation, or leaves them to a ``joint_limit_avoidance`` task in the stack (``projector``)."""
 
     position_margin_deg: NonNegative = 2.0  # [deg] inside each end of the range
     velocity_margin: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.1  # keep |q̇| ≤ (1 − m) v_max
     # [deg/s²] the deceleration a joint is assumed to have when it must stop before its limit
     deceleration_deg_s2: Positive = 500.0
+    # how the projector keeps them: ``task``, not itself (a joint_limit_avoidance task in the
+    # stack may stand in); ``saturation``, a joint that would leave its bounds is held at them
+    # as a level above all (saturation in the null space, hqp.solvers.projector)
+    projector: Literal["task", "saturation"] = "task"
 
 
 class QPConfig(Strict):

@@ -87,8 +87,8 @@ class Dynamics:
             (eq. 2, each part only when compensated), the known joint friction b q̇, and the
             external-torque compensation τ_comp (``hqp.runtime.disturbance``).
         acceleration_bounds: the joint-acceleration box every level keeps, or None. Only a
-            solver with ``holds_inequalities`` reads it (the projector cannot: it gets a
-            joint-limit avoidance task in the stack instead).
+            solver that ``keeps_joint_limits`` reads it (the cascade; the projector where it
+            saturates joints, else it gets a joint-limit avoidance task in the stack instead).
     """
 
     M: np.ndarray
@@ -299,8 +299,10 @@ class Solver(Protocol):
 
     Attributes:
         rank_tol: ``row_basis``'s relative threshold for the solver's augmented Jacobians.
-        holds_inequalities: the solver keeps ``Dynamics.acceleration_bounds`` and a term's
-            ``bound`` as inequality rows (else it runs each term as an equality).
+        holds_inequalities: the solver keeps a term's ``bound`` as inequality rows (else it
+            runs each term as an equality).
+        keeps_joint_limits: the solver reads ``Dynamics.acceleration_bounds`` and keeps them
+            (the cascade, as bounds of every level; the projector, by saturation, where asked).
         equality_rows_only: an inequality level (a term with a ``bound``) adds no rows to the
             augmented Jacobians of the levels below (its rows bind them as inequalities);
             False: every level's J does (``augmented_jacobians``).
@@ -310,6 +312,7 @@ class Solver(Protocol):
     short_name: str
     rank_tol: float
     holds_inequalities: bool
+    keeps_joint_limits: bool
     equality_rows_only: bool
 
     def solve(

@@ -88,6 +88,8 @@ def unsupported(controller: Controller) -> str | None:
     solver = controller.solver
     if type(solver) not in (ProjectorSolver, CascadeQPSolver):
         return f"the {solver.name} solver has no compiled version yet"
+    if isinstance(solver, ProjectorSolver) and solver.keeps_joint_limits:
+        return "the projector's saturation of the joint limits has no compiled version yet"
     for task in controller.tasks:
         if not type(task).has_compiled_twin() or task.compiled_twin() is None:
             why = type(task).python_only or "has no compiled version yet"

@@ -94,8 +94,9 @@ class Controller:
         friction: (n,) viscous joint friction [N m s/rad] the controller knows and compensates
             (ĥ += b q̇), or None.
         joint_limits: the ranges the hierarchy keeps (``hqp.solvers.joint_limits``), or None. A
-            solver that ``holds_inequalities`` (the cascade) keeps them as bounds on the
-            acceleration of every level; the projector cannot, and they are not computed for it.
+            solver that ``keeps_joint_limits`` keeps them as bounds on the acceleration (the
+            cascade in every level, the projector by saturation); for another they are not
+            computed.
     """
 
     def __init__(
@@ -252,7 +253,7 @@ class Controller:
             )  # fmt: skip
         if self.external is not None:
             h = h + self._external_compensation(rows, h, tau_ext, tau_applied)
-        bounds = self._acceleration_bounds(h) if self.solver.holds_inequalities else None
+        bounds = self._acceleration_bounds(h) if self.solver.keeps_joint_limits else None
         dynamics = Dynamics(st.M, st.M_chol, st.M_inv, h, bounds)
         solution = self.solver.solve(terms, dynamics, rows, self.limits)
         tau_raw = solution.tau + h

@@ -90,12 +90,13 @@ from hqp.solvers.levels import (
 )
 from hqp.solvers.notes import (
     INVALID_DYNAMICS_NOTE,
+    SATURATION_TOL,
     invalid_note,
     missed_bound_note,
     saturation_note,
 )
 
-__all__ = ["PIN_FACTOR", "CascadeOptions", "CascadeQPSolver", "LevelProblem", "level_problem"]
+__all__ = ["PIN_FACTOR", "SATURATION_TOL", "CascadeOptions", "CascadeQPSolver", "LevelProblem", "level_problem"]
 
 #: A bound of level ≥ 2 within PIN_FACTOR × (the largest QP tolerance of the levels above) of
 #: zero is set to zero: the joint is pinned at its limit. The levels above are only accurate to
@@ -103,10 +104,6 @@ __all__ = ["PIN_FACTOR", "CascadeOptions", "CascadeQPSolver", "LevelProblem", "l
 #: tightens the box, or relaxes it by rounding only (τ_{i−1} is clipped into it), so the limits
 #: are still met.
 PIN_FACTOR = 1e3
-#: A level is "saturated" when the limits move δ_i from its unlimited value N_i g_i by more than
-#: this fraction of max(‖N_i g_i‖∞, 1 N m); an inequality level, when its slack is above this
-#: fraction of max(‖b‖∞, 1).
-SATURATION_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -162,6 +159,7 @@ class CascadeQPSolver:
     name = "cascade_qp"
     short_name = "cascade"
     holds_inequalities = True
+    keeps_joint_limits = True  # Dynamics.acceleration_bounds bind every level's QP
     #: an inequality level's rows bind the levels below as inequalities, not as equality rows
     equality_rows_only = True
 

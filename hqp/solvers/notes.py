@@ -1,9 +1,14 @@
-"""The cascade's notes for people (``Solution.message``), one function each: the compiled cascade
+"""The solvers' notes for people (``Solution.message``), one function each: the compiled cascade
 (``hqp.runtime.compiled``) writes its notes with these too."""
 
 from __future__ import annotations
 
 import numpy as np
+
+#: A level is "saturated" when the limits move δ_i from its unlimited value N_i g_i by more than
+#: this fraction of max(‖N_i g_i‖∞, 1 N m); an inequality level, when its slack is above this
+#: fraction of max(‖b‖∞, 1). The cascade's test, and the projector's where it saturates joints.
+SATURATION_TOL = 1e-6
 
 INVALID_DYNAMICS_NOTE = "level 1 not solved: non-finite dynamics (M⁻¹, its factor or ĥ)"
 
