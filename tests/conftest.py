@@ -6,10 +6,12 @@ import os
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import yaml
 
 import hqp
+from hqp.core.contract import AccelerationBounds, Dynamics, TorqueLimits
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -103,3 +105,34 @@ def arm(arm_scenario):
 def random_configuration(robot, rng: np.random.Generator, margin: float = 0.05) -> np.ndarray:
     """Uniform within the joint limits, ``margin`` rad inside them."""
     return rng.uniform(robot.q_lower + margin, robot.q_upper - margin)
+
+
+def random_arm_problem(rng, robot, limits, wide=True):
+    """Random q near the limits, q̇, dynamics of the paper's robot, three random levels."""
+    q = rng.uniform(robot.q_lower + 0.05, robot.q_upper - 0.05)
+    near = rng.random(q.size) < 0.5
+    q[near] = np.where(rng.random(near.sum()) < 0.5, limits.q_lower[near], limits.q_upper[near])
+    q += rng.normal(0.0, 0.02, q.size)
+    qdot = rng.uniform(-0.9, 0.9, q.size) * limits.velocity
+    model = robot.pin_model
+    M = pin.crba(model, model.createData(), np.clip(q, robot.q_lower, robot.q_upper))
+    M = np.triu(M) + np.triu(M, 1).T
+    L = np.linalg.cholesky(M)
+    M_inv = np.linalg.inv(M)
+    M_inv = 0.5 * (M_inv + M_inv.T)
+    lower, upper = limits.acceleration_bounds(q, qdot)
+    drift = M_inv @ rng.normal(0.0, 1.0, q.size)
+    bounds = AccelerationBounds(lower, upper, drift)
+    dyn = Dynamics(M, L, M_inv, rng.normal(0.0, 5.0, q.size), bounds)
+    terms = [
+        StubTerm(rng.normal(size=(m, q.size)), rng.normal(0.0, 30.0, m)) for m in (3, 2, q.size)
+    ]
+    mag = np.full(q.size, 1e4 if wide else 30.0)
+    return q, qdot, terms, dyn, TorqueLimits(-mag, mag)
+
+
+class StubTerm:
+    """A term of the solvers' contract: J and F only."""
+
+    def __init__(self, J, F):
+        self.J, self.F, self.acceleration, self.bound = J, F, None, None

@@ -18,6 +18,7 @@ from conftest import CONFIGS, reported_torque
 
 import hqp
 from hqp.config.build import build_controller, build_robot, initial_state
+from hqp.core.contract import LevelStatus
 from hqp.core.errors import MeasurementError
 from hqp.runtime.compiled import load_core, unsupported
 
@@ -126,6 +127,10 @@ VARIANTS = {
                                "max_torque": 5.0, "damping_ratio": 20.0, "t_start": 2.0,
                                "ramp": 1.0},
     },
+    # the projector's saturation of the joint limits: at random states most ticks saturate joints
+    "projector_saturation": {
+        "controller.joint_limits": {"projector": "saturation", "deceleration_deg_s2": 200.0},
+    },
     # τ_c clipped often
     "binding_torque_limits": {"robot.torque_limits": {"scale": 0.1, "below_gravity_ok": True}},
     "matrix_gains": {
@@ -183,7 +188,7 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
     compiled = build_controller(scenario, robot=robot, backend="compiled")
     assert python.backend == "python" and compiled.backend == "compiled"
     rng = np.random.default_rng(sum(map(ord, name)))
-    worst, clipped = 0.0, 0
+    worst, clipped, saturated = 0.0, 0, 0
     # t increases (a latched posture latches once, at the same state in both)
     for t in np.sort(rng.uniform(0.0, 6.0, states)):
         q = rng.uniform(robot.q_lower, robot.q_upper)
@@ -210,10 +215,15 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
         worst = max(worst, *(_relative(x, y) for x, y in pairs))
         assert dropped(a.solution) == dropped(b.solution)
         assert a.clipped == b.clipped
+        assert a.solution.statuses == b.solution.statuses
+        assert a.solution.message == b.solution.message
         clipped += a.clipped
+        saturated += LevelStatus.SATURATED in a.solution.statuses
     assert worst <= TOLERANCE, worst
     if name in ("binding_torque_limits", "panda_distance_rcm_clipped"):
         assert clipped >= states // 2, clipped
+    if name == "projector_saturation":
+        assert saturated >= states // 2, saturated
 
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.yaml")), ids=lambda p: p.stem)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import CONFIGS
+from conftest import CONFIGS, random_arm_problem
 
 import hqp
 from hqp.core.contract import AccelerationBounds, Dynamics, LevelStatus, TorqueLimits
@@ -88,35 +88,6 @@ def test_any_acceleration_within_the_bounds_keeps_the_joint_in_range_forever():
     assert left > 0
 
 
-def _random_arm_problem(rng, robot, limits, wide=True):
-    """Random q near the limits, q̇, dynamics of the paper's robot, three random levels."""
-    q = rng.uniform(robot.q_lower + 0.05, robot.q_upper - 0.05)
-    near = rng.random(q.size) < 0.5
-    q[near] = np.where(rng.random(near.sum()) < 0.5, limits.q_lower[near], limits.q_upper[near])
-    q += rng.normal(0.0, 0.02, q.size)
-    qdot = rng.uniform(-0.9, 0.9, q.size) * limits.velocity
-    import pinocchio as pin
-
-    model = robot.pin_model
-    M = pin.crba(model, model.createData(), np.clip(q, robot.q_lower, robot.q_upper))
-    M = np.triu(M) + np.triu(M, 1).T
-    L = np.linalg.cholesky(M)
-    M_inv = np.linalg.inv(M)
-    M_inv = 0.5 * (M_inv + M_inv.T)
-    lower, upper = limits.acceleration_bounds(q, qdot)
-    drift = M_inv @ rng.normal(0.0, 1.0, q.size)
-    bounds = AccelerationBounds(lower, upper, drift)
-    dyn = Dynamics(M, L, M_inv, rng.normal(0.0, 5.0, q.size), bounds)
-    terms = [_Term(rng.normal(size=(m, q.size)), rng.normal(0.0, 30.0, m)) for m in (3, 2, q.size)]
-    mag = np.full(q.size, 1e4 if wide else 30.0)
-    return q, qdot, terms, dyn, TorqueLimits(-mag, mag)
-
-
-class _Term:
-    def __init__(self, J, F):
-        self.J, self.F, self.acceleration, self.bound = J, F, None, None
-
-
 @pytest.fixture(scope="module")
 def lateral():
     scenario = hqp.load_scenario(CONFIGS / "lateral.yaml")
@@ -129,7 +100,7 @@ def test_the_cascade_never_commands_an_acceleration_that_leaves_the_range(latera
     _, robot, limits = lateral
     rng = np.random.default_rng(3)
     for _ in range(150):
-        q, qdot, terms, dyn, box = _random_arm_problem(rng, robot, limits)
+        q, qdot, terms, dyn, box = random_arm_problem(rng, robot, limits)
         sol = CascadeQPSolver([3, 2, 7], task_weight=objective).solve(terms, dyn, limits=box)
         assert sol.solved, sol.message
         qdd = dyn.M_inv @ sol.tau + dyn.acceleration_bounds.drift
@@ -153,7 +124,7 @@ def test_lower_levels_keep_the_hierarchy_and_the_joint_rows(lateral):
     _, robot, limits = lateral
     rng = np.random.default_rng(4)
     for _ in range(60):
-        _, _, terms, dyn, box = _random_arm_problem(rng, robot, limits)
+        _, _, terms, dyn, box = random_arm_problem(rng, robot, limits)
         sol = CascadeQPSolver([3, 2, 7]).solve(terms, dyn, limits=box)
         for i in (1, 2):
             J_above = np.vstack([t.J for t in terms[:i]])
@@ -165,7 +136,7 @@ def test_without_active_bounds_the_cascade_is_the_projector(lateral):
     _, robot, limits = lateral
     rng = np.random.default_rng(5)
     for _ in range(30):
-        _, _, terms, dyn, box = _random_arm_problem(rng, robot, limits)
+        _, _, terms, dyn, box = random_arm_problem(rng, robot, limits)
         wide = AccelerationBounds(np.full(7, -1e9), np.full(7, 1e9), dyn.acceleration_bounds.drift)
         dyn = Dynamics(dyn.M, dyn.M_chol, dyn.M_inv, dyn.h, wide)
         ref = ProjectorSolver([3, 2, 7]).solve(terms, dyn)
@@ -179,7 +150,7 @@ def test_the_torque_box_wins_over_the_joint_rows(lateral):
     """Bounds that need more torque than the box has: the box holds, level 1 says so."""
     _, robot, limits = lateral
     rng = np.random.default_rng(6)
-    _, _, terms, dyn, _ = _random_arm_problem(rng, robot, limits)
+    _, _, terms, dyn, _ = random_arm_problem(rng, robot, limits)
     b = dyn.acceleration_bounds
     far = AccelerationBounds(b.lower + 500.0, b.upper + 600.0, b.drift)  # 500 rad/s² and up
     dyn = Dynamics(dyn.M, dyn.M_chol, dyn.M_inv, dyn.h, far)
@@ -198,7 +169,7 @@ def test_the_task_objective_misses_the_task_acceleration_least(lateral):
     rng = np.random.default_rng(7)
     better = 0
     for _ in range(60):
-        _, _, terms, dyn, _ = _random_arm_problem(rng, robot, limits)
+        _, _, terms, dyn, _ = random_arm_problem(rng, robot, limits)
         box = TorqueLimits(np.full(7, -8.0), np.full(7, 8.0))
         J, g = terms[0].J, terms[0].J.T @ terms[0].F
         Lambda = nullspace_task_inertia(J, None, dyn.M_chol)

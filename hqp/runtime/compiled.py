@@ -10,9 +10,10 @@ its tasks' gains and references; its flags), so the two compute the same thing, 
 What the compiled tick covers so far (``unsupported`` says why a controller is not covered, and
 ``hqp.config.build`` then runs it wholly in Python, with a one-line notice):
 
-- both solvers: the ``projector``, and the ``cascade_qp`` (ProxSuite's dense QP in C++, one per
-  level and shape, allocated once; the torque box, the joint limits, inequality levels, the
-  active-set polish, the warm and cold solves, the statuses and their messages);
+- both solvers: the ``projector`` (and its saturation of the joint limits), and the
+  ``cascade_qp`` (ProxSuite's dense QP in C++, one per level and shape, allocated once; the
+  torque box, the joint limits, inequality levels, the active-set polish, the warm and cold
+  solves, the statuses and their messages);
 - the task types ``rcm`` (both forms), ``cartesian_impedance`` (every point reference, the
   feed-forward, references set online), ``joint_compliance`` (every posture reference),
   ``joint_limit_avoidance``, ``tool_roll`` and the virtual fixtures ``plane_fixture``,
@@ -88,8 +89,6 @@ def unsupported(controller: Controller) -> str | None:
     solver = controller.solver
     if type(solver) not in (ProjectorSolver, CascadeQPSolver):
         return f"the {solver.name} solver has no compiled version yet"
-    if isinstance(solver, ProjectorSolver) and solver.keeps_joint_limits:
-        return "the projector's saturation of the joint limits has no compiled version yet"
     for task in controller.tasks:
         if not type(task).has_compiled_twin() or task.compiled_twin() is None:
             why = type(task).python_only or "has no compiled version yet"
@@ -100,6 +99,7 @@ def unsupported(controller: Controller) -> str | None:
         [task.dim for task in controller.tasks],
         [task.is_inequality for task in controller.tasks],
         isinstance(solver, CascadeQPSolver),
+        solver.keeps_joint_limits and not isinstance(solver, CascadeQPSolver),
     )
     if need > load_core().MAX_SIZE:
         return (
@@ -180,12 +180,16 @@ class CompiledTick:
                 solver.task_weight,
                 solver.active_set,
             )
-            if controller.joint_limits is not None:
-                jl = controller.joint_limits
-                self.tick.set_joint_limits(
-                    jl.q_lower, jl.q_upper, jl.velocity, jl.deceleration, jl.period
-                )
+        elif solver.keeps_joint_limits:
+            self.tick.set_saturation(True)
+        if solver.keeps_joint_limits and controller.joint_limits is not None:
+            jl = controller.joint_limits
+            self.tick.set_joint_limits(
+                jl.q_lower, jl.q_upper, jl.velocity, jl.deceleration, jl.period
+            )
         self.cascade = isinstance(solver, CascadeQPSolver)
+        #: the levels have statuses and notes to read (the cascade's, the projector's saturation)
+        self.reads_levels = self.cascade or solver.keeps_joint_limits
 
     def _set_inputs(self, controller: Controller) -> None:
         """The measurement ranges and the external-torque compensation the tick checks, uses."""
@@ -318,7 +322,11 @@ class CompiledTick:
 
             raise non_finite_term_error(self.controller.tasks[code - 1].name, t)
         dropped, plain = out.item(self._dropped_total), out.item(self._plain)
-        if dropped or not self._no_drops or (self.cascade and not (plain and self._plain_levels)):
+        if (
+            dropped
+            or not self._no_drops
+            or (self.reads_levels and not (plain and self._plain_levels))
+        ):
             self._read_solution()
             self._no_drops, self._plain_levels = not dropped, bool(plain)
         return self._output(
@@ -338,7 +346,7 @@ class CompiledTick:
         status, counts and note."""
         item, notes = self.out.item, []
         levels = self.solution.levels
-        if not self.cascade:
+        if not self.reads_levels:
             for record, d in zip(levels, self._dropped, strict=True):
                 record.rank_dropped = int(item(d))
             return

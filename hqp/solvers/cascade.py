@@ -96,7 +96,14 @@ from hqp.solvers.notes import (
     saturation_note,
 )
 
-__all__ = ["PIN_FACTOR", "SATURATION_TOL", "CascadeOptions", "CascadeQPSolver", "LevelProblem", "level_problem"]
+__all__ = [
+    "PIN_FACTOR",
+    "SATURATION_TOL",
+    "CascadeOptions",
+    "CascadeQPSolver",
+    "LevelProblem",
+    "level_problem",
+]
 
 #: A bound of level ≥ 2 within PIN_FACTOR × (the largest QP tolerance of the levels above) of
 #: zero is set to zero: the joint is pinned at its limit. The levels above are only accurate to

@@ -34,9 +34,9 @@ import numpy as np
 
 from hqp.core.contract import (
     AccelerationBounds,
-    LevelStatus,
     Dynamics,
     LevelRecord,
+    LevelStatus,
     Solution,
     Term,
     TorqueLimits,
@@ -63,6 +63,7 @@ class ProjectorSolver:
     Args:
         dims: the dimension m_i of each level, highest priority first.
         rank_tol: relative singular-value threshold of the truncated inverse.
+        saturation: keep ``Dynamics.acceleration_bounds`` by saturation (module docstring).
     """
 
     name = "projector"
@@ -95,18 +96,21 @@ class ProjectorSolver:
         limits: TorqueLimits | None = None,
     ) -> Solution:
         """τ of eqs. (3)–(5); ``rows``: the tick's augmented Jacobians
-        (``augmented_jacobians``), computed here if None; ``limits`` is not read (the projector
-        cannot respect limits: the controller clips τ_c). With ``keeps_joint_limits``, the joint
-        limits of ``dynamics.acceleration_bounds`` by saturation (module docstring)."""
+        (``augmented_jacobians``), computed here if None; ``limits`` only for the notes (the
+        projector cannot respect them: the controller clips τ_c). With ``keeps_joint_limits``,
+        the joint limits of ``dynamics.acceleration_bounds`` by saturation (module docstring)."""
         if rows is None:
             rows = augmented_jacobians(self, terms, dynamics.M_chol)
         deltas = project(terms, rows, dynamics.M_chol, dynamics.M_inv)
         free = [delta for delta, _ in deltas]
         bounds = dynamics.acceleration_bounds
-        saturated = None
+        saturated = False
         if self.keeps_joint_limits and bounds is not None:
             deltas, saturated = saturate(terms, deltas, bounds, dynamics, self.rank_tol)
-        return _solution(terms, deltas, free, saturated)
+        box: tuple = (None, None)
+        if saturated and limits is not None:
+            box = (limits.lower - dynamics.h, limits.upper - dynamics.h)
+        return _solution(deltas, free, saturated, box)
 
 
 def project(
@@ -130,11 +134,13 @@ def project(
 
 @dataclass(frozen=True)
 class _Saturation:
-    """The level of saturated joints: S q̈ = a (a Term)."""
+    """The level of saturated joints, S q̈ = a: its force Λ_S a exactly, Λ_S = (S M⁻¹ Sᵀ)⁻¹ (a
+    principal block of M⁻¹, positive definite; the feed-forward's damped inverse would miss a by
+    up to 1e-4 relative where the block is ill-conditioned)."""
 
     J: np.ndarray
     F: np.ndarray
-    acceleration: np.ndarray
+    acceleration: None = None
     bound: None = None
 
 
@@ -144,10 +150,10 @@ def saturate(
     bounds: AccelerationBounds,
     dynamics: Dynamics,
     rank_tol: float,
-) -> tuple[list[tuple[np.ndarray, int]], np.ndarray | None]:
+) -> tuple[list[tuple[np.ndarray, int]], bool]:
     """The levels' torques with every joint whose q̈ leaves its box saturated at it, as a level
-    above all (module docstring), its torque counted in the first level's; and which joints
-    (None: none left its box)."""
+    above all (module docstring), its torque counted in the first level's; and whether any
+    joint left its box."""
     n = dynamics.M_inv.shape[0]
     saturated = np.zeros(n, dtype=bool)
     target = np.zeros(n)  # [rad/s²] the saturated joints' q̈
@@ -160,34 +166,31 @@ def saturate(
         target[out] = np.clip(qdd[out], bounds.lower[out], bounds.upper[out])
         saturated |= out
         S = np.eye(n)[saturated]
-        level = _Saturation(S, np.zeros(len(S)), (target - bounds.drift)[saturated])
+        a = (target - bounds.drift)[saturated]
+        level = _Saturation(S, np.linalg.solve(dynamics.M_inv[np.ix_(saturated, saturated)], a))
         stack = [level, *terms]
         rows = AugmentedJacobians([t.J for t in stack], dynamics.M_chol, rank_tol)
         top, *deltas = project(stack, rows, dynamics.M_chol, dynamics.M_inv)
         deltas[0] = (deltas[0][0] + top[0], deltas[0][1])
-    return deltas, (saturated if saturated.any() else None)
+    return deltas, bool(saturated.any())
 
 
 def _solution(
-    terms: Sequence[Term],
     deltas: list[tuple[np.ndarray, int]],
     free: list[np.ndarray],
-    saturated: np.ndarray | None,
+    saturated: bool,
+    box: tuple[np.ndarray, np.ndarray] | tuple[None, None],
 ) -> Solution:
     """The Solution: a level is SATURATED where the saturation moved its torque (the cascade's
-    test, ``hqp.solvers.notes.SATURATION_TOL``)."""
+    test and note, ``hqp.solvers.notes``; ``box``: the box on τ, for the first level's note)."""
     tau = np.zeros(free[0].shape[0]) if free else np.zeros(0)
     levels, notes = [], []
     for i, ((delta, dropped), unlimited) in enumerate(zip(deltas, free, strict=True)):
         tau = tau + delta
         status = LevelStatus.SOLVED
-        change = float(np.abs(delta - unlimited).max()) if delta.size else 0.0
-        if saturated is not None and change > SATURATION_TOL * max(np.abs(unlimited).max(), 1.0):
+        change = float(np.abs(delta - unlimited).max()) if saturated else 0.0
+        if change > SATURATION_TOL * max(float(np.abs(unlimited).max()), 1.0):
             status = LevelStatus.SATURATED
-            notes.append(saturation_note(i, change, None, None))
+            notes.append(saturation_note(i, change, *box))
         levels.append(LevelRecord(delta, status, rank_dropped=dropped))
-    message = ""
-    if saturated is not None:
-        joints = ", ".join(f"A{j + 1}" for j in np.flatnonzero(saturated))
-        message = "; ".join([f"joint limits: {joints} saturated", *notes])
-    return Solution(tau, tuple(levels), message)
+    return Solution(tau, tuple(levels), "; ".join(notes))

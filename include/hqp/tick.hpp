@@ -59,7 +59,7 @@ struct TickModel {
 //! A tick's workspace: every buffer of the tick after the state's, kept from tick to tick (so
 //! that after the first call nothing is allocated), and what the last tick computed.
 struct TickData {
-  explicit TickData(double rank_tol) : rows(rank_tol) {}
+  explicit TickData(double rank_tol) : rows(rank_tol), projector(rank_tol) {}
   std::vector<Term> terms;  // per task, written by Task::compute
   AugmentedJacobians rows;  // each level's row basis
   ProjectorResult projector;
@@ -115,8 +115,14 @@ class Tick {
     cascade_.emplace(std::move(dims), std::move(inequality), config_.lower, config_.upper, settings);
     check_sizes();
   }
-  //! The joint limits the cascade keeps (hqp.solvers.joint_limits); the projector ignores them.
+  //! The joint limits the cascade keeps (hqp.solvers.joint_limits), and the projector where it
+  //! saturates joints (set_saturation).
   void set_joint_limits(JointLimits limits) { joint_limits_.emplace(std::move(limits)); }
+  //! The projector keeps the joint limits by saturation (hqp.solvers.projector.saturate).
+  void set_saturation(bool saturation) {
+    saturation_ = saturation;
+    check_sizes();
+  }
 
   //! The output's fields, in their order, the one definition of its layout: ``write`` copies
   //! them, ``layout`` lists their offsets. ``visit(name, task, size, data)`` gets each field
@@ -178,6 +184,9 @@ class Tick {
       const LevelResult& r = work_.cascade.results[i];
       fields[0] = static_cast<int>(r.status), fields[1] = r.iterations, fields[2] = r.primal_residual;
       fields[3] = r.dual_residual, fields[4] = static_cast<int>(r.note), fields[5] = r.note_value;
+    } else if (ticked && work_.projector.saturated && work_.projector.status[i] == LevelStatus::saturated) {
+      fields[0] = static_cast<int>(LevelStatus::saturated), fields[4] = static_cast<int>(Note::saturated);
+      fields[5] = work_.projector.change[i];
     }
     static const char* const names[kLevelFields] = {"status", "iterations", "primal", "dual", "note", "note_value"};
     for (size_t f = 0; f < kLevelFields; ++f) visit(names[f], static_cast<int>(i), 1, ticked ? &fields[f] : nullptr);
@@ -191,7 +200,7 @@ class Tick {
   //! Whether every level is plain: solved in closed form, without a note (then a tick's levels
   //! are read without their fields: hqp/runtime/compiled.py).
   bool plain_levels() const {
-    if (!cascade_) return true;
+    if (!cascade_) return !work_.projector.saturated;
     for (const LevelResult& r : work_.cascade.results)
       if (!(r.status == LevelStatus::solved && r.iterations == 0 && r.primal_residual == 0.0 &&
             r.dual_residual == 0.0 && r.note == Note::none))
@@ -317,7 +326,7 @@ class Tick {
     std::vector<int> dims;
     std::vector<bool> inequality;
     for (const auto& task : tasks_) dims.push_back(task->dim()), inequality.push_back(task->inequality());
-    const int need = required_size(model_.n, dims, inequality, cascade_.has_value());
+    const int need = required_size(model_.n, dims, inequality, cascade_.has_value(), saturation_);
     if (need > kMaxSize)
       throw std::length_error("the compiled tick holds at most " + std::to_string(kMaxSize) +
                               " rows; this stack needs " + std::to_string(need));
@@ -360,7 +369,7 @@ class Tick {
       w.levels = w.cascade.levels;
       w.dropped = w.cascade.dropped;
     } else {
-      projector_solve(w.terms, data_.L, data_.M_inv, w.rows, w.projector);
+      projector_solve(w.terms, data_.L, data_.M_inv, w.rows, w.projector, saturation_ ? acceleration_bounds() : nullptr);
       w.tau = w.projector.tau;
       w.levels = w.projector.levels;
       w.dropped = w.projector.dropped;
@@ -387,6 +396,7 @@ class Tick {
   TickData work_;
   std::vector<std::unique_ptr<Task>> tasks_;
   bool drops_fixed_rows_ = false;  // some task has a min_independence
+  bool saturation_ = false;        // the projector saturates joints at their limits
   std::optional<Cascade> cascade_;
   std::optional<JointLimits> joint_limits_;
   std::optional<ExternalTorque> external_;

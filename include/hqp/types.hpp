@@ -58,14 +58,16 @@ class FixedVector {
 //! ``dims`` (``inequality``: which are inequality levels): the stack of every task's rows and,
 //! with the cascade, the rows of its largest polish, that of a least violation (the n joint rows
 //! and each inequality level's rows twice, as rows and as their violation's variables, the n box
-//! rows, an inequality level's slack three times). At most kMaxSize fits.
-inline int required_size(int n, const std::vector<int>& dims, const std::vector<bool>& inequality, bool cascade) {
+//! rows, an inequality level's slack three times); with the projector's ``saturation``, up to n rows
+//! more above the stack. At most kMaxSize fits.
+inline int required_size(int n, const std::vector<int>& dims, const std::vector<bool>& inequality, bool cascade,
+                         bool saturation = false) {
   int rows = 0, inequality_rows = 0, slack = 0;
   for (size_t i = 0; i < dims.size(); ++i) {
     rows += dims[i];
     if (inequality.at(i)) inequality_rows += dims[i], slack = std::max(slack, dims[i]);
   }
-  const int need = std::max(n, rows);
+  const int need = std::max(n, rows + (saturation ? n : 0));
   return cascade ? std::max(need, 3 * n + 2 * inequality_rows + 3 * slack) : need;
 }
 

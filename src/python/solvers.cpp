@@ -86,7 +86,8 @@ void bind_solvers(nb::module_& m) {
   m.def("dual_active_set", &dual_active_set, nb::arg("P"), nb::arg("c"), nb::arg("A"), nb::arg("b"), nb::arg("C"),
         nb::arg("l"), nb::arg("u"), nb::arg("lb"), nb::arg("ub"), nb::arg("rank"), nb::arg("feasible") = false);
   m.def("row_basis", &basis_of, nb::arg("J_A"), nb::arg("L"), nb::arg("rank_tol"));
-  m.def("required_size", &required_size, nb::arg("n"), nb::arg("dims"), nb::arg("inequality"), nb::arg("cascade"));
+  m.def("required_size", &required_size, nb::arg("n"), nb::arg("dims"), nb::arg("inequality"), nb::arg("cascade"),
+        nb::arg("saturation") = false);
   // the codes a tick's output carries per level (Tick.layout's "status" and "note"), by name
   nb::enum_<LevelStatus>(m, "LevelStatus")
       .value("SOLVED", LevelStatus::solved)

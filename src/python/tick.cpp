@@ -145,6 +145,8 @@ void def_settings(TickClass& c) {
     tick.set_joint_limits(JointLimits(vec(q_lower, "q_lower"), vec(q_upper, "q_upper"), vec(velocity, "velocity"),
                                       vec(deceleration, "deceleration"), period));
   });
+  // the projector keeps the joint limits (set_joint_limits) by saturation
+  c.def("set_saturation", &Tick::set_saturation, nb::arg("saturation"));
 }
 
 //! One tick into ``out`` (output_size doubles). Returns 0 when it was computed; -1, and nothing
