@@ -7,19 +7,26 @@
 # uniform along the self-motion, the trocar within 3 cm, the sweep's other variations) the
 # cascade kept D <= 1 mm and every joint in range and within its speed in all 200 runs, against
 # 95.5 % with the posture spring, whose failures all start near the wrist's singular end of the
-# self-motion (README, "Robustness sweep"). Its gradient acts from 2.5 s, after the insertion:
+# self-motion (docs/howto/sweeps.md). Its gradient acts from 2.5 s, after the insertion:
 # from 0 it made the insertion's tip error 2.4 mm (0.83 mm as here); at the trocar the RCM's
 # rows protect nothing of their own.
 #
 # k_w = 10 N m, clipped at 30 N m a joint: with k_w = 1 (clipped at 10 N m) the gradient was
 # too weak to keep A6 from the wrist's singularity (A6 = 0, where A5 and A7 align); the circle
 # then spun A5 past its velocity limit in 14 of 200 projector runs (19 lost in all), and the
-# cascade lost 2 (D beyond 1 mm). With 10 and 30 the projector loses 10 (7 of them speed), the
-# cascade none.
+# cascade lost 2 (D beyond 1 mm).
+#
+# Both solvers keep the joint limits: the projector by saturation (joint_limits.projector), the
+# cascade in every level's QP, so both run the same three levels. With a joint_limit_avoidance
+# task below the tip in its place the projector lost 10 of the 200 runs: 7 speed overruns of A5
+# near A6 = 0 (the task knows no velocity limit), 2 runs with A4 0.8 deg beyond its range in a
+# collision (the tool's pose fixes A4: its row is dropped) and 1 with A5 beyond its range at the
+# shoulder's singularity. Saturated, it loses none (docs/concepts/constraints.md).
 name: lateral_redundancy
 description: >
   lateral.yaml with the redundancy task as its lowest level in place of the posture spring:
-  the self-motion steered away from the elbow's singularity and the joint limits.
+  the self-motion steered away from the elbow's singularity and the joint limits, which both
+  solvers keep (the projector by saturation).
 
 robot:
   model: iiwa7
@@ -48,6 +55,7 @@ controller:
     position_margin_deg: 2.0
     velocity_margin: 0.1
     deceleration_deg_s2: 500.0
+    projector: saturation     # the projector holds a joint at its bounds, as a level above all
   compensation:
     gravity: true
     coriolis: true
@@ -92,12 +100,6 @@ controller:
             t_start: 2.5
             t_end: 8.5
             ramp: 0.5
-    - name: joint_limits
-      type: joint_limit_avoidance
-      margin_deg: 2.0
-      zone_deg: 5.0
-      stiffness: 200.0        # [N m/rad]
-      damping_ratio: 20.0     # [1/s]: D_jj = 20 M_jj
     - name: redundancy
       type: redundancy        # tasks/redundancy.py: the gradients of log w and of the limits
       manipulability_gain: 10.0   # k_w [N m] per unit of grad log w [1/rad] (see above)

@@ -10,7 +10,8 @@ posture is chosen. Then variants of configs/lateral.yaml, each run with both sol
 shipped; with the joint limits off; with the paper's elbow posture (its q0 as the seed); with
 paper_improved's controller (that seed, the ``torque`` objective, observer gain 200 /s); in the
 paper's placement of the robot (10 cm closer to the trocar, q0 the paper's), with the limits on
-and off, with the ``torque`` objective, and with both. Then ``hqp compare`` of
+and off, with the ``torque`` objective, with both, and with the projector saturating the
+limits. Then ``hqp compare`` of
 configs/virtual_fixture.yaml, with its figures.
 """
 
@@ -56,6 +57,8 @@ def variant(name: str) -> dict:
         controller["qp"] = {"objective": "torque"}
     if name == "paper_improved_controller":
         controller["external_torque"]["observer_gain"] = 200.0
+    if "saturation" in name:  # the projector keeps the limits too: the avoidance task goes
+        controller["joint_limits"]["projector"] = "saturation"
     if "limits_off" in name:
         del data["controller"]["joint_limits"]
         data["controller"]["stack"] = [
@@ -128,7 +131,7 @@ def run(job: tuple[str, str]) -> tuple[str, str, dict]:
 VARIANTS = [
     "shipped", "limits_off", "paper_seed", "paper_improved_controller", "paper_placement",
     "paper_placement_limits_off", "paper_placement_torque_objective",
-    "paper_placement_limits_off_torque_objective",
+    "paper_placement_limits_off_torque_objective", "paper_placement_saturation",
 ]  # fmt: skip
 
 

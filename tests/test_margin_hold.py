@@ -1,5 +1,6 @@
-"""A posture held at a joint's position margin (the cascade with joint limits, A5 pushed into its
-lower margin by the posture's spring, the tool at rest at the trocar): each level's status
+"""A posture held at a joint's position margin (the cascade with joint limits, and the projector
+saturating them; A5 pushed into its lower margin by the posture's spring, the tool at rest at
+the trocar): each level's status
 changes at most once over 2 s, the torque settles to a steady one (tick to tick within 1e-6 N m
 over the second second), and the compiled and Python closed loops agree within 1e-8 rad."""
 
@@ -13,18 +14,19 @@ import pytest
 from conftest import CONFIGS
 
 import hqp
+from hqp.core.contract import LevelStatus
 from hqp.runtime import controller as controller_module
 from hqp.sim.run import simulate
 
 JOINT, PUSH_DEG = 4, 1.0  # A5, pulled 1 deg beyond its lower margin by the posture
 
 
-def _margin_hold(backend: str) -> hqp.Scenario:
+def _margin_hold(backend: str, solver: str = "cascade_qp") -> hqp.Scenario:
     data = hqp.load_scenario(CONFIGS / "paper_improved.yaml").model_dump()
     data["controller"].update(
-        solver="cascade_qp", backend=backend,
+        solver=solver, backend=backend,
         joint_limits={"position_margin_deg": 2.0, "velocity_margin": 0.1,
-                      "deceleration_deg_s2": 500.0},
+                      "deceleration_deg_s2": 500.0, "projector": "saturation"},
     )  # fmt: skip
     data["events"] = []
     robot = hqp.build_robot(hqp.parse_scenario(data, "margin hold").robot)
@@ -46,7 +48,8 @@ def _margin_hold(backend: str) -> hqp.Scenario:
 
 
 @pytest.mark.slow
-def test_a_posture_held_at_a_margin_is_steady_in_both_backends(monkeypatch):
+@pytest.mark.parametrize("solver", ["cascade_qp", "projector"])
+def test_a_posture_held_at_a_margin_is_steady_in_both_backends(monkeypatch, solver):
     seen = {}
     original = controller_module.Controller.compute
     for backend in ("compiled", "python"):
@@ -58,12 +61,13 @@ def test_a_posture_held_at_a_margin_is_steady_in_both_backends(monkeypatch):
             return out
 
         monkeypatch.setattr(controller_module.Controller, "compute", compute)
-        run = simulate(_margin_hold(backend))
+        run = simulate(_margin_hold(backend, solver))
         monkeypatch.setattr(controller_module.Controller, "compute", original)
         statuses = [s for s, _ in ticks]
         changes = [sum(a[i] != b[i] for a, b in itertools.pairwise(statuses))
                    for i in range(len(statuses[0]))]  # fmt: skip
         assert max(changes) <= 1, changes
+        assert LevelStatus.SATURATED in statuses[-1]  # the margin holds the posture back
         tau = np.array([t for _, t in ticks])
         assert np.abs(np.diff(tau[len(tau) // 2 :], axis=0)).max() < 1e-6
         assert run.summary["joint_limit_excess_max_deg"] == 0.0

@@ -109,3 +109,57 @@ def test_one_level_with_one_joint_saturated_is_the_cascade_s_solution(lateral):
         np.testing.assert_allclose(kept.tau, cascade.tau, rtol=1e-7, atol=1e-7)
         compared += 1
     assert compared >= 20, compared
+
+
+def _lateral(projector: str) -> hqp.Scenario:
+    data = hqp.load_scenario(CONFIGS / "lateral.yaml").model_dump()
+    data["controller"]["joint_limits"]["projector"] = projector
+    return hqp.parse_scenario(data, f"lateral.yaml, projector: {projector}")
+
+
+def test_the_saturating_projector_runs_the_stack_without_the_avoidance_task():
+    """As the cascade does: the task only stands in for the limits the solver now keeps."""
+    names = {}
+    for projector in ("task", "saturation"):
+        controller = hqp.build_controller(_lateral(projector), solver="projector")
+        names[projector] = [task.name for task in controller.tasks]
+        assert controller.solver.keeps_joint_limits == (projector == "saturation")
+    cascade = hqp.build_controller(_lateral("task"), solver="cascade_qp")
+    assert "joint_limits" in names["task"]
+    assert names["saturation"] == [task.name for task in cascade.tasks]
+    assert "joint_limits" not in names["saturation"]
+
+
+def test_a_placement_the_avoidance_task_lost_is_kept_in_range():
+    """Sweep run 11 of lateral_redundancy.yaml (``hqp sweep --elbow``, seed 0): a collision on
+    link 6 while the circle needs A4 at its limit. With the avoidance task below the tip (its A4
+    row dropped: the tool's pose fixes A4) A4 went 0.8° beyond its range; saturated, A4 stays
+    at its margin and the tip gives way, as with the cascade."""
+    from hqp.apps.sweep.perturbations import Perturbations
+    from hqp.apps.sweep.variants import make_variants
+    from hqp.sim.run import simulate
+
+    scenario = hqp.load_scenario(CONFIGS / "lateral_redundancy.yaml")
+    variant = make_variants(scenario, 12, 0, Perturbations(elbow=True))[11].scenario
+    summaries = {}
+    for solver in ("projector", "cascade_qp"):
+        result = simulate(variant, solver=solver)
+        assert result.stable, result.stop_reason
+        summaries[solver] = s = result.summary
+        assert s["joint_limit_excess_max_deg"] == 0.0 and s["joint_velocity_ratio_max"] < 1.0
+        assert s["rcm_distance_max_m"] <= 0.5e-3
+        assert s["joint_limit_margin_min_deg"] == pytest.approx(2.0, abs=0.05)  # A4 held there
+    tips = [s["tooltip_error_max_m"] for s in summaries.values()]
+    assert min(tips) > 5e-3 and max(tips) - min(tips) < 1e-3  # the circle given up alike
+    data = variant.model_dump()
+    data["controller"]["joint_limits"]["projector"] = "task"
+    data["controller"]["stack"].insert(2, AVOIDANCE)
+    avoidance = simulate(hqp.parse_scenario(data, "run 11, avoidance"), solver="projector")
+    assert avoidance.summary["joint_limit_excess_max_deg"] > 0.5
+
+
+#: lateral.yaml's avoidance task, below the tip
+AVOIDANCE = {
+    "name": "joint_limits", "type": "joint_limit_avoidance", "margin_deg": 2.0, "zone_deg": 5.0,
+    "stiffness": 200.0, "damping_ratio": 20.0,
+}  # fmt: skip

@@ -50,15 +50,6 @@ if TYPE_CHECKING:
 LEVEL_FIELDS = ("status", "iterations", "primal", "dual", "note", "note_value")
 
 
-def _proxsuite_statuses() -> list[str]:
-    from proxsuite import proxqp
-
-    return list(proxqp.QPSolverOutput.__members__)  # (in the C++ enum's order)
-
-
-_PROXSUITE_STATUS = _proxsuite_statuses()
-
-
 def _level_statuses() -> list[LevelStatus]:
     """The C++ LevelStatus codes (``hqp._core.LevelStatus``) as the Python ones, by name."""
     core = load_core()
@@ -363,24 +354,11 @@ class CompiledTick:
     def _note(self, i: int, kind: int, value: float, iterations: int) -> str:
         """Level i's message, in the Python cascade's words (``hqp._core.Note``: the C++
         ``Note`` of level_problem.hpp, by name)."""
-        from hqp.solvers import notes as level_notes
+        from hqp.solvers.notes import level_note
 
-        note = load_core().Note(kind)
-        if note.name == "INVALID_TERM":
-            return level_notes.invalid_note(i)
-        if note.name == "NOT_CONVERGED":
-            return level_notes.not_converged_note(i, _PROXSUITE_STATUS[int(value)], iterations)
-        if note.name == "SATURATED":
-            limits = self.controller.limits
-            lo, hi = limits.lower - self._h, limits.upper - self._h
-            return level_notes.saturation_note(i, value, lo, hi)
-        if note.name == "MISSED_BOUND":
-            return level_notes.missed_bound_note(i, value)
-        if note.name == "WIDENED":
-            return level_notes.widened_note(value)
-        if note.name == "INFEASIBLE":
-            return level_notes.infeasible_note(i, int(value))
-        return level_notes.INVALID_DYNAMICS_NOTE
+        limits = self.controller.limits
+        box = (limits.lower - self._h, limits.upper - self._h)
+        return level_note(load_core().Note(kind).name, i, value, iterations, box)
 
     @property
     def estimate(self) -> np.ndarray | None:

@@ -47,3 +47,25 @@ def saturation_note(i: int, change: float, lo, hi) -> str:
         joints = [int(j) + 1 for j in np.flatnonzero(outside > 0.0)]
         note += f"; ĥ alone is outside the limits at joints {joints}, by {outside.max():.3g} N m"
     return note
+
+
+def level_note(name: str, i: int, value: float, iterations: int, box: tuple) -> str:
+    """Level i's message from a note of the compiled tick (``name``: its C++ ``Note``, of
+    level_problem.hpp, by name; ``value``: the number it quotes; ``box``: (lo, hi), the box on
+    τ), in the Python solvers' words."""
+    if name == "INVALID_TERM":
+        return invalid_note(i)
+    if name == "NOT_CONVERGED":
+        from proxsuite import proxqp
+
+        statuses = list(proxqp.QPSolverOutput.__members__)  # (in the C++ enum's order)
+        return not_converged_note(i, statuses[int(value)], iterations)
+    if name == "SATURATED":
+        return saturation_note(i, value, *box)
+    if name == "MISSED_BOUND":
+        return missed_bound_note(i, value)
+    if name == "WIDENED":
+        return widened_note(value)
+    if name == "INFEASIBLE":
+        return infeasible_note(i, int(value))
+    return INVALID_DYNAMICS_NOTE

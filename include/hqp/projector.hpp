@@ -24,9 +24,9 @@ struct ProjectorResult {
   Vec tau;
   std::vector<Vec> levels;
   std::vector<int> dropped;
-  //! per level, with the saturation: SATURATED where it moved the level's torque, by how much
-  std::vector<LevelStatus> status;
-  std::vector<double> change;
+  //! per level, its status and note: SATURATED where the saturation moved its torque, by how much
+  //! (note_value [N m]); the rest as a closed form has them
+  std::vector<LevelResult> results;
   bool saturated = false;  // some joint was saturated this tick
   // the saturation's workspace, kept from tick to tick (allocated once)
   std::vector<Vec> free;    // each level's torque before the saturation
@@ -118,8 +118,8 @@ inline void projector_solve(const std::vector<Term>& terms, const Mat& L, const 
                             ProjectorResult& out, const AccelerationBounds* bounds = nullptr) {
   project_levels(terms, L, M_inv, rows, out.levels, out.dropped);
   out.saturated = false;
-  out.status.assign(terms.size(), LevelStatus::solved);
-  out.change.assign(terms.size(), 0.0);
+  out.results.resize(terms.size());
+  for (LevelResult& r : out.results) r.status = LevelStatus::solved, r.note = Note::none, r.note_value = 0.0;
   if (bounds && !terms.empty()) {
     out.free = out.levels;
     saturate(terms, L, M_inv, *bounds, out);
@@ -130,7 +130,9 @@ inline void projector_solve(const std::vector<Term>& terms, const Mat& L, const 
     if (!out.saturated) continue;
     const double change = (out.levels[i] - out.free[i]).cwiseAbs().maxCoeff();
     const double scale = std::max(out.free[i].cwiseAbs().maxCoeff(), 1.0);
-    if (change > kSaturationTol * scale) out.status[i] = LevelStatus::saturated, out.change[i] = change;
+    if (change > kSaturationTol * scale)
+      out.results[i].status = LevelStatus::saturated, out.results[i].note = Note::saturated,
+      out.results[i].note_value = change;
   }
 }
 

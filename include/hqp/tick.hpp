@@ -119,10 +119,7 @@ class Tick {
   //! saturates joints (set_saturation).
   void set_joint_limits(JointLimits limits) { joint_limits_.emplace(std::move(limits)); }
   //! The projector keeps the joint limits by saturation (hqp.solvers.projector.saturate).
-  void set_saturation(bool saturation) {
-    saturation_ = saturation;
-    check_sizes();
-  }
+  void set_saturation(bool saturation) { saturation_ = saturation, check_sizes(); }
 
   //! The output's fields, in their order, the one definition of its layout: ``write`` copies
   //! them, ``layout`` lists their offsets. ``visit(name, task, size, data)`` gets each field
@@ -175,18 +172,16 @@ class Tick {
       visit("bound_lower", task, m, data(term ? term->bound_lower : none));
     }
   }
-  //! Level i's status, iterations, primal and dual residual, note and note value (zeros but
-  //! for the cascade).
+  //! Each level's status and note: the cascade's, or the projector's (its saturation's).
+  const std::vector<LevelResult>& results() const { return cascade_ ? work_.cascade.results : work_.projector.results; }
+  //! Level i's status, iterations, primal and dual residual, note and note value.
   template <class Visit>
   void walk_level(size_t i, bool ticked, Visit&& visit) const {
     double fields[kLevelFields] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
-    if (ticked && cascade_) {
-      const LevelResult& r = work_.cascade.results[i];
+    if (ticked) {
+      const LevelResult& r = results()[i];
       fields[0] = static_cast<int>(r.status), fields[1] = r.iterations, fields[2] = r.primal_residual;
       fields[3] = r.dual_residual, fields[4] = static_cast<int>(r.note), fields[5] = r.note_value;
-    } else if (ticked && work_.projector.saturated && work_.projector.status[i] == LevelStatus::saturated) {
-      fields[0] = static_cast<int>(LevelStatus::saturated), fields[4] = static_cast<int>(Note::saturated);
-      fields[5] = work_.projector.change[i];
     }
     static const char* const names[kLevelFields] = {"status", "iterations", "primal", "dual", "note", "note_value"};
     for (size_t f = 0; f < kLevelFields; ++f) visit(names[f], static_cast<int>(i), 1, ticked ? &fields[f] : nullptr);
@@ -200,8 +195,7 @@ class Tick {
   //! Whether every level is plain: solved in closed form, without a note (then a tick's levels
   //! are read without their fields: hqp/runtime/compiled.py).
   bool plain_levels() const {
-    if (!cascade_) return !work_.projector.saturated;
-    for (const LevelResult& r : work_.cascade.results)
+    for (const LevelResult& r : results())
       if (!(r.status == LevelStatus::solved && r.iterations == 0 && r.primal_residual == 0.0 &&
             r.dual_residual == 0.0 && r.note == Note::none))
         return false;
@@ -369,7 +363,8 @@ class Tick {
       w.levels = w.cascade.levels;
       w.dropped = w.cascade.dropped;
     } else {
-      projector_solve(w.terms, data_.L, data_.M_inv, w.rows, w.projector, saturation_ ? acceleration_bounds() : nullptr);
+      projector_solve(w.terms, data_.L, data_.M_inv, w.rows, w.projector,
+                      saturation_ ? acceleration_bounds() : nullptr);
       w.tau = w.projector.tau;
       w.levels = w.projector.levels;
       w.dropped = w.projector.dropped;
