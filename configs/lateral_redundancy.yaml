@@ -18,8 +18,8 @@
 #
 # Both solvers keep the joint limits: the projector by saturation (joint_limits.projector), the
 # cascade in every level's QP, so both run the same three levels. With a joint_limit_avoidance
-# task below the tip in its place the projector lost 10 of the 200 runs: 7 speed overruns of A5
-# near A6 = 0 (the task knows no velocity limit), 2 runs with A4 0.8 deg beyond its range in a
+# task below the tip in its place the projector lost 10 of the 200 runs: 7 speed overruns (A5 in
+# five, A3 in two: the task knows no velocity limit), 2 runs with A4 0.8 deg beyond its range in a
 # collision (the tool's pose fixes A4: its row is dropped) and 1 with A5 beyond its range at the
 # shoulder's singularity. Saturated, it loses none (docs/concepts/constraints.md).
 name: lateral_redundancy

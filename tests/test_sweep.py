@@ -29,6 +29,7 @@ from hqp.apps.sweep import (
     summarize_sweep,
     write_sweep,
 )
+from hqp.apps.sweep.report import format_sweep_summary
 from hqp.config.scenario import NoiseConfig
 from hqp.sim.run import simulate
 
@@ -528,3 +529,26 @@ def test_cli_sweep_real_arm_records_the_draws(tmp_path):
     assert summary["perturbations"]["latency_ms"] == [0.0, 3.0]
     assert cli_main(["sweep", str(IMPROVED_PATH), "--runs", "1", "--latency-ms", "0,1.5",
                      "--out", str(tmp_path / "x"), "--quiet"]) == 2  # fmt: skip
+
+
+def test_the_summary_says_which_runs_fail_and_why():
+    rows = [
+        _row(0, True, 0.5e-3, 1e-3),
+        _row(1, True, 1.5e-3, 1e-3),
+        _row(2, False, None, None),
+        _row(3, True, 0.5e-3, 1e-3) | {"joint_limit_excess_max_deg": 0.77,
+                                       "joint_limit_margin_min_joint": "A4"},
+        _row(4, True, 0.5e-3, 1e-3) | {"joint_velocity_ratio_max": 1.38,
+                                       "joint_velocity_ratio_joint": "A5"},
+    ]  # fmt: skip
+    s = summarize_sweep(rows, runs=5, threshold_m=1e-3)
+    assert s["within_threshold_stable_and_in_range"] == 1
+    why = {r["run"]: r["why"] for r in s["failed_runs"]}
+    assert why == {
+        1: "D 1.5 mm",
+        2: rows[2]["stop_reason"],
+        3: "A4 0.77 deg beyond its range",
+        4: "A5 at 1.38 x its velocity limit",
+    }
+    text = format_sweep_summary(s)
+    assert "run 3: A4 0.77 deg beyond its range" in text and "run 0:" not in text

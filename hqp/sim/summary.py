@@ -131,19 +131,23 @@ def _collision_numbers(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
 def joint_limit_numbers(log: dict[str, np.ndarray], robot: RobotDescription) -> dict:
     """How close the plant's joints came to their ranges and velocity limits (the data sheet's,
     not the controller's margins): the largest excess beyond a range [deg] (0 if none), the
-    smallest distance to a limit [deg] (negative beyond it), the largest |q̇| over its limit."""
+    smallest distance to a limit [deg] (negative beyond it), the largest |q̇| over its limit, and
+    the joints of the last two."""
     q, qdot = log["q"], log["qdot"]
     if not q.size:
-        return {
-            "joint_limit_excess_max_deg": None,
-            "joint_limit_margin_min_deg": None,
+        keys = ("excess_max_deg", "margin_min_deg", "margin_min_joint")
+        return {f"joint_limit_{k}": None for k in keys} | {
             "joint_velocity_ratio_max": None,
+            "joint_velocity_ratio_joint": None,
         }
     margin = np.minimum(q - robot.q_lower, robot.q_upper - q)  # (ticks, n) [rad]
+    ratio = np.abs(qdot) / robot.velocity_limits
     return {
         "joint_limit_excess_max_deg": float(np.rad2deg(max(-margin.min(), 0.0))),
         "joint_limit_margin_min_deg": float(np.rad2deg(margin.min())),
-        "joint_velocity_ratio_max": float((np.abs(qdot) / robot.velocity_limits).max()),
+        "joint_limit_margin_min_joint": robot.joint_names[int(margin.min(axis=0).argmin())],
+        "joint_velocity_ratio_max": float(ratio.max()),
+        "joint_velocity_ratio_joint": robot.joint_names[int(ratio.max(axis=0).argmax())],
     }
 
 

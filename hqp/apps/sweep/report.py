@@ -38,7 +38,9 @@ METRICS = {
     "tau_c_peak_nm": "tau_c_peak_nm",
     "joint_limit_excess_max_deg": "joint_limit_excess_max_deg",
     "joint_limit_margin_min_deg": "joint_limit_margin_min_deg",
+    "joint_limit_margin_min_joint": "joint_limit_margin_min_joint",
     "joint_velocity_ratio_max": "joint_velocity_ratio_max",
+    "joint_velocity_ratio_joint": "joint_velocity_ratio_joint",
     "fixture_penetration_max_m": "fixture_penetration_max_m",
     "simulated_s": "simulated_s",
     "wall_time_s": "wall_time_s",
@@ -100,7 +102,30 @@ def summarize_sweep(rows: Sequence[dict], runs: int, threshold_m: float = RCM_TH
         "unstable_runs": [
             {"run": r["run"], "stop_reason": r["stop_reason"]} for r in rows if not r["stable"]
         ],
+        # every run outside the last share, and why (a stop's reason, else what it missed)
+        "failed_runs": [
+            {"run": r["run"], "why": _why(r, threshold_m)} for r in rows if _why(r, threshold_m)
+        ],
     }
+
+
+def _why(row: dict, threshold_m: float) -> str:
+    """Why a run is outside the share of stable runs with D within ``threshold_m`` and every
+    joint in range and within its speed ("" where it is inside)."""
+    if not row["stable"]:
+        return row["stop_reason"] or "unstable"
+    reasons = []
+    D = row["rcm_distance_max_m"]
+    if D is None or D > threshold_m:
+        reasons.append("D unknown" if D is None else f"D {1e3 * D:.3g} mm")
+    joint = row.get("joint_limit_margin_min_joint") or "a joint"
+    if (row.get("joint_limit_excess_max_deg") or 0.0) > 0.0:
+        reasons.append(f"{joint} {row['joint_limit_excess_max_deg']:.2g} deg beyond its range")
+    ratio = row.get("joint_velocity_ratio_max") or 0.0
+    if ratio > 1.0:
+        joint = row.get("joint_velocity_ratio_joint") or "a joint"
+        reasons.append(f"{joint} at {ratio:.3g} x its velocity limit")
+    return ", ".join(reasons)
 
 
 def _share(subset: Sequence, finished: int) -> float | None:
@@ -151,10 +176,11 @@ def format_sweep_summary(summary: dict) -> str:
     lines.append(f"  solver failures (ticks): {summary['solver_failures']}")
     if summary["errors"]:
         lines.append(f"  runs that raised an error: {summary['errors']}")
-    for r in summary["unstable_runs"][:10]:
-        lines.append(f"  run {r['run']}: {r['stop_reason']}")
-    if len(summary["unstable_runs"]) > 10:
-        lines.append(f"  ... and {len(summary['unstable_runs']) - 10} more unstable runs")
+    failed = summary.get("failed_runs", [])
+    for r in failed[:10]:
+        lines.append(f"  run {r['run']}: {r['why']}")
+    if len(failed) > 10:
+        lines.append(f"  ... and {len(failed) - 10} more runs outside the last share")
     return "\n".join(lines)
 
 
