@@ -74,5 +74,10 @@ def test_hqp_check_names_the_joint_the_tool_pose_fixes_inside_its_zone():
     scenario = _lateral_at_the_paper_base()
     warnings = fixed_joint_warnings(scenario, hqp.build_robot(scenario.robot))
     assert len(warnings) == 1 and warnings[0].startswith("A4 starts 4.1 deg from its limit")
+    assert warnings[0].endswith("(joint_limits.projector: saturation holds it at its margin)")
+    data = scenario.model_dump()
+    data["controller"]["joint_limits"]["projector"] = "saturation"  # (then the task is not run)
+    saturated = hqp.parse_scenario(data, "saturated")
+    assert fixed_joint_warnings(saturated, hqp.build_robot(saturated.robot)) == []
     shipped = hqp.load_scenario(CONFIGS / "lateral.yaml")  # (A4 17 deg from its limit there)
     assert fixed_joint_warnings(shipped, hqp.build_robot(shipped.robot)) == []

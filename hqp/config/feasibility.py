@@ -57,6 +57,10 @@ def gravity_problems(scenario: Scenario, robot: RobotDescription) -> list[tuple[
     return [("robot.torque_limits", lines + hint)]
 
 
+#: what keeps such a joint in range with the projector too (hqp.solvers.projector.saturate)
+SATURATION_HINT = " (joint_limits.projector: saturation holds it at its margin)"
+
+
 def fixed_joint_warnings(scenario: Scenario, robot: RobotDescription) -> list[str]:
     """Each joint that the tool's pose (the tip's position and the shaft's direction: what the
     RCM and the tool tip hold once inserted) fixes at q0 and that starts inside the zone of a
@@ -90,7 +94,7 @@ def fixed_joint_warnings(scenario: Scenario, robot: RobotDescription) -> list[st
             f"{robot.joint_names[j]} starts {margin[j]:.1f} deg from its limit, inside the zone "
             f"of {task.name!r}, and the tool's pose fixes it (its row "
             f"{100 * independence[j]:.2g} % independent of the pose's): {task.name!r} drops "
-            "its row and cannot move it"
+            f"its row and cannot move it{SATURATION_HINT}"
             for j in range(robot.nq)
             if inside[j] and independence[j] < task.min_independence
         ]
