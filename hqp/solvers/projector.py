@@ -188,9 +188,10 @@ def _solution(
     for i, ((delta, dropped), unlimited) in enumerate(zip(deltas, free, strict=True)):
         tau = tau + delta
         status = LevelStatus.SOLVED
-        change = float(np.abs(delta - unlimited).max()) if saturated else 0.0
-        if change > SATURATION_TOL * max(float(np.abs(unlimited).max()), 1.0):
-            status = LevelStatus.SATURATED
-            notes.append(saturation_note(i, change, *box))
+        if saturated:  # (else nothing moved: the plain projector's levels)
+            change = float(np.abs(delta - unlimited).max())
+            if change > SATURATION_TOL * max(float(np.abs(unlimited).max()), 1.0):
+                status = LevelStatus.SATURATED
+                notes.append(saturation_note(i, change, *box))
         levels.append(LevelRecord(delta, status, rank_dropped=dropped))
     return Solution(tau, tuple(levels), "; ".join(notes))
