@@ -164,7 +164,24 @@ def test_the_sweep_plot_is_labelled_with_integer_runs_and_its_bound_in_view():
         assert ticks and all(float(t).is_integer() for t in ticks)
         outcomes = [t.get_text() for t in strip.get_legend().texts]
         assert outcomes == ["stable, D <= 1 mm", "stable, D > 1 mm", "unstable"]
-        assert "[projector]" in D_axes.get_title()
+        assert "[projector]" in fig.get_suptitle()
+    finally:
+        plt.close(fig)
+
+
+def test_the_sweep_plot_s_title_stays_within_the_figure():
+    """A long name and 200 runs: on one line above the D panel (the legends to its right) the
+    title ran past the figure's left edge."""
+    rows = [sweep_row(i, True, 2e-4) for i in range(200)]
+    summary = summarize_sweep(rows, runs=200)
+    fig = sweep_figure(SweepResult(rows, summary | {"scenario": "lateral_redundancy",
+                                                    "solver": "projector"}))  # fmt: skip
+    try:
+        fig.canvas.draw()
+        texts = [fig._suptitle, *(ax.title for ax in fig.axes)]
+        for text in (t for t in texts if t is not None and t.get_text()):
+            box = text.get_window_extent()
+            assert box.x0 >= 0.0 and box.x1 <= fig.bbox.width, text.get_text()
     finally:
         plt.close(fig)
 

@@ -104,7 +104,7 @@ def summarize_sweep(rows: Sequence[dict], runs: int, threshold_m: float = RCM_TH
         ],
         # every run outside the last share, and why (a stop's reason, else what it missed)
         "failed_runs": [
-            {"run": r["run"], "why": _why(r, threshold_m)} for r in rows if _why(r, threshold_m)
+            {"run": r["run"], "why": why} for r in rows if (why := _why(r, threshold_m))
         ],
     }
 
@@ -254,9 +254,9 @@ def sweep_figure(result: SweepResult):
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     _outcome_strip(axes[2], run, stable, D, thr)
     share = summary["share_within_threshold_and_stable"]
-    axes[0].set_title(
+    fig.suptitle(  # (two lines: one would run past the figure's edge with the legends)
         f"{summary.get('scenario', '')} [{summary.get('solver', '?')}]: "
-        f"{summary['finished']} of {summary['runs']} runs, "
+        f"{summary['finished']} of {summary['runs']} runs\n"
         f"{100 * summary['share_stable']:.0f} % stable, "
         f"{100 * share:.0f} % with D <= {thr:g} mm and stable"
     )
