@@ -140,6 +140,15 @@ VARIANTS = {
 }  # fmt: skip
 
 
+def both_backends(scenario: hqp.Scenario):
+    """(robot, the Python controller, the compiled one) of ``scenario``."""
+    robot = build_robot(scenario.robot)
+    python = build_controller(scenario, robot=robot, backend="python")
+    compiled = build_controller(scenario, robot=robot, backend="compiled")
+    assert python.backend == "python" and compiled.backend == "compiled"
+    return robot, python, compiled
+
+
 def dropped(solution) -> list[int]:
     """Each level's count of dependent rows dropped above it."""
     return [level.rank_dropped for level in solution.levels]
@@ -183,10 +192,7 @@ def test_the_compiled_tick_equals_the_python_tick_at_random_states(name):
         scenario, states = _panda(**PANDA_VARIANTS[name]), STATES
     else:
         scenario, states = _paper(**VARIANTS[name]), STATES
-    robot = build_robot(scenario.robot)
-    python = build_controller(scenario, robot=robot, backend="python")
-    compiled = build_controller(scenario, robot=robot, backend="compiled")
-    assert python.backend == "python" and compiled.backend == "compiled"
+    robot, python, compiled = both_backends(scenario)
     rng = np.random.default_rng(sum(map(ord, name)))
     worst, clipped, saturated = 0.0, 0, 0
     # t increases (a latched posture latches once, at the same state in both)

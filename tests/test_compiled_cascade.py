@@ -8,9 +8,17 @@ import numpy as np
 import pytest
 import test_compiled
 from conftest import reported_torque
-from test_compiled import STATES, TOLERANCE, VARIANTS, _panda, _paper, _relative, dropped
+from test_compiled import (
+    STATES,
+    TOLERANCE,
+    VARIANTS,
+    _panda,
+    _paper,
+    _relative,
+    both_backends,
+    dropped,
+)
 
-from hqp.config.build import build_controller, build_robot
 from hqp.core.contract import LevelStatus
 
 pytestmark = test_compiled.pytestmark
@@ -57,10 +65,8 @@ def test_the_compiled_cascade_equals_the_python_cascade_at_random_states(name):
         scenario, states = _panda(**PANDA_CASCADE_VARIANTS[name]), PANDA_CASCADE_STATES
     else:
         scenario, states = _paper(**CASCADE_VARIANTS[name]), STATES
-    robot = build_robot(scenario.robot)
-    python = build_controller(scenario, robot=robot, backend="python")
-    compiled = build_controller(scenario, robot=robot, backend="compiled")
-    assert compiled.backend == "compiled" and python.solver.name == "cascade_qp"
+    robot, python, compiled = both_backends(scenario)
+    assert python.solver.name == "cascade_qp"
     rng = np.random.default_rng(sum(map(ord, name)))
     worst, compared, differing, saturated, beyond = 0.0, 0, 0, 0, 0
     for t in np.sort(rng.uniform(0.0, 6.0, states)):

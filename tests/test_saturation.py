@@ -79,7 +79,8 @@ def test_the_levels_below_move_neither_the_levels_above_nor_a_saturated_joint(la
         held = (plain > b.upper) | (plain < b.lower)
         kept = ProjectorSolver(DIMS, saturation=True).solve(terms, dyn, limits=box)
         qdd = _acceleration(dyn, kept.tau)
-        held |= np.isclose(qdd, b.upper, rtol=0, atol=1e-9) | np.isclose(qdd, b.lower, atol=1e-9)
+        held |= np.isclose(qdd, b.upper, rtol=0, atol=1e-9)
+        held |= np.isclose(qdd, b.lower, rtol=0, atol=1e-9)
         for i in (1, 2):
             a = dyn.M_inv @ kept.deltas[i]
             rows = np.vstack([t.J for t in terms[:i]])

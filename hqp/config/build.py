@@ -23,7 +23,7 @@ from hqp.runtime.controller import Controller, JointRanges
 from hqp.runtime.disturbance import ExternalTorqueCompensation
 from hqp.solvers.joint_limits import JointLimits
 from hqp.solvers.projector import ProjectorOptions
-from hqp.solvers.registry import build_solver, solver_class
+from hqp.solvers.registry import build_solver
 from hqp.tasks import TASK_TYPES, Task
 
 __all__ = [
@@ -62,12 +62,6 @@ def solver_options(name: str, cc: ControllerConfig) -> SolverOptions:
         )
     saturation = cc.joint_limits is not None and cc.joint_limits.projector == "saturation"
     return ProjectorOptions(rank_tol=cc.rank_tolerance, saturation=saturation)
-
-
-def keeps_joint_limits(name: str, options: SolverOptions) -> bool:
-    """Whether solver ``name`` with ``options`` keeps ``controller.joint_limits`` itself (the
-    tasks that only stand in for them are then left out of its stack)."""
-    return bool(solver_class(name).keeps_joint_limits or getattr(options, "saturation", False))
 
 
 def solver_from_config(name: str, dims: list[int], cc: ControllerConfig) -> Solver:
@@ -146,7 +140,7 @@ def build_controller(
     state.update(*initial_state(scenario))
     name = solver or cc.solver
     options = solver_options(name, cc)
-    hard_limits = cc.joint_limits is not None and keeps_joint_limits(name, options)
+    hard_limits = cc.joint_limits is not None and options.keeps_joint_limits
     tasks = build_tasks(scenario, state, hard_limits)
     limits = torque_limits(scenario.robot, robot)
     solver_obj = build_solver(name, [t.dim for t in tasks], options)

@@ -336,6 +336,12 @@ class SolverOptions(Protocol):
     @property
     def rank_tol(self) -> float: ...
 
+    @property
+    def keeps_joint_limits(self) -> bool:
+        """Whether the solver so built keeps the joint limits itself (``Solver``): its stack
+        then runs without the tasks that only stand in for them."""
+        ...
+
 
 def augmented_jacobians(
     solver: Solver, terms: Sequence[Term], M_chol: np.ndarray

@@ -135,8 +135,10 @@ def joint_limit_numbers(log: dict[str, np.ndarray], robot: RobotDescription) -> 
     the joints of the last two."""
     q, qdot = log["q"], log["qdot"]
     if not q.size:
-        keys = ("excess_max_deg", "margin_min_deg", "margin_min_joint")
-        return {f"joint_limit_{k}": None for k in keys} | {
+        return {
+            "joint_limit_excess_max_deg": None,
+            "joint_limit_margin_min_deg": None,
+            "joint_limit_margin_min_joint": None,
             "joint_velocity_ratio_max": None,
             "joint_velocity_ratio_joint": None,
         }

@@ -124,6 +124,10 @@ class CascadeOptions:
     task_weight: float | None = None
     qp_engine: str = "proxsuite"
 
+    @property
+    def keeps_joint_limits(self) -> bool:
+        return True  # (the bounds bind every level's QP)
+
 
 #: what solves a level's QP (``CascadeQPSolver``'s ``qp_engine``; ``controller.qp.engine``)
 QP_ENGINES = ("proxsuite", "active_set")
@@ -166,7 +170,7 @@ class CascadeQPSolver:
     name = "cascade_qp"
     short_name = "cascade"
     holds_inequalities = True
-    keeps_joint_limits = True  # Dynamics.acceleration_bounds bind every level's QP
+    keeps_joint_limits = True  # (CascadeOptions.keeps_joint_limits)
     #: an inequality level's rows bind the levels below as inequalities, not as equality rows
     equality_rows_only = True
 

@@ -56,6 +56,10 @@ class ProjectorOptions:
     rank_tol: float = DEFAULT_RANK_TOL  # relative singular-value threshold of the inverse
     saturation: bool = False  # keep Dynamics.acceleration_bounds by saturation (module docstring)
 
+    @property
+    def keeps_joint_limits(self) -> bool:
+        return self.saturation
+
 
 class ProjectorSolver:
     """Null-space projector hierarchy for any number of levels.
@@ -135,8 +139,8 @@ def project(
 @dataclass(frozen=True)
 class _Saturation:
     """The level of saturated joints, S q̈ = a: its force Λ_S a exactly, Λ_S = (S M⁻¹ Sᵀ)⁻¹ (a
-    principal block of M⁻¹, positive definite; the feed-forward's damped inverse would miss a by
-    up to 1e-4 relative where the block is ill-conditioned)."""
+    principal block of M⁻¹, positive definite; the feed-forward's damped inverse would miss a
+    where the block is ill-conditioned)."""
 
     J: np.ndarray
     F: np.ndarray
